@@ -1,0 +1,239 @@
+"""Typed configuration: dataclasses with the paper's values as defaults, loaded from YAML.
+
+YAML files may start with ``inherit_from: other.yaml`` (a path relative to the file, or the name of a
+config shipped in ``motiongs.configs``); keys are merged section by section, unknown keys are an error,
+and ``--set section.key=value`` overrides apply last. The resolved config is saved with every run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+from motiongs.errors import ConfigError
+
+
+@dataclass
+class MethodConfig:
+    """Ablation switches (paper, Ablation Study). A0: all off; A5: all on."""
+
+    blur_model: bool = True  # exposure integral over (T_start, T_end) instead of one sharp pose
+    event_loss: bool = True  # events enter through L_LI (and the association runs)
+    spatial_modulation: bool = True  # event-aligned 2D kernel prior + L_shape
+    temporal_modulation: bool = True  # adaptive sample count from event motion (eq. 8)
+
+
+@dataclass
+class RenderConfig:
+    tile_size: int = 16
+    eps2d: float = 0.3
+    near_plane: float = 0.01
+    far_plane: float = 1e10
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass
+class BlurConfig:
+    """Exposure integral (eqs. 1, 2, 7-9)."""
+
+    n0: int = 9  # base number of sub-frames (paper)
+    alpha: float = 0.05  # motion response of eq. 8; see docs/method.md for the units of nu
+    n_min: int = 3
+    n_max: int = 33
+
+
+@dataclass
+class EventConfig:
+    """Event-Gaussian association and modulation (eqs. 3-6, 12)."""
+
+    tau: float = 9.0  # Mahalanobis gate, 99 % contour of a 2D Gaussian (paper)
+    beta: float = 0.05  # stretch kappa = 1 + beta nu (paper)
+    sigma_perp: float = 1.0  # base std of the prior kernel across the motion, pixels
+    eps: float = 1e-6  # eq. 4 denominator guard
+    contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
+    grid_levels: int = 3  # hash-grid resolutions
+    grid_base_cell: float = 4.0  # finest cell side, pixels; each level doubles it
+    grid_time_bins: int = 8  # temporal cells per exposure window
+    charbonnier_eps: float = 1e-3  # robust rho of L_LI
+
+
+@dataclass
+class LossConfig:
+    lambda_photo: float = 1.0  # paper
+    lambda_evt: float = 2.0  # paper
+    lambda_shape: float = 0.2  # paper
+    lambda_iso: float = 10.0  # isotropy regulariser in mapping (MonoGS)
+    charbonnier_eps: float = 1e-3  # robust rho of L_photo
+
+
+@dataclass
+class TrackingConfig:
+    iters: int = 100
+    lr_rot: float = 0.003
+    lr_trans: float = 0.001
+    lr_exposure: float = 0.01
+    converge_eps: float = 1e-4  # stop when the pose update norm falls below this
+    rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
+    grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
+    constant_velocity: bool = True
+
+
+@dataclass
+class KeyframeConfig:
+    overlap: float = 0.9  # tau_overlap: IoU of visible Gaussians with the last keyframe
+    translation: float = 0.08  # tau_trans, as a fraction of the mean depth
+    min_translation: float = 0.05
+    window: int = 8
+    cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
+
+
+@dataclass
+class MappingConfig:
+    init_iters: int = 1050
+    iters: int = 10  # per new keyframe
+    lr_means: float = 1.6e-4  # times the scene extent
+    lr_colors: float = 2.5e-3
+    lr_opacity: float = 0.05
+    lr_scales: float = 1e-3
+    lr_quats: float = 1e-3
+    pose_window: int = 3  # newest keyframes whose poses the window BA refines (half the tracking lr)
+    init_depth_mean: float = 2.0
+    init_depth_std: float = 0.3
+    init_opacity: float = 0.5
+    sample_stride: int = 64  # 1 / fraction of pixels back-projected per keyframe
+    densify_every: int = 100
+    densify_grad: float = 2e-4
+    prune_opacity: float = 0.05
+    final_refine_iters: int = 0
+
+
+@dataclass
+class SystemConfig:
+    device: str = "auto"
+    seed: int = 0
+    sequential: bool = True  # deterministic single-thread front-end/back-end (tests); False = concurrent
+    save_renders: bool = True
+
+
+@dataclass
+class Config:
+    method: MethodConfig = field(default_factory=MethodConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+    blur: BlurConfig = field(default_factory=BlurConfig)
+    events: EventConfig = field(default_factory=EventConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    system: SystemConfig = field(default_factory=SystemConfig)
+
+
+# ---------------------------------------------------------------------------------------------------
+# loading
+
+def _coerce(value, tp, where: str):
+    """Check/convert a YAML value to a dataclass field type; errors name the key."""
+    origin = typing.get_origin(tp)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{where}: expected true/false, got {value!r}")
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    if tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise ConfigError(f"{where}: expected a string, got {value!r}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise ConfigError(f"{where}: expected a list of {len(args)} values, got {value!r}")
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    return value
+
+
+def _apply(obj, data: dict, where: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(type(obj))
+    names = {f.name for f in dataclasses.fields(obj)}
+    for key, value in data.items():
+        if key not in names:
+            raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(names))})")
+        tp = hints[key]
+        if dataclasses.is_dataclass(tp):
+            _apply(getattr(obj, key), value, f"{where}.{key}")
+        else:
+            setattr(obj, key, _coerce(value, tp, f"{where}.{key}"))
+
+
+def _find(name: str | Path, base: Path | None) -> Path:
+    p = Path(name)
+    for cand in ([base / p] if base else []) + [p]:
+        if cand.is_file():
+            return cand
+    shipped = resources.files("motiongs.configs").joinpath(str(name))
+    if shipped.is_file():
+        return Path(str(shipped))
+    raise ConfigError(f"config file not found: {name}")
+
+
+def _load_chain(path: Path, seen: tuple = ()) -> list[tuple[Path, dict]]:
+    if path.resolve() in seen:
+        raise ConfigError(f"{path}: inherit_from forms a cycle")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    parent = data.pop("inherit_from", None)
+    chain = _load_chain(_find(parent, path.parent), seen + (path.resolve(),)) if parent else []
+    return chain + [(path, data)]
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """'tracking.iters=50' -> (['tracking', 'iters'], 50); the value is parsed as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected section.key=value")
+    key, raw = text.split("=", 1)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        value = raw
+    return key.strip().split("."), value
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
+    """Defaults <- YAML chain (inherit_from) <- overrides."""
+    cfg = Config()
+    if path is not None:
+        for p, data in _load_chain(_find(path, None)):
+            _apply(cfg, data, str(p))
+    for text in overrides:
+        keys, value = parse_override(text)
+        nested: object = value
+        for k in reversed(keys):
+            nested = {k: nested}
+        _apply(cfg, nested, f"--set {text}")
+    return cfg
+
+
+def config_to_dict(cfg: Config) -> dict:
+    d = dataclasses.asdict(cfg)
+    return {k: {kk: list(vv) if isinstance(vv, tuple) else vv for kk, vv in v.items()} for k, v in d.items()}
+
+
+def save_config(cfg: Config, path: str | Path) -> None:
+    Path(path).write_text(yaml.safe_dump(config_to_dict(cfg), sort_keys=False))

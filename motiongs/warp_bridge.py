@@ -1,0 +1,55 @@
+"""The one place where torch tensors meet Warp: initialisation, device mapping, stream binding.
+
+Every wrapper that launches a kernel goes through here, so devices always follow the input tensors
+(Warp ``cpu`` or ``cuda:N``) and Warp always runs on torch's current CUDA stream.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+import warp as wp
+
+_initialised = False
+
+
+def init() -> None:
+    """Initialise Warp once, quietly."""
+    global _initialised
+    if not _initialised:
+        wp.config.quiet = True
+        wp.init()
+        _initialised = True
+
+
+def device_of(t: torch.Tensor) -> str:
+    """The Warp device name for a torch tensor's device."""
+    init()
+    return wp.device_from_torch(t.device).alias
+
+
+@contextlib.contextmanager
+def scoped(t: torch.Tensor):
+    """Run Warp launches on the device of ``t`` and, on CUDA, on torch's current stream."""
+    init()
+    dev = wp.device_from_torch(t.device)
+    if dev.is_cuda:
+        with wp.ScopedDevice(dev), wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(t.device))):
+            yield dev
+    else:
+        with wp.ScopedDevice(dev):
+            yield dev
+
+
+def to_warp(t: torch.Tensor, dtype=None) -> wp.array:
+    """Zero-copy view of a (detached, contiguous) tensor. No ``.grad`` is allocated as a side effect."""
+    return wp.from_torch(t.detach().contiguous(), dtype=dtype, requires_grad=False)
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` -> cuda when torch and Warp both see a GPU, else cpu; ``cpu``/``cuda``/``cuda:N`` as is."""
+    if name == "auto":
+        init()
+        return torch.device("cuda") if torch.cuda.is_available() and wp.is_cuda_available() else torch.device("cpu")
+    return torch.device(name)

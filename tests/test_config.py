@@ -1,0 +1,40 @@
+import pytest
+
+from motiongs.errors import ConfigError
+from motiongs.slam.config import Config, load_config, save_config
+
+
+def test_defaults_are_the_papers():
+    cfg = Config()
+    assert cfg.blur.n0 == 9 and cfg.events.beta == 0.05 and cfg.events.tau == 9.0
+    assert (cfg.loss.lambda_evt, cfg.loss.lambda_photo, cfg.loss.lambda_shape) == (2.0, 1.0, 0.2)
+
+
+def test_inherit_override_and_roundtrip(tmp_path):
+    (tmp_path / "base.yaml").write_text("tracking:\n  iters: 7\nblur:\n  n0: 5\n")
+    (tmp_path / "child.yaml").write_text("inherit_from: base.yaml\nblur:\n  n_max: 11\n")
+    cfg = load_config(tmp_path / "child.yaml", ["tracking.lr_rot=0.5", "method.event_loss=false"])
+    assert (cfg.tracking.iters, cfg.blur.n0, cfg.blur.n_max, cfg.tracking.lr_rot) == (7, 5, 11, 0.5)
+    assert cfg.method.event_loss is False
+    save_config(cfg, tmp_path / "resolved.yaml")
+    again = load_config(tmp_path / "resolved.yaml")
+    assert again == cfg
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("tracking:\n  itres: 3\n", "unknown key 'itres'"),
+    ("tracking:\n  iters: fast\n", "expected an integer"),
+    ("method:\n  blur_model: 1\n", "expected true/false"),
+    ("nosection: {}\n", "unknown key 'nosection'"),
+    ("tracking: [1, 2\n", "not valid YAML"),
+])
+def test_bad_config_is_named(tmp_path, text, needle):
+    p = tmp_path / "bad.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=needle):
+        load_config(p)
+
+
+def test_missing_config_file():
+    with pytest.raises(ConfigError, match="not found"):
+        load_config("/nonexistent/x.yaml")
