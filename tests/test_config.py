@@ -38,3 +38,43 @@ def test_bad_config_is_named(tmp_path, text, needle):
 def test_missing_config_file():
     with pytest.raises(ConfigError, match="not found"):
         load_config("/nonexistent/x.yaml")
+
+
+ABLATIONS = {  # paper, Ablation Study: (blur_model, event_loss, spatial_modulation, temporal_modulation)
+    "a0": (False, False, False, False),
+    "a1": (True, False, False, False),
+    "a2": (True, True, False, False),
+    "a3": (True, True, True, False),
+    "a4": (True, True, False, True),
+    "a5": (True, True, True, True),
+}
+
+
+@pytest.mark.parametrize("name", sorted(ABLATIONS))
+def test_ablations_load_by_shipped_name(name):
+    for ref in (name, f"ablation/{name}.yaml"):
+        cfg = load_config(ref)
+        m = cfg.method
+        assert (m.blur_model, m.event_loss, m.spatial_modulation, m.temporal_modulation) == ABLATIONS[name]
+        # everything else comes from motiongs.yaml: the paper's values
+        assert cfg.blur.n0 == 9 and cfg.events.beta == 0.05 and cfg.loss.lambda_evt == 2.0
+        assert cfg.loss.lambda_shape == 0.2 and cfg.events.tau == 9.0
+
+
+def test_shipped_defaults_match_dataclasses():
+    shipped, plain = load_config("motiongs.yaml"), Config()
+    plain.system.sequential = shipped.system.sequential  # the product runs front/back-end concurrently
+    assert shipped == plain
+
+
+@pytest.mark.parametrize("override,needle", [
+    ("system.input=blury", "system.input"),
+    ("blur.n_min=20", "n_min <= n0"),
+    ("keyframes.window=2", "protect_newest"),
+    ("system.device=tpu", "system.device"),
+    ("tracking.nope=1", "unknown key 'nope'"),
+    ("tracking.iters", "expected section.key=value"),
+])
+def test_bad_override_is_named(override, needle):
+    with pytest.raises(ConfigError, match=needle):
+        load_config("a5", [override])

@@ -80,7 +80,10 @@ class TrackingConfig:
     converge_eps: float = 1e-4  # stop when the pose update norm falls below this
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
+    grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
     constant_velocity: bool = True
+    inlier_residual: float = 0.1  # a masked pixel whose |residual| is below this counts as an inlier
+    min_inlier_ratio: float = 0.3  # below this the frame is flagged as a tracking failure
 
 
 @dataclass
@@ -90,6 +93,7 @@ class KeyframeConfig:
     min_translation: float = 0.05
     window: int = 8
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
+    protect_newest: int = 2  # the newest keyframes are never evicted
 
 
 @dataclass
@@ -109,15 +113,25 @@ class MappingConfig:
     densify_every: int = 100
     densify_grad: float = 2e-4
     prune_opacity: float = 0.05
-    final_refine_iters: int = 0
+    extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
+    pose_lr_scale: float = 0.5  # window BA pose lr = this x the tracking lr
+    split_scale: float = 0.01  # densify: split above this world scale x scene extent, clone below
+    prune_scale: float = 0.3  # prune Gaussians larger than this x scene extent
+    max_gaussians: int = 200_000
+    final_refine_iters: int = 100
 
 
 @dataclass
 class SystemConfig:
     device: str = "auto"
+    sequence: str = ""  # the sequence a run was made on (filled in by `motiongs map`)
     seed: int = 0
     sequential: bool = True  # deterministic single-thread front-end/back-end (tests); False = concurrent
     save_renders: bool = True
+    input: str = "blurred"  # "blurred" frames, or "sharp" ground truth (the upper-bound reference row)
+    max_frames: int = 0  # 0 = all frames
+    checkpoint_every: int = 10  # frames between checkpoints for --resume (0 = never)
+    progress: bool = True  # live display on a terminal
 
 
 @dataclass
@@ -183,9 +197,12 @@ def _find(name: str | Path, base: Path | None) -> Path:
     for cand in ([base / p] if base else []) + [p]:
         if cand.is_file():
             return cand
-    shipped = resources.files("motiongs.configs").joinpath(str(name))
-    if shipped.is_file():
-        return Path(str(shipped))
+    root = resources.files("motiongs.configs")
+    # shipped names: "motiongs.yaml", "ablation/a3.yaml", or just "a3" / "motiongs"
+    for cand_name in (str(name), f"{name}.yaml", f"ablation/{name}.yaml"):
+        shipped = root.joinpath(cand_name)
+        if shipped.is_file():
+            return Path(str(shipped))
     raise ConfigError(f"config file not found: {name}")
 
 
@@ -227,7 +244,26 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
         for k in reversed(keys):
             nested = {k: nested}
         _apply(cfg, nested, f"--set {text}")
+    validate(cfg)
     return cfg
+
+
+def validate(cfg: Config) -> None:
+    """Value checks the types alone cannot make; each error names the key."""
+    checks = [
+        (cfg.system.input in ("blurred", "sharp"), "system.input must be 'blurred' or 'sharp'"),
+        (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
+        (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
+         "keyframes: need window > protect_newest >= 1"),
+        (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),
+        (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
+        (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
+        (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
+         "system.device must be auto, cpu, cuda or cuda:N"),
+    ]
+    for ok, message in checks:
+        if not ok:
+            raise ConfigError(message)
 
 
 def config_to_dict(cfg: Config) -> dict:

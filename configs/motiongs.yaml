@@ -1,0 +1,38 @@
+# MotionGS defaults: the paper's values (Implementation Details) and MonoGS-like SLAM settings.
+# Every key is optional; the dataclasses in motiongs/slam/config.py hold the same defaults.
+method:            # A5, the full system
+  blur_model: true
+  event_loss: true
+  spatial_modulation: true
+  temporal_modulation: true
+blur:
+  n0: 9            # paper
+  alpha: 0.05
+  n_min: 3
+  n_max: 33
+events:
+  tau: 9.0         # paper
+  beta: 0.05       # paper
+  contrast_threshold: 0.2
+loss:
+  lambda_photo: 1.0   # paper
+  lambda_evt: 2.0     # paper
+  lambda_shape: 0.2   # paper
+  lambda_iso: 10.0
+tracking:
+  iters: 100
+  lr_rot: 0.003
+  lr_trans: 0.001
+  lr_exposure: 0.01
+  converge_eps: 1.0e-4
+keyframes:
+  overlap: 0.9
+  translation: 0.08
+  min_translation: 0.05
+  window: 8
+mapping:
+  init_iters: 1050
+  iters: 10
+  final_refine_iters: 100
+system:
+  sequential: false
