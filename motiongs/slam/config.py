@@ -54,12 +54,16 @@ class EventConfig:
     tau: float = 9.0  # Mahalanobis gate, 99 % contour of a 2D Gaussian (paper)
     beta: float = 0.05  # stretch kappa = 1 + beta nu (paper)
     sigma_perp: float = 1.0  # base std of the prior kernel across the motion, pixels
+    sigma_perp_mode: str = "minor_axis"  # "minor_axis": sigma_perp^2 = the Gaussian's own minor variance; "fixed"
+    max_blur_var: float = 25.0  # bound (px^2) of the blur covariance addend along the motion (eq. 7)
     eps: float = 1e-6  # eq. 4 denominator guard
     contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
-    grid_levels: int = 3  # hash-grid resolutions
-    grid_base_cell: float = 4.0  # finest cell side, pixels; each level doubles it
+    grid_levels: int = 5  # hash-grid resolutions (cells 4..64 px, so large footprints stay O(few) cells)
+    grid_base_cell: int = 4  # finest cell side, whole pixels; each level doubles it
     grid_time_bins: int = 8  # temporal cells per exposure window
     charbonnier_eps: float = 1e-3  # robust rho of L_LI
+    log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
+    no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
 
 
 @dataclass
