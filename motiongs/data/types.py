@@ -42,6 +42,7 @@ class Frame:
     t_end: float
     image_path: Path
     sharp_path: Path | None = None  # ground-truth sharp image at mid-exposure, if any
+    depth_path: Path | None = None  # ground-truth depth (metres) at mid-exposure, if any
 
     @property
     def exposure(self) -> float:
@@ -62,6 +63,7 @@ class Sequence:
     events: EventStream | None = None
     groundtruth: Trajectory | None = None  # camera-to-world
     meta: dict = field(default_factory=dict)
+    events_path: Path | None = None  # the events file (set even when read with load_events=False)
 
     def __len__(self) -> int:
         return len(self.frames)

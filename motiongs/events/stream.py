@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
+
+from motiongs.errors import DataError
+
+UNSORTED_POLICIES = ("sort", "error")
 
 
 @dataclass(frozen=True)
@@ -25,6 +31,87 @@ class EventStream:
 
     def __len__(self) -> int:
         return len(self.t)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        x: np.ndarray,  # [M] integer-valued
+        y: np.ndarray,  # [M] integer-valued
+        t: np.ndarray,  # [M] seconds
+        p: np.ndarray,  # [M] in {0, 1} or {-1, +1} (bool: True = ON)
+        width: int | None = None,
+        height: int | None = None,
+        *,
+        source: str | Path | None = None,
+        on_unsorted: str = "sort",
+    ) -> EventStream:
+        """Validate raw columns and build a stream; every reader and the simulator come through here.
+
+        Errors are ``DataError``s naming ``source`` (the file, if any): no events, NaN/inf, fractional
+        or negative coordinates, coordinates outside a given sensor size, polarities that are not one
+        of the two conventions {0, 1} (0 = OFF) or {-1, +1}. With no size given, the sensor is taken
+        as (max x + 1) x (max y + 1). Timestamps out of order are stably sorted with a warning
+        (``on_unsorted="sort"``, the default: real recordings interleave packets) or refused
+        (``on_unsorted="error"``).
+        """
+        if on_unsorted not in UNSORTED_POLICIES:
+            raise ValueError(f"on_unsorted must be one of {UNSORTED_POLICIES}, got {on_unsorted!r}")
+        cols = {k: np.asarray(v).reshape(-1) for k, v in (("x", x), ("y", y), ("t", t), ("p", p))}
+        n = {len(v) for v in cols.values()}
+        if len(n) != 1:
+            raise DataError(source, f"event columns differ in length: { {k: len(v) for k, v in cols.items()} }")
+        if n == {0}:
+            raise DataError(source, "contains no events")
+        t = cols["t"].astype(np.float64)
+        for name in ("t", "x", "y", "p"):
+            a = cols[name]
+            if a.dtype.kind == "f" and not np.isfinite(a).all():
+                i = int(np.flatnonzero(~np.isfinite(a))[0])
+                raise DataError(source, f"event {i}: {name} is NaN or infinite")
+        xy = {}
+        for name, size in (("x", width), ("y", height)):
+            a = cols[name]
+            if a.dtype.kind == "f" and np.any(a != np.round(a)):
+                i = int(np.flatnonzero(a != np.round(a))[0])
+                raise DataError(source, f"event {i}: pixel coordinate {name}={a[i]} is not an integer")
+            a = a.astype(np.int64)
+            if a.min() < 0:
+                i = int(np.argmin(a))
+                raise DataError(source, f"event {i}: negative pixel coordinate {name}={a[i]}")
+            if size is not None and a.max() >= size:
+                i = int(np.argmax(a))
+                dim = "width" if name == "x" else "height"
+                raise DataError(source, f"event {i}: {name}={a[i]} outside the sensor ({dim} {size})")
+            xy[name] = a.astype(np.int32)
+        p = cols["p"]
+        if p.dtype == bool:
+            p = p.astype(np.int8)
+        values = set(np.unique(p).tolist())
+        if not (values <= {0, 1} or values <= {-1, 1}):
+            raise DataError(source, f"polarities {sorted(values)[:6]} are neither {{0, 1}} nor {{-1, +1}}")
+        p = np.where(p > 0, 1, -1).astype(np.int8)
+        order = None
+        if np.any(np.diff(t) < 0):
+            i = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
+            n_bad = int(np.count_nonzero(np.diff(t) < 0))
+            if on_unsorted == "error":
+                raise DataError(source, f"event {i}: timestamps not sorted ({n_bad} steps back in time)")
+            where = f"{source}: " if source is not None else ""
+            warnings.warn(f"{where}{n_bad} events out of time order (first at event {i}); sorted them",
+                          stacklevel=2)
+            order = np.argsort(t, kind="stable")
+        xs, ys = xy["x"], xy["y"]
+        if order is not None:
+            xs, ys, t, p = xs[order], ys[order], t[order], p[order]
+        w = int(xs.max()) + 1 if width is None else int(width)
+        h = int(ys.max()) + 1 if height is None else int(height)
+        return cls(np.ascontiguousarray(xs), np.ascontiguousarray(ys), np.ascontiguousarray(t),
+                   np.ascontiguousarray(p), w, h)
+
+    @property
+    def on_fraction(self) -> float:
+        """Share of ON (+1) events."""
+        return float(np.count_nonzero(self.p > 0)) / len(self) if len(self) else 0.0
 
     @property
     def duration(self) -> float:

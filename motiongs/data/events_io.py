@@ -1,0 +1,307 @@
+"""Event files in and out: ECD text, HDF5 (native, DSEC, rpg/E2VID), npz, AEDAT4 (read only).
+
+``read_events(path)`` dispatches on the suffix and returns a validated ``EventStream`` (polarity
+{-1, +1} int8, t float64 seconds, x/y int32, sorted by time; see ``EventStream.from_arrays`` for the
+checks and the unsorted-timestamp policy). ``write_events(path, events)`` writes .txt, .h5 or .npz.
+
+Time units. ``time_unit="auto"`` (the default) decides in this order:
+  1. a unit the file states: h5 attribute ``t_unit``/``units``/``unit`` on the t dataset or its
+     group, npz array ``t_unit`` ("s", "ms", "us" or "ns");
+  2. integer timestamps are microseconds (DSEC, AEDAT4, Prophesee), nanoseconds above 1e17
+     (epoch-ns: as microseconds that would be the year 5000);
+  3. float timestamps that are all whole numbers spanning >= 1000 units are microseconds too;
+  4. anything else is seconds (ECD, rpg/E2VID, ESIM).
+Pass ``time_unit="s"`` (or "ms", "us", "ns") to override. DSEC's ``t_offset`` (same unit as t) is
+added. Absolute timestamps are kept (float64 keeps < 1 us resolution for epoch seconds).
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from motiongs.errors import DataError
+from motiongs.events.stream import EventStream
+
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+READ_SUFFIXES = (".txt", ".h5", ".hdf5", ".npz", ".aedat4")
+WRITE_SUFFIXES = (".txt", ".h5", ".npz")
+_TEXT_CHUNK = 1 << 23  # bytes parsed per step: bounds the temporaries of the vectorised line check
+_COLUMN_NAMES = (("x", "y", "t", "p"), ("xs", "ys", "ts", "ps"))
+
+
+def read_events(
+    path: str | Path,
+    width: int | None = None,
+    height: int | None = None,
+    *,
+    time_unit: str = "auto",
+    on_unsorted: str = "sort",
+) -> EventStream:
+    """Read an event file (by suffix: .txt, .h5/.hdf5, .npz, .aedat4). ``width``/``height``, when
+    given, bound the coordinates and must agree with a size the file states; otherwise the file's
+    size, else (max + 1), is used."""
+    path = Path(path)
+    if time_unit != "auto" and time_unit not in TIME_UNITS:
+        raise ValueError(f"time_unit must be 'auto' or one of {tuple(TIME_UNITS)}, got {time_unit!r}")
+    if not path.is_file():
+        raise DataError(path, "event file not found")
+    if path.stat().st_size == 0:
+        raise DataError(path, "event file is empty")
+    suffix = path.suffix.lower()
+    readers = {".txt": _read_text, ".h5": _read_h5, ".hdf5": _read_h5, ".npz": _read_npz,
+               ".aedat4": _read_aedat4}
+    if suffix not in readers:
+        raise DataError(path, f"unknown event file type {suffix!r} (expected one of {READ_SUFFIXES})")
+    x, y, t, p, size, declared_unit = readers[suffix](path)
+    unit = time_unit if time_unit != "auto" else (declared_unit or _guess_time_unit(t))
+    if unit not in TIME_UNITS:
+        raise DataError(path, f"unknown time unit {unit!r} stated in the file (expected one of {tuple(TIME_UNITS)})")
+    t = np.asarray(t, dtype=np.float64) * TIME_UNITS[unit] if unit != "s" else np.asarray(t, dtype=np.float64)
+    if size is not None:
+        for name, given, stated in (("width", width, size[0]), ("height", height, size[1])):
+            if given is not None and int(given) != int(stated):
+                raise DataError(path, f"file states sensor {name} {stated}, expected {given}")
+        width, height = size
+    return EventStream.from_arrays(x, y, t, p, width, height, source=path, on_unsorted=on_unsorted)
+
+
+def _guess_time_unit(t: np.ndarray) -> str:
+    if len(t) == 0:
+        return "s"
+    if t.dtype.kind in "iu":
+        return "ns" if float(np.abs(t).max()) > 1e17 else "us"
+    tf = t[np.isfinite(t)]
+    if len(tf) and np.all(tf == np.round(tf)) and float(tf.max() - tf.min()) >= 1000.0:
+        return "ns" if float(np.abs(tf).max()) > 1e17 else "us"
+    return "s"
+
+
+# ---------------------------------------------------------------------------------------------------
+# ECD text: "t x y p" per line; '#' comments and blank lines skipped; an optional first line
+# "width height" (rpg/E2VID text convention) states the sensor size; commas also separate.
+
+def _read_text(path: Path):
+    header: tuple[int, int] | None = None
+    parts: list[np.ndarray] = []
+    line0 = 0  # lines before the current chunk
+    rest = b""
+    with path.open("rb") as f:
+        while True:
+            block = f.read(_TEXT_CHUNK)
+            data = rest + block
+            if not block:
+                rest = b""
+            else:
+                cut = data.rfind(b"\n") + 1
+                data, rest = data[:cut], data[cut:]
+                if not data:  # one line longer than the chunk: keep reading
+                    rest = rest if len(rest) < 16 * _TEXT_CHUNK else _too_long(path, line0)
+                    continue
+            if data:
+                if not parts and header is None and line0 == 0:
+                    data, header = _strip_size_header(path, data)
+                parts.append(_parse_text_chunk(path, data, line0))
+                line0 += data.count(b"\n")
+            if not block:
+                break
+    rows = np.concatenate(parts) if parts else np.zeros((0, 4))
+    if len(rows) == 0:
+        raise DataError(path, "contains no events")
+    return rows[:, 1], rows[:, 2], rows[:, 0], rows[:, 3], header, None
+
+
+def _too_long(path: Path, line0: int):
+    raise DataError(path, f"line {line0 + 1}: line too long, not an event text file")
+
+
+def _strip_size_header(path: Path, data: bytes) -> tuple[bytes, tuple[int, int] | None]:
+    """Blank out a first non-comment line of exactly two integers (keeping line numbers)."""
+    pos = 0
+    while pos < len(data):
+        end = data.find(b"\n", pos)
+        end = len(data) if end < 0 else end
+        line = data[pos:end].strip()
+        if line and not line.startswith(b"#"):
+            tokens = line.replace(b",", b" ").split()
+            if len(tokens) == 2 and all(tok.isdigit() for tok in tokens):
+                size = (int(tokens[0]), int(tokens[1]))
+                if min(size) <= 0:
+                    raise DataError(path, f"line 1: sensor size {size[0]}x{size[1]} is not positive")
+                return data[:pos] + b" " * (end - pos) + data[end:], size
+            return data, None
+        pos = end + 1
+    return data, None
+
+
+def _parse_text_chunk(path: Path, data: bytes, line0: int) -> np.ndarray:  # [R, 4] t x y p
+    if b"#" in data:  # blank comment lines, keep numbering
+        data = b"\n".join(b"" if ln.lstrip().startswith(b"#") else ln for ln in data.split(b"\n"))
+    data = data.replace(b",", b" ")
+    b = np.frombuffer(data, np.uint8)
+    ws = (b == 32) | (b == 9) | (b == 10) | (b == 13)
+    starts = np.flatnonzero(~ws & np.concatenate(([True], ws[:-1])))  # first byte of every token
+    newlines = np.flatnonzero(b == 10)
+    line_of_token = np.searchsorted(newlines, starts)
+    per_line = np.bincount(line_of_token, minlength=len(newlines) + 1)
+    bad = np.flatnonzero((per_line != 0) & (per_line != 4))
+    if len(bad):
+        i = int(bad[0])
+        raise DataError(path, f"line {line0 + i + 1}: expected 4 values 't x y p', got {int(per_line[i])}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            values = np.fromstring(data, dtype=np.float64, sep=" ")
+    except (ValueError, DeprecationWarning):
+        values = None
+    if values is None or len(values) != len(starts):
+        _raise_first_non_number(path, data, line0)
+    return values.reshape(-1, 4)
+
+
+def _raise_first_non_number(path: Path, data: bytes, line0: int):
+    for i, line in enumerate(data.split(b"\n")):
+        for tok in line.split():
+            try:
+                float(tok)
+            except ValueError:
+                raise DataError(path, f"line {line0 + i + 1}: not a number: {tok.decode(errors='replace')!r}") from None
+    raise DataError(path, f"lines {line0 + 1}..: could not parse as numbers")
+
+
+# ---------------------------------------------------------------------------------------------------
+# HDF5 and npz
+
+def _read_h5(path: Path):
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise DataError(path, f"not a readable HDF5 file ({e})") from None
+    with f:
+        group, names = None, None
+        for cand in ("events", "/"):
+            if cand in f and isinstance(f[cand], h5py.Group):
+                for cols in _COLUMN_NAMES:
+                    if all(c in f[cand] for c in cols):
+                        group, names = f[cand], cols
+                        break
+            if group is not None:
+                break
+        if group is None:
+            raise DataError(path, "no event arrays found (expected events/{x,y,t,p} or events/{xs,ys,ts,ps})")
+        x, y, t, p = (group[c][()] for c in names)
+        tset = group[names[2]]
+        unit = None
+        for holder in (tset, group, f):
+            for key in ("t_unit", "units", "unit"):
+                if key in holder.attrs:
+                    unit = _attr_str(holder.attrs[key])
+                    break
+            if unit is not None:
+                break
+        if "t_offset" in f:
+            t = t + np.asarray(f["t_offset"][()]).astype(t.dtype)
+        size = _stated_size(path, {**dict(f.attrs), **dict(group.attrs)})
+    return x, y, t, p, size, unit
+
+
+def _read_npz(path: Path):
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (ValueError, OSError) as e:
+        raise DataError(path, f"not a readable npz archive ({e})") from None
+    with z:
+        names = next((cols for cols in _COLUMN_NAMES if all(c in z.files for c in cols)), None)
+        if names is None:
+            raise DataError(path, f"no event arrays found (expected t, x, y, p; has {sorted(z.files)})")
+        x, y, t, p = (z[c] for c in names)
+        unit = _attr_str(z["t_unit"]) if "t_unit" in z.files else None
+        if "t_offset" in z.files:
+            t = t + np.asarray(z["t_offset"]).astype(t.dtype)
+        size = _stated_size(path, {k: z[k] for k in ("width", "height") if k in z.files})
+    return x, y, t, p, size, unit
+
+
+def _attr_str(v) -> str:
+    v = np.asarray(v).reshape(-1)[0] if np.ndim(v) else np.asarray(v).item()
+    return (v.decode() if isinstance(v, bytes) else str(v)).strip().lower().replace("µs", "us")
+
+
+def _stated_size(path: Path, attrs: dict) -> tuple[int, int] | None:
+    if "width" not in attrs or "height" not in attrs:
+        return None
+    try:
+        w, h = int(np.asarray(attrs["width"]).item()), int(np.asarray(attrs["height"]).item())
+    except (TypeError, ValueError):
+        raise DataError(path, f"width/height are not integers: {attrs['width']!r}, {attrs['height']!r}") from None
+    if w <= 0 or h <= 0:
+        raise DataError(path, f"stated sensor size {w}x{h} is not positive")
+    return w, h
+
+
+# ---------------------------------------------------------------------------------------------------
+# AEDAT4 (iniVation DV), through the optional ``aedat`` package
+
+def _read_aedat4(path: Path):
+    try:
+        import aedat
+    except ImportError:
+        raise DataError(path, "reading AEDAT4 needs the optional 'aedat' package: "
+                              "pip install 'motiongs[aedat]' (or: pip install aedat)") from None
+    try:
+        decoder = aedat.Decoder(str(path))
+        streams = decoder.id_to_stream()
+        ids = sorted(i for i, s in streams.items() if s.get("type") == "events")
+        if not ids:
+            raise DataError(path, "contains no event stream")
+        sid = ids[0]
+        packets = [pk["events"] for pk in decoder if pk["stream_id"] == sid and "events" in pk]
+    except DataError:
+        raise
+    except Exception as e:  # the decoder raises plain RuntimeError/OSError on corrupt files
+        raise DataError(path, f"not a readable AEDAT4 file ({e})") from None
+    if not packets or sum(len(pk) for pk in packets) == 0:
+        raise DataError(path, "contains no events")
+    ev = np.concatenate(packets)
+    info = streams[sid]
+    size = (int(info["width"]), int(info["height"])) if "width" in info and "height" in info else None
+    return ev["x"], ev["y"], ev["t"], ev["on"], size, "us"
+
+
+# ---------------------------------------------------------------------------------------------------
+# writing
+
+def write_events(path: str | Path, events: EventStream) -> Path:
+    """Write ``events`` by suffix: .txt (ECD "t x y p", p in {0,1}, t with 9 decimals: ns
+    quantisation, no size header so ECD tools read it), .h5 (events/{x,y,t,p}: uint16 x, y,
+    uint8 p in {0,1}, float64 t seconds with attribute t_unit="s", width/height attributes) or .npz
+    (same arrays plus width, height, t_unit). h5 and npz round-trip exactly."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in WRITE_SUFFIXES:
+        raise DataError(path, f"cannot write events as {suffix!r} (expected one of {WRITE_SUFFIXES})")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    p01 = (events.p > 0).astype(np.uint8)
+    if suffix == ".txt":
+        with path.open("w") as f:
+            step = 1 << 16
+            for i in range(0, len(events), step):
+                s = slice(i, i + step)
+                rows = zip(events.t[s].tolist(), events.x[s].tolist(), events.y[s].tolist(), p01[s].tolist())
+                f.write("".join(f"{t:.9f} {x} {y} {p}\n" for t, x, y, p in rows))
+    elif suffix == ".h5":
+        coord = np.uint16 if max(events.width, events.height) <= 65536 else np.int32
+        with h5py.File(path, "w") as f:
+            g = f.create_group("events")
+            g.attrs["width"], g.attrs["height"] = events.width, events.height
+            g.create_dataset("x", data=events.x.astype(coord))
+            g.create_dataset("y", data=events.y.astype(coord))
+            g.create_dataset("t", data=events.t.astype(np.float64)).attrs["t_unit"] = "s"
+            g.create_dataset("p", data=p01)
+    else:
+        np.savez(path, x=events.x, y=events.y, t=events.t, p=p01, width=events.width,
+                 height=events.height, t_unit=np.array("s"))
+    return path
