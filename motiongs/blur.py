@@ -1,0 +1,119 @@
+"""Exposure integral (paper eqs. 1, 2, 7-9): a blurred frame is the mean of N sharp renders at poses
+sampled uniformly in time along the SE(3) geodesic from the exposure-start to the exposure-end pose.
+
+All N sub-frames render in ONE `motiongs.render.rasterization` call (C = N cameras share the Gaussians),
+and the sub-frame renders are returned as well, because the event loss reuses them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from motiongs import lie, render
+from motiongs.errors import ConfigError
+from motiongs.slam.config import BlurConfig
+
+
+def num_samples(mean_speed: float | torch.Tensor, exposure: float, cfg: BlurConfig) -> int:
+    """Adaptive sub-frame count, eq. 8: N = clamp(round(n0 (1 + alpha nu dt)), N_min, N_max).
+
+    mean_speed: the scene's mean image-plane speed nu_bar (eq. 7) in PIXELS PER SECOND; exposure: dt in
+    seconds. Their product is the blur extent in pixels, so cfg.alpha is "per pixel of blur". The motion
+    statistic of eq. 4, measured over the exposure window, is already a displacement in pixels: pass it
+    divided by the exposure (see docs/method.md, "Exposure integral").
+    """
+    if not (1 <= cfg.n_min <= cfg.n_max):
+        raise ConfigError(f"blur: need 1 <= n_min <= n_max, got n_min={cfg.n_min}, n_max={cfg.n_max}")
+    speed = float(mean_speed)
+    if not (math.isfinite(speed) and speed >= 0.0):
+        raise ValueError(f"num_samples: mean_speed must be finite and >= 0, got {speed}")
+    if not (math.isfinite(exposure) and exposure >= 0.0):
+        raise ValueError(f"num_samples: exposure must be finite and >= 0 seconds, got {exposure}")
+    n = round(cfg.n0 * (1.0 + cfg.alpha * speed * exposure))  # Python round: half to even
+    return int(min(max(n, cfg.n_min), cfg.n_max))
+
+
+def sample_times(n: int, *, dtype=torch.float64, device=None) -> torch.Tensor:
+    """Normalised sub-frame times of eq. 9, t_k = k / (n - 1), k = 0..n-1 (both ends of the exposure).
+
+    Returns [n] in [0, 1]; n = 1 gives the mid-exposure time 0.5. Absolute time: t_start + t_k dt.
+    """
+    if n < 1:
+        raise ValueError(f"sample_times: need n >= 1, got {n}")
+    if n == 1:
+        return torch.full((1,), 0.5, dtype=dtype, device=device)
+    return torch.arange(n, dtype=dtype, device=device) / (n - 1)
+
+
+@dataclass
+class BlurredRender:
+    image: torch.Tensor  # [H, W, X] blurred frame: mean of the sub-frames (eq. 1)
+    subframes: torch.Tensor  # [n, H, W, X] sharp renders at the sampled poses
+    alphas: torch.Tensor  # [n, H, W, 1] accumulated opacity of each sub-frame
+    meta: dict  # the rasterizer's meta for the n cameras (means2d [n, N, 2], radii [n, N, 2], ...)
+    times: torch.Tensor  # [n] normalised sample times in [0, 1]
+    viewmats: torch.Tensor  # [n, 4, 4] world-to-camera poses of the sub-frames
+
+    @property
+    def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity
+        return self.alphas.mean(0)
+
+
+def subframe_viewmats(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+    """Poses along the geodesic (eq. 2). viewmat_start, viewmat_end [4, 4]; times [n] -> [n, 4, 4]."""
+    return lie.interpolate(viewmat_start, viewmat_end, times.to(viewmat_start.dtype))
+
+
+def _per_subframe(x: torch.Tensor | None, n: int, name: str, shapes: tuple) -> torch.Tensor | None:
+    """Broadcast a shared [*shape] argument to [n, *shape]; accept [n, *shape] as is."""
+    if x is None:
+        return None
+    if tuple(x.shape) == shapes:
+        return x[None].expand(n, *shapes)
+    if tuple(x.shape) == (n, *shapes):
+        return x
+    raise ValueError(f"render_blurred: {name} must be {list(shapes)} or {[n, *shapes]}, got {list(x.shape)}")
+
+
+def render_blurred(
+    means: torch.Tensor,  # [N, 3]
+    quats: torch.Tensor | None,  # [N, 4] wxyz (None when covars= is given)
+    scales: torch.Tensor | None,  # [N, 3]
+    opacities: torch.Tensor,  # [N]
+    colors: torch.Tensor,  # [N, X] or SH coefficients [N, K, 3] (with sh_degree=)
+    viewmat_start: torch.Tensor,  # [4, 4] world-to-camera at the exposure start
+    viewmat_end: torch.Tensor,  # [4, 4] world-to-camera at the exposure end
+    K: torch.Tensor,  # [3, 3]
+    width: int,
+    height: int,
+    n_samples: int,
+    *,
+    covars2d_add: torch.Tensor | None = None,  # [N, 2, 2] shared, or [n_samples, N, 2, 2] per sub-frame
+    backgrounds: torch.Tensor | None = None,  # [X] shared, or [n_samples, X]
+    **raster_kwargs,
+) -> BlurredRender:
+    """Blurred render of one exposure (eq. 1), differentiable w.r.t. both exposure poses and the Gaussians.
+
+    The n_samples sub-frame poses are T(t_k) of eq. 2 at the times of eq. 9 (`sample_times`). Extra
+    keyword arguments (render_mode, sh_degree, covars, eps2d, near_plane, ...) go to the rasterizer.
+    """
+    if viewmat_start.shape != (4, 4) or viewmat_end.shape != (4, 4):
+        raise ValueError(f"render_blurred: viewmats must be [4, 4], got {list(viewmat_start.shape)}, "
+                         f"{list(viewmat_end.shape)}")
+    if K.shape != (3, 3):
+        raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
+    n = int(n_samples)
+    times = sample_times(n, dtype=viewmat_start.dtype, device=viewmat_start.device)
+    viewmats = subframe_viewmats(viewmat_start, viewmat_end, times)  # [n, 4, 4]
+    n_gauss = means.shape[0]
+    covars2d_add = _per_subframe(covars2d_add, n, "covars2d_add", (n_gauss, 2, 2))
+    if backgrounds is not None:
+        backgrounds = _per_subframe(backgrounds, n, "backgrounds", (backgrounds.shape[-1],))
+    subframes, alphas, meta = render.rasterization(
+        means, quats, scales, opacities, colors, viewmats, K[None].expand(n, 3, 3), width, height,
+        covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
+    )
+    return BlurredRender(subframes.mean(0), subframes, alphas, meta, times, viewmats)

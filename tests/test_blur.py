@@ -1,0 +1,187 @@
+"""Exposure integral: sample count and times (eqs. 8-9), the blurred render (eqs. 1-2) and its gradients.
+
+The rasterizer is whatever `motiongs.render.rasterization` is; sharp renders from it are the oracle.
+"""
+
+import pytest
+import torch
+
+from motiongs import blur, lie, render
+from motiongs.errors import ConfigError
+from motiongs.slam.config import BlurConfig
+
+W, H = 16, 12
+
+
+def scene(rng, n=12, dtype=torch.float64, device="cpu"):
+    """Random Gaussians 3-5 m in front of a camera at the origin, and its intrinsics."""
+    g = dict(
+        means=torch.cat([2 * torch.rand(n, 2, generator=rng) - 1, 3 + 2 * torch.rand(n, 1, generator=rng)], -1),
+        quats=torch.randn(n, 4, generator=rng),
+        scales=0.1 + 0.25 * torch.rand(n, 3, generator=rng),
+        opacities=0.3 + 0.6 * torch.rand(n, generator=rng),
+        colors=torch.rand(n, 3, generator=rng),
+    )
+    g = {k: v.to(dtype=dtype, device=device) for k, v in g.items()}
+    K = torch.tensor([[14.0, 0, W / 2], [0, 14.0, H / 2], [0, 0, 1]], dtype=dtype, device=device)
+    return g, K
+
+
+def exposure_poses(rng, dtype=torch.float64, device="cpu", rot=0.08, trans=0.2):
+    """A start pose near identity and an end pose moved by a random twist of the given size."""
+    xi0 = torch.cat([0.05 * torch.randn(3, generator=rng), 0.02 * torch.randn(3, generator=rng)])
+    d = torch.cat([trans * torch.randn(3, generator=rng), rot * torch.randn(3, generator=rng)])
+    T0 = lie.se3_exp(xi0.double())
+    T1 = lie.apply_delta(T0, d.double())
+    return T0.to(dtype=dtype, device=device), T1.to(dtype=dtype, device=device)
+
+
+def sharp(g, K, viewmats, **kw):  # [C, 4, 4] -> [C, H, W, 3], one camera per call
+    return torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                                           vm[None], K[None], W, H, **kw)[0] for vm in viewmats])
+
+
+# -- eq. 8 and 9 -----------------------------------------------------------------------------------------
+
+def test_num_samples_eq8():
+    cfg = BlurConfig(n0=9, alpha=0.05, n_min=3, n_max=33)
+    assert blur.num_samples(0.0, 0.03, cfg) == 9
+    # 400 px/s over 50 ms = 20 px of blur -> 9 (1 + 0.05 * 20) = 18
+    assert blur.num_samples(400.0, 0.05, cfg) == 18
+    assert blur.num_samples(torch.tensor(400.0), 0.05, cfg) == 18
+    assert blur.num_samples(1e6, 0.05, cfg) == 33  # clamped above
+    assert blur.num_samples(0.0, 0.05, BlurConfig(n0=2, n_min=3)) == 3  # clamped below
+    assert blur.num_samples(1e3, 0.0, cfg) == 9  # no exposure, no extra samples
+
+
+def test_num_samples_bad_input():
+    with pytest.raises(ConfigError, match="n_min"):
+        blur.num_samples(1.0, 0.01, BlurConfig(n_min=5, n_max=4))
+    with pytest.raises(ValueError, match="mean_speed"):
+        blur.num_samples(float("nan"), 0.01, BlurConfig())
+    with pytest.raises(ValueError, match="exposure"):
+        blur.num_samples(1.0, -0.01, BlurConfig())
+
+
+def test_sample_times_eq9():
+    assert torch.equal(blur.sample_times(1), torch.tensor([0.5], dtype=torch.float64))
+    assert torch.equal(blur.sample_times(2), torch.tensor([0.0, 1.0], dtype=torch.float64))
+    t = blur.sample_times(9, dtype=torch.float32)
+    assert t.dtype == torch.float32 and t[0] == 0 and t[-1] == 1
+    assert torch.allclose(t.diff(), torch.full((8,), 1 / 8))
+    with pytest.raises(ValueError):
+        blur.sample_times(0)
+
+
+# -- eq. 1 and 2 -----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_no_motion_gives_sharp_render(rng, device, dtype):
+    g, K = scene(rng, dtype=dtype, device=device)
+    T0, _ = exposure_poses(rng, dtype, device)
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T0.clone(), K=K, width=W, height=H, n_samples=5)
+    ref = sharp(g, K, T0[None])[0]
+    # T0^-1 T0 is the identity up to rounding only, so the sub-frame poses equal T0 to float precision
+    tol = 1e-6 if dtype == torch.float32 else 1e-13
+    assert (out.viewmats - T0).abs().max() < tol
+    assert (out.image - ref).abs().max() < tol * 10
+    assert ref.abs().max() > 0.1  # the scene is in view
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_blurred_is_mean_of_sharp_renders(rng, device, n):
+    g, K = scene(rng, device=device)
+    T0, T1 = exposure_poses(rng, device=device)
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+    assert out.image.shape == (H, W, 3) and out.subframes.shape == (n, H, W, 3)
+    assert out.alphas.shape == (n, H, W, 1) and out.meta["means2d"].shape == (n, 12, 2)
+    poses = lie.interpolate(T0, T1, blur.sample_times(n))
+    assert torch.allclose(out.viewmats, poses, atol=1e-14)
+    if n > 1:
+        assert torch.allclose(out.viewmats[0], T0, atol=1e-14) and torch.allclose(out.viewmats[-1], T1, atol=1e-12)
+    sub = sharp(g, K, poses)
+    assert torch.allclose(out.subframes, sub, atol=1e-12)
+    assert torch.allclose(out.image, sub.mean(0), atol=1e-12)
+    if n > 1:  # the motion really blurs: sub-frames differ
+        assert (sub[0] - sub[-1]).abs().max() > 0.05
+
+
+def test_covars2d_add_shared_and_per_subframe(rng, device):
+    g, K = scene(rng, device=device)
+    T0, T1 = exposure_poses(rng, device=device)
+    n, N = 3, g["means"].shape[0]
+    a = torch.randn(n, N, 2, 2, generator=rng, dtype=torch.float64).to(device)
+    per = 0.5 * a @ a.transpose(-1, -2)  # [n, N, 2, 2] PSD
+    kw = dict(viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+    out = blur.render_blurred(**g, covars2d_add=per, **kw)
+    poses = lie.interpolate(T0, T1, blur.sample_times(n))
+    sub = torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                                          poses[k:k + 1], K[None], W, H, covars2d_add=per[k:k + 1])[0]
+                     for k in range(n)])
+    assert torch.allclose(out.image, sub.mean(0), atol=1e-12)
+    shared = blur.render_blurred(**g, covars2d_add=per[0], **kw)
+    expanded = blur.render_blurred(**g, covars2d_add=per[:1].expand(n, N, 2, 2), **kw)
+    assert torch.allclose(shared.image, expanded.image, atol=1e-14)
+    assert not torch.allclose(shared.image, blur.render_blurred(**g, **kw).image, atol=1e-3)
+    with pytest.raises(ValueError, match="covars2d_add"):
+        blur.render_blurred(**g, covars2d_add=per[:2], **kw)
+
+
+def test_converges_to_dense_exposure_integral(rng, device):
+    """Error against a 129-pose trapezoidal integral falls as N grows (the equal-weight rule is O(1/N))."""
+    g, K = scene(rng, device=device)
+    T0, T1 = exposure_poses(rng, device=device, rot=0.15, trans=0.4)
+    poses = lie.interpolate(T0, T1, blur.sample_times(129))
+    dense = torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                                            poses[i:i + 43], K[None].expand(43, 3, 3), W, H)[0]
+                       for i in range(0, 129, 43)])
+    wts = torch.ones(129, dtype=torch.float64, device=device)
+    wts[0] = wts[-1] = 0.5
+    reference = (wts[:, None, None, None] * dense).sum(0) / wts.sum()
+    errs = []
+    for n in [2, 3, 5, 9, 17, 33]:
+        out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+        errs.append((out.image - reference).abs().mean().item())
+    print("mean abs error vs dense integral, N = 2..33:", [f"{e:.2e}" for e in errs])
+    assert all(b < a for a, b in zip(errs, errs[1:]))
+    assert errs[-1] < 0.2 * errs[1]
+
+
+# -- gradients -------------------------------------------------------------------------------------------
+
+def test_gradients_to_both_exposure_poses(rng, device):
+    """Through the 6-vector deltas of both poses, against central finite differences in float64."""
+    g, K = scene(rng, n=8, device=device)
+    T0, T1 = exposure_poses(rng, device=device)
+    weights = torch.rand(H, W, 3, generator=rng, dtype=torch.float64).to(device)
+
+    def loss(xi0, xi1):
+        out = blur.render_blurred(**g, viewmat_start=lie.apply_delta(T0, xi0), viewmat_end=lie.apply_delta(T1, xi1),
+                                  K=K, width=W, height=H, n_samples=4)
+        return (weights * out.image).sum()
+
+    xi0 = torch.zeros(6, dtype=torch.float64, device=device, requires_grad=True)
+    xi1 = torch.zeros(6, dtype=torch.float64, device=device, requires_grad=True)
+    g0, g1 = torch.autograd.grad(loss(xi0, xi1), (xi0, xi1))
+    assert g0.abs().max() > 1e-3 and g1.abs().max() > 1e-3  # both ends of the exposure matter
+    eps = 1e-6
+    for grad, which in [(g0, 0), (g1, 1)]:
+        fd = torch.zeros(6, dtype=torch.float64)
+        for i in range(6):
+            e = torch.zeros(6, dtype=torch.float64, device=device)
+            e[i] = eps
+            args_p = (e, xi1.detach()) if which == 0 else (xi0.detach(), e)
+            args_m = (-e, xi1.detach()) if which == 0 else (xi0.detach(), -e)
+            fd[i] = (loss(*args_p) - loss(*args_m)).item() / (2 * eps)
+        assert torch.allclose(grad.cpu(), fd, rtol=1e-4, atol=1e-6), (which, grad, fd)
+
+
+def test_gradients_to_gaussians(rng, device):
+    g, K = scene(rng, n=5, device=device)
+    T0, T1 = exposure_poses(rng, device=device)
+
+    def image(means, opacities, colors):
+        return blur.render_blurred(means, g["quats"], g["scales"], opacities, colors, T0, T1, K, W, H, 3).image
+
+    args = tuple(g[k].clone().requires_grad_() for k in ("means", "opacities", "colors"))
+    assert torch.autograd.gradcheck(image, args, eps=1e-6, atol=1e-5)
