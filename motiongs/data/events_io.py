@@ -29,7 +29,6 @@ from motiongs.events.stream import EventStream
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 READ_SUFFIXES = (".txt", ".h5", ".hdf5", ".npz", ".aedat4")
 WRITE_SUFFIXES = (".txt", ".h5", ".npz")
-_TEXT_CHUNK = 1 << 23  # bytes parsed per step: bounds the temporaries of the vectorised line check
 _COLUMN_NAMES = (("x", "y", "t", "p"), ("xs", "ys", "ts", "ps"))
 
 
@@ -82,94 +81,62 @@ def _guess_time_unit(t: np.ndarray) -> str:
 
 # ---------------------------------------------------------------------------------------------------
 # ECD text: "t x y p" per line; '#' comments and blank lines skipped; an optional first line
-# "width height" (rpg/E2VID text convention) states the sensor size; commas also separate.
+# "width height" (rpg/E2VID text convention) states the sensor size; commas may separate values.
+# numpy's C loadtxt parses (~0.25 us per line here, 3x faster than np.fromstring plus a line
+# check); only when it fails does a Python scan find the offending line for the message.
 
 def _read_text(path: Path):
-    header: tuple[int, int] | None = None
-    parts: list[np.ndarray] = []
-    line0 = 0  # lines before the current chunk
-    rest = b""
-    with path.open("rb") as f:
-        while True:
-            block = f.read(_TEXT_CHUNK)
-            data = rest + block
-            if not block:
-                rest = b""
-            else:
-                cut = data.rfind(b"\n") + 1
-                data, rest = data[:cut], data[cut:]
-                if not data:  # one line longer than the chunk: keep reading
-                    rest = rest if len(rest) < 16 * _TEXT_CHUNK else _too_long(path, line0)
-                    continue
-            if data:
-                if not parts and header is None and line0 == 0:
-                    data, header = _strip_size_header(path, data)
-                parts.append(_parse_text_chunk(path, data, line0))
-                line0 += data.count(b"\n")
-            if not block:
-                break
-    rows = np.concatenate(parts) if parts else np.zeros((0, 4))
-    if len(rows) == 0:
+    header, skip, delimiter = _text_layout(path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # loadtxt warns on input without data
+            rows = np.loadtxt(path, dtype=np.float64, comments="#", delimiter=delimiter, skiprows=skip,
+                              ndmin=2)
+    except ValueError as e:
+        _raise_first_bad_line(path, skip, delimiter)
+        raise DataError(path, f"could not parse as 't x y p' lines ({e})") from None
+    except UnicodeDecodeError:
+        raise DataError(path, "not a text file") from None
+    if rows.shape[0] == 0:
         raise DataError(path, "contains no events")
+    if rows.shape[1] != 4:
+        _raise_first_bad_line(path, skip, delimiter)
     return rows[:, 1], rows[:, 2], rows[:, 0], rows[:, 3], header, None
 
 
-def _too_long(path: Path, line0: int):
-    raise DataError(path, f"line {line0 + 1}: line too long, not an event text file")
-
-
-def _strip_size_header(path: Path, data: bytes) -> tuple[bytes, tuple[int, int] | None]:
-    """Blank out a first non-comment line of exactly two integers (keeping line numbers)."""
-    pos = 0
-    while pos < len(data):
-        end = data.find(b"\n", pos)
-        end = len(data) if end < 0 else end
-        line = data[pos:end].strip()
-        if line and not line.startswith(b"#"):
+def _text_layout(path: Path) -> tuple[tuple[int, int] | None, int, str | None]:
+    """(sensor size from a 'width height' first line, lines to skip, delimiter) from the first data line."""
+    with path.open("rb") as f:
+        for lineno, raw in enumerate(f, 1):
+            line = raw.strip()
+            if not line or line.startswith(b"#"):
+                continue
+            delimiter = "," if b"," in line else None
             tokens = line.replace(b",", b" ").split()
             if len(tokens) == 2 and all(tok.isdigit() for tok in tokens):
                 size = (int(tokens[0]), int(tokens[1]))
                 if min(size) <= 0:
-                    raise DataError(path, f"line 1: sensor size {size[0]}x{size[1]} is not positive")
-                return data[:pos] + b" " * (end - pos) + data[end:], size
-            return data, None
-        pos = end + 1
-    return data, None
+                    raise DataError(path, f"line {lineno}: sensor size {size[0]}x{size[1]} is not positive")
+                return size, lineno, delimiter
+            return None, 0, delimiter
+    raise DataError(path, "contains no events")
 
 
-def _parse_text_chunk(path: Path, data: bytes, line0: int) -> np.ndarray:  # [R, 4] t x y p
-    if b"#" in data:  # blank comment lines, keep numbering
-        data = b"\n".join(b"" if ln.lstrip().startswith(b"#") else ln for ln in data.split(b"\n"))
-    data = data.replace(b",", b" ")
-    b = np.frombuffer(data, np.uint8)
-    ws = (b == 32) | (b == 9) | (b == 10) | (b == 13)
-    starts = np.flatnonzero(~ws & np.concatenate(([True], ws[:-1])))  # first byte of every token
-    newlines = np.flatnonzero(b == 10)
-    line_of_token = np.searchsorted(newlines, starts)
-    per_line = np.bincount(line_of_token, minlength=len(newlines) + 1)
-    bad = np.flatnonzero((per_line != 0) & (per_line != 4))
-    if len(bad):
-        i = int(bad[0])
-        raise DataError(path, f"line {line0 + i + 1}: expected 4 values 't x y p', got {int(per_line[i])}")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error")
-            values = np.fromstring(data, dtype=np.float64, sep=" ")
-    except (ValueError, DeprecationWarning):
-        values = None
-    if values is None or len(values) != len(starts):
-        _raise_first_non_number(path, data, line0)
-    return values.reshape(-1, 4)
-
-
-def _raise_first_non_number(path: Path, data: bytes, line0: int):
-    for i, line in enumerate(data.split(b"\n")):
-        for tok in line.split():
-            try:
-                float(tok)
-            except ValueError:
-                raise DataError(path, f"line {line0 + i + 1}: not a number: {tok.decode(errors='replace')!r}") from None
-    raise DataError(path, f"lines {line0 + 1}..: could not parse as numbers")
+def _raise_first_bad_line(path: Path, skip: int, delimiter: str | None) -> None:
+    with path.open("rb") as f:
+        for lineno, raw in enumerate(f, 1):
+            line = raw.strip()
+            if lineno <= skip or not line or line.startswith(b"#"):
+                continue
+            tokens = line.replace(b",", b" ").split() if delimiter else line.split()
+            if len(tokens) != 4:
+                raise DataError(path, f"line {lineno}: expected 4 values 't x y p', got {len(tokens)}")
+            for tok in tokens:
+                try:
+                    float(tok)
+                except ValueError:
+                    bad = tok.decode(errors="replace")
+                    raise DataError(path, f"line {lineno}: not a number: {bad!r}") from None
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -86,9 +86,11 @@ class EventStream:
         p = cols["p"]
         if p.dtype == bool:
             p = p.astype(np.int8)
-        values = set(np.unique(p).tolist())
-        if not (values <= {0, 1} or values <= {-1, 1}):
-            raise DataError(source, f"polarities {sorted(values)[:6]} are neither {{0, 1}} nor {{-1, +1}}")
+        ok = (p == 1) | ((p == 0) if p.min() >= 0 else (p == -1))  # one convention per file
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
+            raise DataError(source, f"event {i}: polarity {p[i]} (the stream's polarities must be "
+                                    f"all in {{0, 1}} or all in {{-1, +1}})")
         p = np.where(p > 0, 1, -1).astype(np.int8)
         order = None
         if np.any(np.diff(t) < 0):
