@@ -1,12 +1,172 @@
 """The rasterizer's torch API: `rasterization(...)` with the contract of DESIGN section 3.
 
-For now this calls the dense torch reference (`motiongs.reference`); the Warp tile path replaces it
-behind the same signature.
+Pipeline (float32 on the device of the inputs; grads come back in the inputs' dtype):
+  torch    3D covariances from quats/scales, once for all C cameras; SH colours per camera;
+           world -> camera (so v_viewmats is a plain torch reduction, no atomics on 16 floats)
+  Warp     projection (`_Project`, generated adjoint) -> binning + blending (`_Rasterize`,
+           hand-written backward)
+  torch    backgrounds, ED = D / alpha (shared with the reference, `motiongs.reference.finish`)
+The only host synchronisation is reading the number of tile intersections before the sort.
 """
 
 from __future__ import annotations
 
-from motiongs import reference
+import math
+
+import torch
+import warp as wp
+
+from motiongs import reference, warp_bridge
+from motiongs.kernels import binning, project, rasterize
+from motiongs.warp_bridge import to_warp
+
+_F32 = torch.float32
+
+
+def _zeros_like_or(t: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
+    return torch.zeros_like(like) if t is None else t.contiguous()
+
+
+class _Project(torch.autograd.Function):
+    """means_c [C, N, 3], covars_c [C, N, 3, 3], Ks [C, 3, 3], covars2d_add [C, N, 2, 2] or None
+    -> means2d [C, N, 2], covars2d [C, N, 2, 2], conics [C, N, 3], depths [C, N], radii [C, N, 2]."""
+
+    @staticmethod
+    def forward(ctx, means_c, covars_c, Ks, covars2d_add, width, height, near, far, eps2d):
+        n_cams, n = means_c.shape[:2]
+        new = lambda *s, dtype=_F32: torch.zeros(*s, dtype=dtype, device=means_c.device)
+        out = (new(n_cams, n, 2), new(n_cams, n, 2, 2), new(n_cams, n, 3), new(n_cams, n),
+               new(n_cams, n, 2, dtype=torch.int32))
+        has_add = covars2d_add is not None
+        add = covars2d_add if has_add else new(1, 1, 2, 2)
+        ctx.scalars = (has_add, float(width), float(height), float(near), float(far), float(eps2d))
+        ctx.save_for_backward(means_c, covars_c, Ks, add)
+        if n_cams * n > 0:
+            with warp_bridge.scoped(means_c):
+                wp.launch(project.project_kernel, dim=(n_cams, n),
+                          inputs=_project_inputs(means_c, covars_c, Ks, add, ctx.scalars),
+                          outputs=_project_outputs(*out))
+        ctx.mark_non_differentiable(out[4])
+        return out
+
+    @staticmethod
+    def backward(ctx, v_means2d, v_covars2d, v_conics, v_depths, _v_radii):
+        means_c, covars_c, Ks, add = ctx.saved_tensors
+        n_cams, n = means_c.shape[:2]
+        v_means_c, v_covars_c, v_add = torch.zeros_like(means_c), torch.zeros_like(covars_c), torch.zeros_like(add)
+        if n_cams * n > 0:
+            outs = _project_outputs(
+                torch.zeros(n_cams, n, 2, dtype=_F32, device=means_c.device),
+                torch.zeros(n_cams, n, 2, 2, dtype=_F32, device=means_c.device),
+                torch.zeros(n_cams, n, 3, dtype=_F32, device=means_c.device),
+                torch.zeros(n_cams, n, dtype=_F32, device=means_c.device),
+                torch.zeros(n_cams, n, 2, dtype=torch.int32, device=means_c.device),
+            )
+            adj_out = _project_outputs(
+                _zeros_like_or(v_means2d, means_c[..., :2]), _zeros_like_or(v_covars2d, covars_c[..., :2, :2]),
+                _zeros_like_or(v_conics, means_c), _zeros_like_or(v_depths, means_c[..., 0]), None,
+            )
+            with warp_bridge.scoped(means_c):
+                wp.launch(project.project_kernel, dim=(n_cams, n),
+                          inputs=_project_inputs(means_c, covars_c, Ks, add, ctx.scalars), outputs=outs,
+                          adj_inputs=_project_inputs(v_means_c, v_covars_c, None, v_add, ctx.scalars, adjoint=True),
+                          adj_outputs=adj_out, adjoint=True)
+        return v_means_c, v_covars_c, None, (v_add if ctx.scalars[0] else None), None, None, None, None, None
+
+
+def _project_inputs(means_c, covars_c, Ks, add, scalars, adjoint=False):
+    has_add, width, height, near, far, eps2d = scalars
+    arrs = [to_warp(means_c, wp.vec3), to_warp(covars_c, wp.mat33), None if Ks is None else to_warp(Ks, wp.mat33),
+            to_warp(add, wp.mat22)]
+    if adjoint:
+        return arrs + [0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    return arrs + [int(has_add), width, height, near, far, eps2d]
+
+
+def _project_outputs(means2d, covars2d, conics, depths, radii):
+    return [to_warp(means2d, wp.vec2), to_warp(covars2d, wp.mat22), to_warp(conics, wp.vec3), to_warp(depths),
+            None if radii is None else to_warp(radii, wp.vec2i)]
+
+
+def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
+    """Sorted tile intersections: (ranges [C * tiles, 2] int32, ids [M] int32 flat Gaussian index)."""
+    n_cams, n = depths.shape
+    dev = depths.device
+    ranges = torch.zeros(n_cams * tiles_x * tiles_y, 2, dtype=torch.int32, device=dev)
+    if n_cams * n == 0:
+        return ranges, torch.zeros(1, dtype=torch.int32, device=dev)
+    counts = torch.empty(n_cams * n, dtype=torch.int32, device=dev)
+    w_means2d, w_radii = to_warp(means2d, wp.vec2), to_warp(radii, wp.vec2i)
+    wp.launch(binning.count_tiles_kernel, dim=(n_cams, n), inputs=[w_means2d, w_radii, tile_size, tiles_x, tiles_y],
+              outputs=[to_warp(counts)])
+    offsets = torch.cumsum(counts, 0, dtype=torch.int32)
+    total = int(offsets[-1])  # the one host sync: the sort needs the number of intersections
+    if total == 0:
+        return ranges, torch.zeros(1, dtype=torch.int32, device=dev)
+    offsets = offsets - counts  # exclusive
+    keys = torch.empty(2 * total, dtype=torch.int64, device=dev)  # radix sort needs 2x capacity
+    ids = torch.empty(2 * total, dtype=torch.int32, device=dev)
+    w_keys, w_ids = to_warp(keys), to_warp(ids)
+    wp.launch(binning.write_keys_kernel, dim=(n_cams, n),
+              inputs=[w_means2d, w_radii, to_warp(depths), to_warp(offsets), tile_size, tiles_x, tiles_y],
+              outputs=[w_keys, w_ids])
+    wp.utils.radix_sort_pairs(w_keys, w_ids, total)
+    wp.launch(binning.tile_ranges_kernel, dim=total, inputs=[w_keys, total], outputs=[to_warp(ranges)])
+    return ranges, ids[:total]
+
+
+class _Rasterize(torch.autograd.Function):
+    """means2d [C, N, 2], conics [C, N, 3], colors [C, N, X], opacities [N], depths [C, N] (sort keys only),
+    radii [C, N, 2] -> renders [C, H, W, X], alphas [C, H, W, 1], n_touched [C, N]."""
+
+    @staticmethod
+    def forward(ctx, means2d, conics, colors, opacities, depths, radii, width, height, tile_size):
+        n_cams, n, x = colors.shape
+        dev = colors.device
+        tiles_x, tiles_y = math.ceil(width / tile_size), math.ceil(height / tile_size)
+        renders = torch.zeros(n_cams, height, width, x, dtype=_F32, device=dev)
+        t_final = torch.ones(n_cams, height, width, dtype=_F32, device=dev)
+        last = torch.zeros(n_cams, height, width, dtype=torch.int32, device=dev)
+        n_touched = torch.zeros(n_cams, n, dtype=torch.int32, device=dev)
+        with warp_bridge.scoped(colors):
+            ranges, ids = _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y)
+            if n_cams * n > 0:
+                fwd, _, vec = rasterize.kernels(x)
+                wp.launch(fwd, dim=(n_cams, height, width),
+                          inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
+                                  tile_size, tiles_x, tiles_y],
+                          outputs=[to_warp(renders, vec), to_warp(t_final), to_warp(last),
+                                   to_warp(n_touched.view(-1))])
+        ctx.geometry = (width, height, tile_size, tiles_x, tiles_y)
+        ctx.save_for_backward(means2d, conics, colors, opacities, ranges, ids, t_final, last)
+        ctx.mark_non_differentiable(n_touched)
+        return renders, (1.0 - t_final)[..., None], n_touched
+
+    @staticmethod
+    def backward(ctx, v_renders, v_alphas, _v_touched):
+        means2d, conics, colors, opacities, ranges, ids, t_final, last = ctx.saved_tensors
+        width, height, tile_size, tiles_x, tiles_y = ctx.geometry
+        n_cams, n, x = colors.shape
+        v_means2d, v_conics = torch.zeros_like(means2d), torch.zeros_like(conics)
+        v_colors, v_opacities = torch.zeros_like(colors), torch.zeros_like(opacities)
+        if n_cams * n > 0:
+            v_renders = _zeros_like_or(v_renders, torch.empty(n_cams, height, width, x, dtype=_F32,
+                                                              device=colors.device))
+            v_alphas = _zeros_like_or(v_alphas, t_final[..., None])
+            _, bwd, vec = rasterize.kernels(x)
+            with warp_bridge.scoped(colors):
+                wp.launch(bwd, dim=(n_cams, height, width),
+                          inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
+                                  tile_size, tiles_x, tiles_y, to_warp(t_final), to_warp(last),
+                                  to_warp(v_renders, vec), to_warp(v_alphas.reshape(n_cams, height, width))],
+                          outputs=_flat(v_means2d, v_conics, v_opacities, v_colors, vec))
+        return v_means2d, v_conics, v_colors, v_opacities, None, None, None, None, None
+
+
+def _flat(means2d, conics, opacities, colors, vec):
+    """Flat [C * N] Warp views (flat index g = camera * N + i), in the kernels' argument order."""
+    return [to_warp(means2d.view(-1, 2), wp.vec2), to_warp(conics.view(-1, 3), wp.vec3), to_warp(opacities),
+            to_warp(colors.view(-1, colors.shape[-1]), vec)]
 
 
 def rasterization(
@@ -14,9 +174,37 @@ def rasterization(
     near_plane=0.01, far_plane=1e10, eps2d=0.3, sh_degree=None, backgrounds=None, render_mode="RGB",
     covars=None, covars2d_add=None, tile_size=16,
 ):
-    """Render C cameras. See DESIGN section 3 for shapes; returns (renders, alphas, meta)."""
-    return reference.rasterization(
-        means, quats, scales, opacities, colors, viewmats, Ks, width, height, near_plane=near_plane,
-        far_plane=far_plane, eps2d=eps2d, sh_degree=sh_degree, backgrounds=backgrounds,
-        render_mode=render_mode, covars=covars, covars2d_add=covars2d_add, tile_size=tile_size,
+    """Render C cameras through the Warp tile rasterizer. Shapes as DESIGN section 3:
+
+    means [N, 3], quats [N, 4] wxyz, scales [N, 3], opacities [N], colors [N, D], [C, N, D] or SH
+    [N, K, 3] (with sh_degree), viewmats [C, 4, 4] world-to-camera, Ks [C, 3, 3], backgrounds [C, D],
+    covars [N, 3, 3] (replaces quats/scales), covars2d_add [C, N, 2, 2].
+    Returns renders [C, H, W, X], alphas [C, H, W, 1] and meta (means2d, covars2d, conics, depths,
+    radii, n_touched, ...). Gradients reach means, quats, scales/covars, opacities, colors/SH,
+    viewmats and covars2d_add (in their own dtype; the kernels compute in float32).
+    """
+    width, height = int(width), int(height)
+    prep = reference.prepare(
+        means, quats, scales, opacities, colors, viewmats, Ks, width, height, sh_degree=sh_degree,
+        backgrounds=backgrounds, render_mode=render_mode, covars=covars, covars2d_add=covars2d_add,
+        tile_size=tile_size,
     )
+    means_c, covars_c = reference.world_to_camera(prep.means, prep.covars, prep.viewmats)
+    add = None if prep.covars2d_add is None else prep.covars2d_add.to(_F32).contiguous()
+    means2d, covars2d, conics, depths, radii = _Project.apply(
+        means_c.to(_F32).contiguous(), covars_c.to(_F32).contiguous(), prep.Ks.to(_F32).contiguous(), add,
+        width, height, near_plane, far_plane, eps2d,
+    )
+    channels = reference.channel_colors(prep, depths).to(_F32).contiguous()
+    renders, alphas, n_touched = _Rasterize.apply(
+        means2d, conics, channels, prep.opacities.to(_F32).contiguous(), depths.detach(), radii,
+        width, height, tile_size,
+    )
+    renders = reference.finish(prep, renders, alphas)
+    meta = {
+        "means2d": means2d, "covars2d": covars2d, "conics": conics, "depths": depths, "radii": radii,
+        "n_touched": n_touched, "opacities": prep.opacities, "width": width, "height": height,
+        "tile_size": tile_size, "n_cameras": viewmats.shape[0],
+        "tile_width": math.ceil(width / tile_size), "tile_height": math.ceil(height / tile_size),
+    }
+    return renders, alphas, meta
