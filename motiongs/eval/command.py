@@ -1,0 +1,109 @@
+"""`motiongs eval RUN [--gt SEQ]`: score a run folder on the protocol of DESIGN section 6."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+from motiongs.errors import DataError
+from motiongs.eval.ate import ALIGNMENTS
+
+
+def recorded_sequence(run_dir: Path) -> Path | None:
+    """The sequence a run was made on, from RUN/config.yaml (`system.sequence`, as `motiongs map` fills
+    it) or RUN/run.yaml (`sequence`); relative paths are tried from the working directory, then RUN."""
+    for name in ("config.yaml", "run.yaml"):
+        path = run_dir / name
+        if not path.is_file():
+            continue
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise DataError(path, f"not valid YAML ({e})") from None
+        if not isinstance(data, dict):
+            continue
+        system = data.get("system")
+        value = (system.get("sequence") if isinstance(system, dict) else None) or data.get("sequence")
+        if value:
+            seq = Path(str(value))
+            if not seq.is_absolute() and not seq.exists() and (run_dir / seq).exists():
+                seq = run_dir / seq
+            return seq
+    return None
+
+
+def _fmt(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def print_table(m: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"motiongs eval {m['run']}", show_header=True)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    table.add_column("over")
+    kf, allf = m.get("ate_keyframes") or {}, m.get("ate_all_frames") or {}
+    align = (kf or allf).get("alignment", "")
+    table.add_row(f"ATE RMSE [cm] ({align})", _fmt(kf.get("rmse_cm"), ".3f"), f"{kf.get('n_pairs', 0)} keyframes")
+    table.add_row(f"ATE RMSE [cm] ({align})", _fmt(allf.get("rmse_cm"), ".3f"), f"{allf.get('n_pairs', 0)} frames")
+    table.add_row("ATE mean / median / max [cm]",
+                  " / ".join(_fmt(allf.get(k), ".3f") for k in ("mean_cm", "median_cm", "max_cm")), "frames")
+    table.add_row("alignment scale", _fmt(allf.get("scale"), ".4f"), "frames")
+    n_img = f"{m.get('n_eval_frames') or 0} eval frames"
+    table.add_row("PSNR [dB]", _fmt(m.get("psnr"), ".2f"), n_img)
+    table.add_row("PSNR gt>0 [dB]", _fmt(m.get("psnr_gt_positive"), ".2f"), n_img)
+    table.add_row("SSIM", _fmt(m.get("ssim"), ".4f"), n_img)
+    table.add_row("LPIPS (alex)", _fmt(m.get("lpips"), ".4f"), n_img)
+    if m.get("render_fps") is not None:
+        table.add_row("render FPS", _fmt(m["render_fps"], ".1f"), "map.ply, one camera")
+    console = Console()
+    console.print(table)
+    for msg in m.get("messages", []):
+        console.print(f"[yellow]note:[/yellow] {msg}", highlight=False)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from motiongs.data.sequence import read_sequence
+    from motiongs.eval.protocol import evaluate_run, final_map_fps, write_metrics
+    from motiongs.warp_bridge import resolve_device
+
+    run_dir = Path(args.run)
+    if not run_dir.is_dir():
+        raise DataError(run_dir, "run folder not found")
+    seq_dir = Path(args.gt) if args.gt else recorded_sequence(run_dir)
+    if seq_dir is None:
+        raise DataError(run_dir / "config.yaml", "records no sequence (system.sequence); pass --gt SEQ")
+    device = resolve_device(args.device)
+    metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, device=device, use_lpips=not args.no_lpips)
+    if args.fps:
+        metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
+        metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+        write_metrics(run_dir / "metrics.json", metrics)
+    if args.json:
+        json.dump(metrics, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print_table(metrics)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("eval", help="score a run: ATE, PSNR, SSIM, LPIPS (writes RUN/metrics.json)",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("run", metavar="RUN", help="run folder written by `motiongs map`")
+    p.add_argument("--gt", metavar="SEQ", help="sequence with the ground truth (default: the one RUN records)")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
+    p.add_argument("--align", choices=ALIGNMENTS, default="sim3",
+                   help="trajectory alignment before ATE (default sim3: monocular scale is unknown)")
+    p.add_argument("--device", default="cpu", help="auto|cpu|cuda for the image metrics (default cpu)")
+    p.add_argument("--no-lpips", action="store_true", help="skip LPIPS")
+    p.add_argument("--fps", action="store_true", help="also time rendering of RUN/map.ply (use a GPU)")
+    p.set_defaults(func=run)

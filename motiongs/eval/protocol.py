@@ -1,0 +1,241 @@
+"""The evaluation protocol (DESIGN section 6, as MonoGS, so numbers compare) and rendering-FPS timing.
+
+- ATE: RMSE in cm of camera positions after Umeyama Sim(3) alignment (monocular; SE(3) on request),
+  estimated poses matched to ground truth by nearest timestamp within `MAX_DT` seconds. Reported on
+  keyframes (`ate_rmse_cm`, the headline number, as MonoGS reports it) and on all frames.
+- Images: PSNR / SSIM / LPIPS of the final map's render at each eval frame's estimated mid-exposure
+  pose against the sharp ground-truth image, on frames 0, 5, 10, ... that are not keyframes (MonoGS's
+  `range(0, n, 5)` minus the keyframes), averaged per image. PSNR over all pixels (`psnr`) and over
+  values with gt > 0 as MonoGS computes it (`psnr_gt_positive`). Images compared as stored: linear.
+
+A run folder (written by `motiongs map`): trajectory.txt (TUM, camera-to-world, one pose per frame at
+its timestamp), keyframes.txt (frame indices, one a line), renders/frame_%06d.png (linear PNG).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motiongs.data.images import load_image
+from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.data.tum import Trajectory, read_tum
+from motiongs.errors import DataError
+from motiongs.eval import lpips as lpips_mod
+from motiongs.eval.ate import ALIGNMENTS, AlignmentError, associate, ate
+from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
+
+EVAL_EVERY = 5  # MonoGS: every 5th frame, keyframes excluded
+MAX_DT = 0.01  # s, pose association tolerance (evo's default)
+TIME_TOL = 1e-6  # s, a trajectory row belongs to a frame when their timestamps agree this well
+RENDER_NAME = "renders/frame_{:06d}.png"
+
+
+def eval_frame_indices(n_frames: int, keyframe_indices: Sequence[int], every: int = EVAL_EVERY) -> list[int]:
+    """Frames 0, every, 2 every, ... below n_frames that are not keyframes."""
+    kf = set(int(k) for k in keyframe_indices)
+    return [i for i in range(0, n_frames, every) if i not in kf]
+
+
+def read_keyframes(path: Path) -> list[int]:
+    if not path.is_file():
+        raise DataError(path, "keyframe list not found")
+    out = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        try:
+            out.append(int(line.split()[0]))
+        except ValueError:
+            raise DataError(path, f"line {lineno}: expected a frame index, got {line!r}") from None
+    return out
+
+
+def _rows_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
+    """[T] index of the trajectory row at each time, -1 where none lies within TIME_TOL."""
+    rows = np.full(len(times), -1, dtype=np.int64)
+    at, row = associate(times, traj.t, TIME_TOL)
+    rows[at] = row
+    return rows
+
+
+def _subset(traj: Trajectory, rows: np.ndarray) -> Trajectory:
+    return Trajectory(t=traj.t[rows].copy(), c2w=traj.c2w[rows].copy())
+
+
+def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, messages: list[str], what: str) -> dict | None:
+    try:
+        return {**ate(est, gt, alignment=alignment, max_dt=MAX_DT).summary(), "alignment": alignment}
+    except AlignmentError as e:
+        messages.append(f"ATE on {what} skipped: {e}")
+        return None
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, use_lpips: bool,
+                  messages: list[str]) -> dict:
+    """Per-frame and mean PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images."""
+    with_gt = [i for i in frames if seq.frames[i].sharp_path is not None]
+    if not (run_dir / "renders").is_dir():
+        messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
+        return {}
+    if not with_gt:
+        messages.append("image metrics skipped: the sequence has no sharp ground-truth images for the eval frames")
+        return {}
+    if len(with_gt) < len(frames):
+        messages.append(f"{len(frames) - len(with_gt)} eval frames have no sharp ground truth and are skipped")
+    if use_lpips and not lpips_mod.available():
+        messages.append(f"LPIPS skipped: {lpips_mod.WEIGHTS} not found (build it with tools/convert_lpips.py)")
+        use_lpips = False
+    per_frame = []
+    for i in with_gt:
+        path = run_dir / RENDER_NAME.format(i)
+        render = load_image(path)
+        gt = load_sharp_image(seq, seq.frames[i])
+        if render.shape != gt.shape:
+            raise DataError(path, f"render is {render.shape[1]}x{render.shape[0]}, the ground truth "
+                                  f"{seq.frames[i].sharp_path} is {gt.shape[1]}x{gt.shape[0]}")
+        r = torch.from_numpy(np.clip(render, 0.0, 1.0)).to(device)
+        g = torch.from_numpy(np.clip(gt, 0.0, 1.0)).to(device)
+        row = {
+            "frame": i, "psnr": float(psnr_per_image(r, g)[0]),
+            "psnr_gt_positive": float(psnr_per_image(r, g, gt_positive_only=True)[0]),
+            "ssim": float(ssim_per_image(r, g)[0]),
+        }
+        if use_lpips:
+            with torch.no_grad():
+                row["lpips"] = float(lpips_mod.lpips_per_image(r, g)[0])
+        per_frame.append(row)
+    out = {k: _mean([f[k] for f in per_frame]) for k in ("psnr", "psnr_gt_positive", "ssim")}
+    out["lpips"] = _mean([f["lpips"] for f in per_frame]) if use_lpips else None
+    out["n_eval_frames"] = len(per_frame)
+    out["per_frame"] = per_frame
+    return out
+
+
+def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: str = "sim3",
+                 device: torch.device | str = "cpu", use_lpips: bool = True, write: bool = True) -> dict:
+    """Score a run folder against its sequence; writes (merges into) RUN/metrics.json when write."""
+    run_dir, sequence_dir = Path(run_dir), Path(sequence_dir)
+    if alignment not in ALIGNMENTS:
+        raise ValueError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+    if not run_dir.is_dir():
+        raise DataError(run_dir, "run folder not found")
+    seq = read_sequence(sequence_dir, load_events=False)
+    est = read_tum(run_dir / "trajectory.txt")
+    keyframes = read_keyframes(run_dir / "keyframes.txt")
+    n = len(seq.frames)
+    bad = [k for k in keyframes if not 0 <= k < n]
+    if bad:
+        raise DataError(run_dir / "keyframes.txt", f"frame index {bad[0]} outside the sequence's 0..{n - 1}")
+    messages: list[str] = []
+    metrics: dict = {"run": str(run_dir), "sequence": str(sequence_dir), "n_frames": n,
+                     "n_keyframes": len(keyframes)}
+
+    rows = _rows_at(est, np.array([f.t for f in seq.frames]))  # [n] trajectory row of each frame
+    if not (rows >= 0).any():
+        raise DataError(run_dir / "trajectory.txt", f"no timestamp matches a frame of {sequence_dir} "
+                                                    "(a run of another sequence?)")
+    n_run = int(np.nonzero(rows >= 0)[0].max()) + 1  # a run may stop early (system.max_frames)
+    metrics["n_tracked_frames"] = int((rows >= 0).sum())
+    if seq.groundtruth is None:
+        messages.append(f"ATE skipped: {sequence_dir / 'groundtruth.txt'} not found")
+        metrics["ate_rmse_cm"] = metrics["ate_keyframes"] = metrics["ate_all_frames"] = None
+    else:
+        metrics["ate_all_frames"] = _ate_entry(est, seq.groundtruth, alignment, messages, "all frames")
+        kf_rows = rows[keyframes] if keyframes else np.zeros(0, dtype=np.int64)
+        missing = [k for k, r in zip(keyframes, kf_rows) if r < 0]
+        if missing:
+            messages.append(f"{len(missing)} keyframes (first: frame {missing[0]}) have no pose in trajectory.txt")
+        metrics["ate_keyframes"] = _ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
+                                              messages, "keyframes")
+        metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
+
+    frames = eval_frame_indices(n_run, keyframes)
+    metrics["eval_frames"] = frames
+    img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages)
+    metrics.update({k: img.get(k) for k in ("psnr", "psnr_gt_positive", "ssim", "lpips", "n_eval_frames")})
+    metrics["per_frame"] = img.get("per_frame", [])
+    metrics["messages"] = messages
+    if write:
+        write_metrics(run_dir / "metrics.json", metrics)
+    return metrics
+
+
+def write_metrics(path: Path, metrics: dict) -> None:
+    """Merge metrics into the JSON file (keys the run wrote itself, e.g. timings, are kept)."""
+    old = {}
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            raise DataError(path, "existing metrics file is not valid JSON") from None
+        if not isinstance(old, dict):
+            raise DataError(path, "existing metrics file is not a JSON object")
+    path.write_text(json.dumps({**old, **metrics}, indent=2, allow_nan=False, default=_jsonable) + "\n")
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+def _synchronize(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)  # waits for every stream, Warp's launches on torch's included
+
+
+def measure_fps(render_fn: Callable[[], object], warmup: int = 5, iters: int = 50,
+                device: torch.device | str = "cpu") -> float:
+    """Frames per second of render_fn (a closure rendering one frame), after warm-up, GPU synchronised.
+
+    The clock starts and stops on an idle device, so queued GPU work is counted, not just launches.
+    """
+    if iters < 1 or warmup < 0:
+        raise ValueError(f"need iters >= 1 and warmup >= 0, got {iters}, {warmup}")
+    device = torch.device(device)
+    for _ in range(warmup):
+        render_fn()
+    _synchronize(device)
+    start = time.perf_counter()
+    for _ in range(iters):
+        render_fn()
+    _synchronize(device)
+    elapsed = time.perf_counter() - start
+    return iters / elapsed if elapsed > 0 else math.inf
+
+
+def final_map_fps(run_dir: str | Path, seq, device: torch.device | str = "cpu", warmup: int = 5,
+                  iters: int = 50) -> float:
+    """Rendering FPS of RUN/map.ply (RGB, one camera, no gradients), cycling through the run's poses."""
+    from motiongs.gaussians import GaussianMap
+    from motiongs.render import rasterization
+
+    run_dir, device = Path(run_dir), torch.device(device)
+    gmap = GaussianMap.load_ply(run_dir / "map.ply", device=device)
+    if len(gmap) == 0:
+        raise DataError(run_dir / "map.ply", "map has no Gaussians")
+    est = read_tum(run_dir / "trajectory.txt")
+    viewmats = torch.linalg.inv(torch.from_numpy(est.c2w)).float().to(device)  # [T, 4, 4] world-to-camera
+    K = torch.from_numpy(seq.calib.K).float().to(device)[None]  # [1, 3, 3]
+    args = [a.detach() for a in gmap.render_args()]
+    step = itertools.count()
+
+    def render_one():
+        i = next(step) % len(viewmats)
+        return rasterization(*args, viewmats[i:i + 1], K, seq.calib.width, seq.calib.height)
+
+    with torch.no_grad():
+        return measure_fps(render_one, warmup, iters, device)

@@ -1,0 +1,189 @@
+"""The evaluation protocol on a tiny sequence and run folder, and `motiongs eval` end to end."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from motiongs.cli import main
+from motiongs.data.images import load_image, save_image
+from motiongs.data.sequence import SequenceWriter
+from motiongs.data.tum import Trajectory, quat_wxyz_to_matrix, write_tum
+from motiongs.data.types import Calibration
+from motiongs.errors import DataError
+from motiongs.eval import lpips as L
+from motiongs.eval.ate import ate
+from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
+from motiongs.eval.protocol import eval_frame_indices, evaluate_run, measure_fps
+
+N, W, H = 12, 40, 32  # 40 x 32 is the smallest size LPIPS-Alex takes comfortably
+KEYFRAMES = [0, 3, 7, 10]
+
+
+def _np(rng):
+    return np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,), generator=rng)))
+
+
+def test_eval_frame_indices_are_every_fifth_frame_minus_keyframes():
+    assert eval_frame_indices(23, [0, 4, 10, 11]) == [5, 15, 20]
+    assert eval_frame_indices(5, []) == [0]
+    assert eval_frame_indices(0, []) == []
+
+
+@pytest.fixture
+def tiny(tmp_path, rng):
+    """A sequence with ground truth and sharp images, and a run whose poses are a similarity of it."""
+    g = _np(rng)
+    t = 0.1 + 0.05 * np.arange(N)
+    c2w = np.tile(np.eye(4), (N, 1, 1))
+    c2w[:, :3, 3] = np.cumsum(g.normal(scale=0.05, size=(N, 3)), 0)
+    c2w[:, :3, :3] = quat_wxyz_to_matrix(g.normal(size=(N, 4)))
+    gt = Trajectory(t=t, c2w=c2w)
+    seq = tmp_path / "seq"
+    sharp = [g.uniform(0.05, 0.95, size=(H, W, 3)).astype(np.float32) for _ in range(N)]
+    with SequenceWriter(seq, Calibration(30.0, 30.0, W / 2, H / 2, W, H), {"exposure_s": 0.01}) as wr:
+        for i in range(N):
+            wr.add_frame(t[i], t[i] - 0.005, t[i] + 0.005, sharp[i], sharp=sharp[i])
+        wr.set_groundtruth(gt)
+
+    run = tmp_path / "run"
+    est = Trajectory(t=t.copy(), c2w=c2w.copy())
+    est.c2w[:, :3, 3] = 0.5 * c2w[:, :3, 3] + 1.0 + g.normal(scale=0.004, size=(N, 3))  # scale 0.5, shift, noise
+    write_tum(run / "trajectory.txt", est)
+    (run / "keyframes.txt").write_text("".join(f"{k}\n" for k in KEYFRAMES))
+    for i in eval_frame_indices(N, KEYFRAMES):
+        noisy = np.clip(sharp[i] + g.normal(scale=0.03 * (1 + i), size=sharp[i].shape), 0, 1)
+        save_image(run / "renders" / f"frame_{i:06d}.png", noisy)
+    yaml.safe_dump({"system": {"sequence": str(seq)}}, (run / "config.yaml").open("w"))
+    return seq, run
+
+
+def test_evaluate_run_scores_the_protocol(tiny):
+    seq, run = tiny
+    (run / "metrics.json").write_text(json.dumps({"tracking_fps": 3.5}))  # the run's own key is kept
+    m = evaluate_run(run, seq)
+    assert m["eval_frames"] == [5] and m["n_eval_frames"] == 1  # frames 0 and 10 are keyframes
+    from motiongs.data.tum import read_tum
+
+    est, gt = read_tum(run / "trajectory.txt"), read_tum(seq / "groundtruth.txt")
+    all_frames = ate(est, gt)
+    assert m["ate_all_frames"]["rmse_cm"] == pytest.approx(all_frames.rmse_cm, rel=1e-9)
+    assert m["ate_all_frames"]["scale"] == pytest.approx(2.0, rel=0.05)  # undoes the 0.5
+    kf = ate(Trajectory(t=est.t[KEYFRAMES], c2w=est.c2w[KEYFRAMES]), gt)
+    assert m["ate_rmse_cm"] == m["ate_keyframes"]["rmse_cm"] == pytest.approx(kf.rmse_cm, rel=1e-9)
+    assert m["ate_keyframes"]["n_pairs"] == len(KEYFRAMES)
+    assert m["ate_rmse_cm"] < 2.0  # noise of 4 mm per axis, scaled by 2
+
+    r = torch.from_numpy(load_image(run / "renders" / "frame_000005.png"))
+    s = torch.from_numpy(load_image(seq / "sharp" / "frame_00000005.png"))
+    assert m["psnr"] == pytest.approx(float(psnr_per_image(r, s)[0]), rel=1e-9)
+    assert m["ssim"] == pytest.approx(float(ssim_per_image(r, s)[0]), rel=1e-9)
+    if L.available():
+        assert m["lpips"] == pytest.approx(L.lpips(r, s), rel=1e-6) and m["lpips"] > 0
+
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["tracking_fps"] == 3.5 and saved["ate_rmse_cm"] == m["ate_rmse_cm"]
+    assert saved["per_frame"][0]["frame"] == 5
+
+
+def test_partial_runs_and_missing_pieces(tiny):
+    seq, run = tiny
+    # a run that stopped after 8 frames: eval frames only among them, ATE over the tracked ones
+    from motiongs.data.tum import read_tum
+
+    est = read_tum(run / "trajectory.txt")
+    write_tum(run / "trajectory.txt", Trajectory(t=est.t[:8], c2w=est.c2w[:8]))
+    (run / "keyframes.txt").write_text("0\n3\n7\n")
+    m = evaluate_run(run, seq, use_lpips=False)
+    assert m["n_tracked_frames"] == 8 and m["eval_frames"] == [5] and m["ate_all_frames"]["n_pairs"] == 8
+    assert m["lpips"] is None
+    # no renders folder: image metrics are skipped with a note, ATE still computed
+    for p in (run / "renders").iterdir():
+        p.unlink()
+    (run / "renders").rmdir()
+    m = evaluate_run(run, seq, use_lpips=False)
+    assert m["psnr"] is None and any("renders" in msg for msg in m["messages"])
+    assert m["ate_rmse_cm"] is not None
+    # a renders folder without the frame's render: an error naming the file
+    (run / "renders").mkdir()
+    with pytest.raises(DataError, match="frame_000005.png"):
+        evaluate_run(run, seq)
+
+
+def test_bad_run_folders_name_the_file(tiny, tmp_path):
+    seq, run = tiny
+    (run / "keyframes.txt").write_text("0\nthree\n")
+    with pytest.raises(DataError, match="keyframes.txt.*line 2"):
+        evaluate_run(run, seq)
+    (run / "keyframes.txt").write_text("0\n99\n")
+    with pytest.raises(DataError, match="keyframes.txt.*99"):
+        evaluate_run(run, seq)
+    (run / "keyframes.txt").unlink()
+    with pytest.raises(DataError, match="keyframes.txt"):
+        evaluate_run(run, seq)
+    (run / "trajectory.txt").unlink()
+    with pytest.raises(DataError, match="trajectory.txt"):
+        evaluate_run(run, seq)
+    with pytest.raises(DataError, match="sequence folder not found"):
+        evaluate_run(run, tmp_path / "nowhere")
+
+
+def test_render_of_wrong_size_is_refused(tiny):
+    seq, run = tiny
+    save_image(run / "renders" / "frame_000005.png", np.zeros((H, W + 2, 3), np.float32))
+    with pytest.raises(DataError, match="frame_000005.png.*42x32"):
+        evaluate_run(run, seq)
+
+
+def test_cli_eval_uses_the_recorded_sequence_and_prints(tiny, capsys):
+    seq, run = tiny
+    assert main(["eval", str(run), "--json", "--no-lpips"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["sequence"] == str(seq) and out["ate_rmse_cm"] is not None
+    assert main(["eval", str(run), "--gt", str(seq), "--no-lpips"]) == 0
+    text = capsys.readouterr().out
+    assert "ATE RMSE" in text and "PSNR" in text
+    assert (run / "metrics.json").is_file()
+
+
+def test_cli_eval_errors_are_one_line(tiny, capsys, tmp_path):
+    seq, run = tiny
+    (run / "config.yaml").unlink()
+    assert main(["eval", str(run)]) == 2
+    assert "pass --gt" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "no_run"), "--gt", str(seq)]) == 2
+    err = capsys.readouterr().err
+    assert "no_run" in err and "not found" in err and "Traceback" not in err
+
+
+def test_measure_fps_counts_calls(device):
+    calls = []
+    fps = measure_fps(lambda: calls.append(torch.ones(4, device=device).sum()), warmup=2, iters=7, device=device)
+    assert len(calls) == 9 and fps > 0
+    with pytest.raises(ValueError):
+        measure_fps(lambda: None, iters=0)
+
+
+def test_measure_fps_is_bounded_by_the_work(device):
+    import time
+
+    fps = measure_fps(lambda: time.sleep(0.004), warmup=0, iters=5, device=device)
+    assert 10 < fps <= 250  # 4 ms a call can never give more than 250 calls a second
+
+
+def test_final_map_fps_renders_the_saved_map(tiny, rng, device):
+    from motiongs.data.sequence import read_sequence
+    from motiongs.eval.protocol import final_map_fps
+    from motiongs.gaussians import GaussianMap
+
+    seq, run = tiny
+    pts = torch.randn((20, 3), generator=rng) * 0.3 + torch.tensor([0.0, 0.0, 3.0])
+    GaussianMap.from_points(pts, torch.rand((20, 3), generator=rng), torch.full((20,), 0.1), 0.5).save_ply(
+        run / "map.ply")
+    fps = final_map_fps(run, read_sequence(seq, load_events=False), device, warmup=1, iters=3)
+    assert np.isfinite(fps) and fps > 0
+    GaussianMap.empty("cpu").save_ply(run / "map.ply")
+    with pytest.raises(DataError, match="no Gaussians"):
+        final_map_fps(run, read_sequence(seq, load_events=False), device, warmup=0, iters=1)
