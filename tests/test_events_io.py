@@ -126,6 +126,28 @@ def test_h5_dsec_layout(tmp_path):
     assert np.array_equal(ev.p, [1, -1, 1]) and (ev.width, ev.height) == (640, 480)
 
 
+def test_h5_dsec_epoch_offset_does_not_overflow(tmp_path):
+    with h5py.File(tmp_path / "dsec.h5", "w") as f:
+        f["events/x"], f["events/y"], f["events/p"] = np.array([1, 2], np.uint16), [0, 0], np.array([0, 1], np.uint8)
+        f["events/t"] = np.array([7, 4_000_000_000], np.uint32)
+        f["t_offset"] = np.int64(1_600_000_000_000_000)  # epoch microseconds
+    ev = read_events(tmp_path / "dsec.h5")
+    assert np.allclose(ev.t, [1_600_000_000.000007, 1_600_004_000.0], atol=1e-6, rtol=0)
+
+
+def test_h5_root_columns_and_compound_dataset(tmp_path):
+    with h5py.File(tmp_path / "root.h5", "w") as f:
+        f["x"], f["y"], f["t"], f["p"] = [1, 2], [3, 4], [0.1, 0.2], [1, -1]
+    assert np.array_equal(read_events(tmp_path / "root.h5").p, [1, -1])
+    rec = np.zeros(3, dtype=[("x", "<u2"), ("y", "<u2"), ("p", "<i2"), ("t", "<i8")])
+    rec["x"], rec["y"], rec["p"], rec["t"] = [5, 6, 7], [1, 2, 3], [0, 1, 1], [100, 2000, 3000]
+    with h5py.File(tmp_path / "cd.h5", "w") as f:
+        f["CD/events"] = rec  # Prophesee-style compound records, integer microseconds
+    ev = read_events(tmp_path / "cd.h5")
+    assert np.array_equal(ev.x, [5, 6, 7]) and np.allclose(ev.t, [1e-4, 2e-3, 3e-3])
+    assert np.array_equal(ev.p, [-1, 1, 1])
+
+
 def test_h5_rpg_e2vid_layout(tmp_path):
     with h5py.File(tmp_path / "rpg.h5", "w") as f:
         f["events/xs"] = np.array([1, 2], np.int16)

@@ -148,31 +148,49 @@ def _read_h5(path: Path):
     except OSError as e:
         raise DataError(path, f"not a readable HDF5 file ({e})") from None
     with f:
-        group, names = None, None
-        for cand in ("events", "/"):
-            if cand in f and isinstance(f[cand], h5py.Group):
-                for cols in _COLUMN_NAMES:
-                    if all(c in f[cand] for c in cols):
-                        group, names = f[cand], cols
-                        break
-            if group is not None:
-                break
-        if group is None:
-            raise DataError(path, "no event arrays found (expected events/{x,y,t,p} or events/{xs,ys,ts,ps})")
-        x, y, t, p = (group[c][()] for c in names)
-        tset = group[names[2]]
+        found = _find_h5_columns(f)
+        if found is None:
+            raise DataError(path, "no event arrays found (expected events/{x,y,t,p}, events/{xs,ys,ts,ps} "
+                                  "or a compound dataset 'events' with fields x, y, t, p)")
+        holder, read = found
+        try:
+            x, y, t, p = read()
+        except OSError as e:  # e.g. Prophesee's ECF codec: an HDF5 filter plugin not installed
+            raise DataError(path, f"cannot decode the event arrays ({e})") from None
         unit = None
-        for holder in (tset, group, f):
-            for key in ("t_unit", "units", "unit"):
-                if key in holder.attrs:
-                    unit = _attr_str(holder.attrs[key])
-                    break
+        for obj in (*holder, f):
+            unit = next((_attr_str(obj.attrs[k]) for k in ("t_unit", "units", "unit") if k in obj.attrs), None)
             if unit is not None:
                 break
-        if "t_offset" in f:
-            t = t + np.asarray(f["t_offset"][()]).astype(t.dtype)
-        size = _stated_size(path, {**dict(f.attrs), **dict(group.attrs)})
+        if "t_offset" in f:  # DSEC: t relative to t_offset, same unit
+            t = _add_offset(t, f["t_offset"][()])
+        size = _stated_size(path, {**dict(f.attrs), **{k: v for o in holder for k, v in o.attrs.items()}})
     return x, y, t, p, size, unit
+
+
+def _find_h5_columns(f: h5py.File):
+    """(objects whose attributes may state the unit/size, a reader of x, y, t, p) or None."""
+    for group in (f.get("events"), f):
+        if isinstance(group, h5py.Group):
+            for cols in _COLUMN_NAMES:
+                if all(c in group and isinstance(group[c], h5py.Dataset) for c in cols):
+                    return (group[cols[2]], group), lambda g=group, c=cols: tuple(g[n][()] for n in c)
+    for name in ("events", "CD/events"):
+        ds = f.get(name)
+        if isinstance(ds, h5py.Dataset) and ds.dtype.names and all(c in ds.dtype.names for c in "xytp"):
+            return (ds,), lambda d=ds: _compound_columns(d[()])
+    return None
+
+
+def _compound_columns(a: np.ndarray) -> tuple[np.ndarray, ...]:
+    return a["x"], a["y"], a["t"], a["p"]
+
+
+def _add_offset(t: np.ndarray, offset) -> np.ndarray:
+    """t + offset without overflowing narrow integer columns (DSEC keeps t as uint32 microseconds)."""
+    if t.dtype.kind in "iu" and np.asarray(offset).dtype.kind in "iu":
+        return t.astype(np.int64) + np.int64(offset)
+    return t.astype(np.float64) + float(offset)
 
 
 def _read_npz(path: Path):
@@ -187,7 +205,7 @@ def _read_npz(path: Path):
         x, y, t, p = (z[c] for c in names)
         unit = _attr_str(z["t_unit"]) if "t_unit" in z.files else None
         if "t_offset" in z.files:
-            t = t + np.asarray(z["t_offset"]).astype(t.dtype)
+            t = _add_offset(t, z["t_offset"][()])
         size = _stated_size(path, {k: z[k] for k in ("width", "height") if k in z.files})
     return x, y, t, p, size, unit
 
