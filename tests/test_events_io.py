@@ -103,6 +103,8 @@ def test_ecd_text_comments_blank_lines_header_and_commas(tmp_path):
     assert (ev.width, ev.height) == (240, 180)
     ev = read_events(_write_text(tmp_path / "c.txt", "0.1,1,2,0\n0.2,3,4,1\n"))
     assert np.array_equal(ev.x, [1, 3]) and np.array_equal(ev.p, [-1, 1])
+    (tmp_path / "crlf.txt").write_bytes(b"0.1 1 2 0\r\n0.2 3 4 1\r\n")
+    assert np.array_equal(read_events(tmp_path / "crlf.txt").t, [0.1, 0.2])
 
 
 def test_text_microseconds_detected(tmp_path):
@@ -243,6 +245,16 @@ def test_missing_and_unknown_files(tmp_path):
         f["events"].attrs["t_unit"] = "fortnights"
     with pytest.raises(DataError, match="unknown time unit 'fortnights'"):
         read_events(tmp_path / "unit.h5")
+
+
+def test_empty_containers(tmp_path):
+    ev = EventStream.empty(8, 6)
+    for suffix in (".h5", ".npz"):
+        path = write_events(tmp_path / f"e{suffix}", ev)
+        with pytest.raises(DataError, match="contains no events"):
+            read_events(path)
+        back = read_events(path, allow_empty=True)
+        assert len(back) == 0 and (back.width, back.height) == (8, 6)
 
 
 def test_h5_column_length_mismatch(tmp_path):

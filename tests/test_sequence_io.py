@@ -190,9 +190,12 @@ def test_missing_folder_and_files(tmp_path, rng):
     _expect(tmp_path / "s", "calib.txt", "file not found")
 
 
+F0 = "0.1 images/frame_00000000.png\n"
+
+
 @pytest.mark.parametrize("file, text, problem", [
-    ("images.txt", "0.1 images/frame_00000000.png\n0.2 images/nothere.png\n", "line 2: image images/nothere.png not found"),
-    ("images.txt", "0.1 images/frame_00000000.png\n0.1 images/frame_00000001.png\n", "line 2: timestamp 0.1 does not increase"),
+    ("images.txt", F0 + "0.2 images/nothere.png\n", "line 2: image images/nothere.png not found"),
+    ("images.txt", F0 + "0.1 images/frame_00000001.png\n", "line 2: timestamp 0.1 does not increase"),
     ("images.txt", "abc images/frame_00000000.png\n", "line 1: not a number: 'abc'"),
     ("images.txt", "0.1\n", "line 1: expected 't path', got 1 values"),
     ("images.txt", "# nothing\n", "file is empty"),
@@ -258,3 +261,38 @@ def test_writer_meta_is_plain_yaml(tmp_path, rng):
     assert meta["seed"] == 7 and meta["speed"] == 0.5 and meta["size"] == [1, 2]
     assert meta["width"] == W and meta["height"] == H and meta["events"] == "events.h5"
     assert load_depth(tmp_path / "s" / "depth" / "frame_00000000.npy").shape == (H, W)
+
+
+def test_context_manager_and_empty_event_stream(tmp_path, rng):
+    calib = _calib(rng)
+    with SequenceWriter(tmp_path / "static", calib, {}, events_format="npz") as w:
+        w.add_frame(0.0, 0.0, 0.01, _rand(rng, H, W, 3))
+        w.set_events(EventStream.empty(W, H))  # a static camera sees nothing
+    seq = read_sequence(tmp_path / "static")
+    assert len(seq.events) == 0 and (seq.events.width, seq.events.height) == (W, H)
+    assert seq.meta["n_events"] == 0
+    w = SequenceWriter(tmp_path / "t", calib, {}, events_format="txt")
+    w.add_frame(0.0, 0.0, 0.01, _rand(rng, H, W, 3))
+    w.set_events(EventStream.empty(W, H))
+    with pytest.raises(ValueError, match="empty event stream needs"):
+        w.close()
+
+
+def test_event_count_checked_against_meta(tmp_path, rng):
+    _write(tmp_path / "s", rng)
+    meta = yaml.safe_load((tmp_path / "s" / "meta.yaml").read_text())
+    meta["n_events"] = 299  # as if the events file were truncated or replaced
+    (tmp_path / "s" / "meta.yaml").write_text(yaml.safe_dump(meta))
+    _expect(tmp_path / "s", "events.h5", "has 300 events, meta.yaml says 299")
+    meta["n_events"] = -1
+    (tmp_path / "s" / "meta.yaml").write_text(yaml.safe_dump(meta))
+    _expect(tmp_path / "s", "meta.yaml", "n_events must be a non-negative integer")
+
+
+def test_image_paths_with_spaces(tmp_path, rng):
+    _ecd_folder(tmp_path / "s", rng)
+    (tmp_path / "s" / "images" / "frame_00000000.png").rename(tmp_path / "s" / "images" / "first frame.png")
+    text = (tmp_path / "s" / "images.txt").read_text().replace("frame_00000000.png", "first frame.png")
+    (tmp_path / "s" / "images.txt").write_text(text)
+    seq = read_sequence(tmp_path / "s", load_events=False)
+    assert seq.frames[0].image_path.name == "first frame.png"

@@ -39,10 +39,12 @@ def read_events(
     *,
     time_unit: str = "auto",
     on_unsorted: str = "sort",
+    allow_empty: bool = False,
 ) -> EventStream:
     """Read an event file (by suffix: .txt, .h5/.hdf5, .npz, .aedat4). ``width``/``height``, when
     given, bound the coordinates and must agree with a size the file states; otherwise the file's
-    size, else (max + 1), is used."""
+    size, else (max + 1), is used. A file without events is an error unless ``allow_empty`` (then
+    an h5/npz container with empty arrays reads as an empty stream; a 0-byte file stays an error)."""
     path = Path(path)
     if time_unit != "auto" and time_unit not in TIME_UNITS:
         raise ValueError(f"time_unit must be 'auto' or one of {tuple(TIME_UNITS)}, got {time_unit!r}")
@@ -65,7 +67,8 @@ def read_events(
             if given is not None and int(given) != int(stated):
                 raise DataError(path, f"file states sensor {name} {stated}, expected {given}")
         width, height = size
-    return EventStream.from_arrays(x, y, t, p, width, height, source=path, on_unsorted=on_unsorted)
+    return EventStream.from_arrays(x, y, t, p, width, height, source=path, on_unsorted=on_unsorted,
+                                   allow_empty=allow_empty)
 
 
 def _guess_time_unit(t: np.ndarray) -> str:

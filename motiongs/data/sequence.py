@@ -144,7 +144,10 @@ class SequenceWriter:
         meta = {**_plain(self.meta), "width": c.width, "height": c.height, "image_encoding": "linear",
                 "bit_depth": self.bit_depth}
         if self._events is not None:
+            if len(self._events) == 0 and self.events_format == "txt":
+                raise ValueError("an empty event stream needs events_format 'h5' or 'npz' (text has no size)")
             meta["events"] = write_events(root / f"events.{self.events_format}", self._events).name
+            meta["n_events"] = len(self._events)
         if self._groundtruth is not None:
             write_tum(root / "groundtruth.txt", self._groundtruth)
         if (root / "depth").is_dir():
@@ -157,21 +160,25 @@ class SequenceWriter:
 # ---------------------------------------------------------------------------------------------------
 # reading
 
-def _rows(path: Path, ncols: tuple[int, ...], what: str) -> list[tuple[int, list[str]]]:
-    """Non-blank, non-comment lines as (line number, tokens), each with a column count in ``ncols``."""
+def _lines(path: Path, what: str) -> list[tuple[int, str]]:
+    """Non-blank, non-comment lines as (line number, stripped text); none at all is an error."""
     if not path.is_file():
         raise DataError(path, "file not found")
+    lines = path.read_text(errors="replace").splitlines()
+    out = [(i, ln.strip()) for i, ln in enumerate(lines, 1) if ln.strip() and not ln.strip().startswith("#")]
+    if not out:
+        raise DataError(path, f"file is empty (expected {what})")
+    return out
+
+
+def _rows(path: Path, ncols: tuple[int, ...], what: str) -> list[tuple[int, list[str]]]:
+    """Lines of numbers as (line number, tokens), each with a column count in ``ncols``."""
     out = []
-    for lineno, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
-        line = line.strip()
-        if not line or line.startswith("#"):
-            continue
+    for lineno, line in _lines(path, what):
         tokens = line.replace(",", " ").split()
         if len(tokens) not in ncols:
             raise DataError(path, f"line {lineno}: expected {what}, got {len(tokens)} values")
         out.append((lineno, tokens))
-    if not out:
-        raise DataError(path, f"file is empty (expected {what})")
     return out
 
 
@@ -189,7 +196,11 @@ def _timed_paths(root: Path, name: str) -> list[tuple[float, Path]]:
     """images.txt / sharp.txt: 't path' lines, times increasing, every file present."""
     path = root / name
     out = []
-    for lineno, (tok_t, tok_p) in _rows(path, (2,), "'t path'"):
+    for lineno, line in _lines(path, "'t path'"):
+        parts = line.split(None, 1)  # the path may contain spaces
+        if len(parts) != 2:
+            raise DataError(path, f"line {lineno}: expected 't path', got {len(parts)} values")
+        tok_t, tok_p = parts
         t = _number(path, lineno, tok_t)
         if out and t <= out[-1][0]:
             raise DataError(path, f"line {lineno}: timestamp {tok_t} does not increase")
@@ -211,9 +222,10 @@ def _read_meta(root: Path) -> dict:
     meta = {} if meta is None else meta
     if not isinstance(meta, dict):
         raise DataError(path, "must be a mapping of keys to values")
-    for key in ("width", "height", "bit_depth"):
-        if key in meta and (not isinstance(meta[key], int) or isinstance(meta[key], bool) or meta[key] <= 0):
-            raise DataError(path, f"{key} must be a positive integer, got {meta[key]!r}")
+    for key in ("width", "height", "bit_depth", "n_events"):
+        v, low = meta.get(key), 0 if key == "n_events" else 1
+        if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < low):
+            raise DataError(path, f"{key} must be a {'non-negative' if low == 0 else 'positive'} integer, got {v!r}")
     for key, (low, strict) in _META_NUMBERS.items():
         v = meta.get(key)
         if v is None:
@@ -316,7 +328,11 @@ def read_sequence(root: str | Path, *, load_events: bool = True) -> Sequence:
             f.depth_path = next((q for q in (depth_dir / (f.image_path.stem + s) for s in (".npy", ".png"))
                                  if q.is_file()), None)
     events_path = find_events_file(root, meta)
-    events = read_events(events_path, w, h) if load_events and events_path is not None else None
+    events = None
+    if load_events and events_path is not None:
+        events = read_events(events_path, w, h, allow_empty=meta.get("n_events") == 0)
+        if meta.get("n_events", len(events)) != len(events):
+            raise DataError(events_path, f"has {len(events)} events, meta.yaml says {meta['n_events']}")
     gt_path = root / "groundtruth.txt"
     groundtruth = read_tum(gt_path) if gt_path.is_file() else None
     return Sequence(root=root, calib=calib, frames=frames, events=events, groundtruth=groundtruth,

@@ -44,6 +44,7 @@ class EventStream:
         *,
         source: str | Path | None = None,
         on_unsorted: str = "sort",
+        allow_empty: bool = False,
     ) -> EventStream:
         """Validate raw columns and build a stream; every reader and the simulator come through here.
 
@@ -52,7 +53,8 @@ class EventStream:
         of the two conventions {0, 1} (0 = OFF) or {-1, +1}. With no size given, the sensor is taken
         as (max x + 1) x (max y + 1). Timestamps out of order are stably sorted with a warning
         (``on_unsorted="sort"``, the default: real recordings interleave packets) or refused
-        (``on_unsorted="error"``).
+        (``on_unsorted="error"``). No events is an error unless ``allow_empty`` (a static simulated
+        camera), which needs the sensor size.
         """
         if on_unsorted not in UNSORTED_POLICIES:
             raise ValueError(f"on_unsorted must be one of {UNSORTED_POLICIES}, got {on_unsorted!r}")
@@ -61,7 +63,11 @@ class EventStream:
         if len(n) != 1:
             raise DataError(source, f"event columns differ in length: { {k: len(v) for k, v in cols.items()} }")
         if n == {0}:
-            raise DataError(source, "contains no events")
+            if not allow_empty:
+                raise DataError(source, "contains no events")
+            if width is None or height is None:
+                raise DataError(source, "contains no events and states no sensor size")
+            return cls.empty(width, height)
         t = cols["t"].astype(np.float64)
         for name in ("t", "x", "y", "p"):
             a = cols[name]
@@ -109,6 +115,11 @@ class EventStream:
         h = int(ys.max()) + 1 if height is None else int(height)
         return cls(np.ascontiguousarray(xs), np.ascontiguousarray(ys), np.ascontiguousarray(t),
                    np.ascontiguousarray(p), w, h)
+
+    @classmethod
+    def empty(cls, width: int, height: int) -> EventStream:
+        z = np.zeros(0, np.int32)
+        return cls(z, z.copy(), np.zeros(0, np.float64), np.zeros(0, np.int8), int(width), int(height))
 
     @property
     def on_fraction(self) -> float:
