@@ -1,0 +1,7 @@
+"""Events: the stream type, event-Gaussian association (eqs. 3-4), spatial modulation (eqs. 5-7) and
+the event alignment loss L_LI (eq. 12)."""
+
+from motiongs.events.associate import EventGrid, MotionStats, associate
+from motiongs.events.stream import EventStream
+
+__all__ = ["EventGrid", "EventStream", "MotionStats", "associate"]
