@@ -48,6 +48,7 @@ def _make(channels: int):
         tiles_x: int,
         tiles_y: int,
         renders: wp.array3d(dtype=vec),  # [C, H, W] out
+        alphas: wp.array3d(dtype=float),  # [C, H, W] out, sum of the blending weights (= 1 - t_final)
         t_final: wp.array3d(dtype=float),  # [C, H, W] out, transmittance after the last blended Gaussian
         last: wp.array3d(dtype=wp.int32),  # [C, H, W] out, end (exclusive) of the blended prefix
         n_touched: wp.array(dtype=wp.int32),  # [C * N] out, zero-initialised
@@ -60,6 +61,9 @@ def _make(channels: int):
         pix = wp.vec2(float(px) + 0.5, float(py) + 0.5)
         T = wp.float32(1.0)  # typed: a loop-carried variable
         acc = vec()
+        # 1 - T summed from the weights: as exact as the colour channels where alpha is small, so
+        # ED = D / alpha keeps float32 precision there (1 - T would lose it to cancellation)
+        weight_sum = wp.float32(0.0)
         stop = start
         for k in range(start, end):
             g = ids[k]
@@ -75,9 +79,11 @@ def _make(channels: int):
             if T > T_TOUCHED:
                 wp.atomic_add(n_touched, g, 1)
             acc += colors[g] * (alpha * T)
+            weight_sum += alpha * T
             T = next_t
             stop = k + 1
         renders[c, py, px] = acc
+        alphas[c, py, px] = weight_sum
         t_final[c, py, px] = T
         last[c, py, px] = stop
 

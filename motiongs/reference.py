@@ -209,8 +209,7 @@ def blend(means2d, conics, opacities, colors, depths, radii, width, height):
         blended = use & (t_after > T_MIN)
         w = torch.where(blended, alpha * t_before, torch.zeros_like(alpha))  # [P, N]
         renders.append((w @ colors[ci, order]).reshape(height, width, -1))
-        t_final = torch.prod(torch.where(blended, 1.0 - alpha, torch.ones_like(alpha)), dim=-1)
-        alphas.append((1.0 - t_final).reshape(height, width, 1))
+        alphas.append(w.sum(-1).reshape(height, width, 1))  # = 1 - T_final, without cancellation
         cnt = (blended & (t_before > 0.5)).sum(0).to(torch.int32)
         touched.append(torch.zeros(n, dtype=torch.int32, device=cnt.device).scatter(0, order, cnt))
     if n_cams == 0:

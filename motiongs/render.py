@@ -125,6 +125,7 @@ class _Rasterize(torch.autograd.Function):
         dev = colors.device
         tiles_x, tiles_y = math.ceil(width / tile_size), math.ceil(height / tile_size)
         renders = torch.zeros(n_cams, height, width, x, dtype=_F32, device=dev)
+        alphas = torch.zeros(n_cams, height, width, 1, dtype=_F32, device=dev)
         t_final = torch.ones(n_cams, height, width, dtype=_F32, device=dev)
         last = torch.zeros(n_cams, height, width, dtype=torch.int32, device=dev)
         n_touched = torch.zeros(n_cams, n, dtype=torch.int32, device=dev)
@@ -135,12 +136,13 @@ class _Rasterize(torch.autograd.Function):
                 wp.launch(fwd, dim=(n_cams, height, width),
                           inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
                                   tile_size, tiles_x, tiles_y],
-                          outputs=[to_warp(renders, vec), to_warp(t_final), to_warp(last),
+                          outputs=[to_warp(renders, vec), to_warp(alphas.view(n_cams, height, width)),
+                                   to_warp(t_final), to_warp(last),
                                    to_warp(n_touched.view(-1))])
         ctx.geometry = (width, height, tile_size, tiles_x, tiles_y)
         ctx.save_for_backward(means2d, conics, colors, opacities, ranges, ids, t_final, last)
         ctx.mark_non_differentiable(n_touched)
-        return renders, (1.0 - t_final)[..., None], n_touched
+        return renders, alphas, n_touched
 
     @staticmethod
     def backward(ctx, v_renders, v_alphas, _v_touched):

@@ -1,0 +1,122 @@
+"""Random scenes and comparison helpers shared by the rasterizer tests, plus checks of the helpers."""
+
+from __future__ import annotations
+
+import torch
+
+from motiongs import reference, render
+
+FWD_MEAN_TOL = 1e-6  # done-when: forward mean abs error
+FWD_MAX_TOL = 5e-3  # isolated pixels where float32 and float64 fall on different sides of a threshold
+GRAD_REL_TOL = 1e-3  # done-when: ||diff|| / ||ref|| per gradient
+
+
+def random_scene(rng, n, n_cams, width, height, device, *, sh_degree=None, channels=3, dtype=torch.float64):
+    """Gaussians 2-4 units in front of C cameras that look roughly the same way; footprints of a few pixels."""
+    f = 1.1 * max(width, height)
+    means = torch.rand(n, 3, generator=rng, dtype=dtype) * 2 - 1
+    means[:, :2] *= 0.55 * torch.tensor([width, height], dtype=dtype) / f * 3.0  # spill over the border
+    means[:, 2] = 2.0 + 2.0 * torch.rand(n, generator=rng, dtype=dtype)
+    quats = torch.randn(n, 4, generator=rng, dtype=dtype)
+    scales = (0.01 + 0.05 * torch.rand(n, 3, generator=rng, dtype=dtype)) * (40.0 / f)
+    opacities = 0.05 + 0.9 * torch.rand(n, generator=rng, dtype=dtype)
+    if sh_degree is None:
+        colors = torch.rand(n, channels, generator=rng, dtype=dtype)
+    else:
+        colors = 0.3 * torch.randn(n, (sh_degree + 1) ** 2, 3, generator=rng, dtype=dtype)
+    viewmats = small_poses(rng, n_cams, dtype)
+    Ks = torch.tensor([[f, 0, 0.5 * width + 0.3], [0, f, 0.5 * height - 0.2], [0, 0, 1]], dtype=dtype)
+    Ks = Ks.repeat(n_cams, 1, 1)
+    Ks[:, 0, 0] *= 1.0 + 0.05 * torch.rand(n_cams, generator=rng, dtype=dtype)
+    out = dict(means=means, quats=quats, scales=scales, opacities=opacities, colors=colors, viewmats=viewmats, Ks=Ks)
+    return {k: v.to(device) for k, v in out.items()}
+
+
+def small_poses(rng, n_cams, dtype=torch.float64):
+    """World-to-camera matrices: small random rotations and translations around the identity."""
+    twist = 0.05 * torch.randn(n_cams, 6, generator=rng, dtype=dtype)
+    return torch.linalg.matrix_exp(hat(twist))
+
+
+def hat(xi):
+    """se(3) twists [C, 6] (rotation, translation) -> 4x4 matrices [C, 4, 4]."""
+    w, v = xi[:, :3], xi[:, 3:]
+    m = torch.zeros(xi.shape[0], 4, 4, dtype=xi.dtype, device=xi.device)
+    m[:, 0, 1], m[:, 0, 2], m[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    m[:, 1, 0], m[:, 2, 0], m[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    m[:, :3, 3] = v
+    return m
+
+
+def call(fn, scene, width, height, **kw):
+    s = scene
+    return fn(s["means"], s.get("quats"), s.get("scales"), s["opacities"], s["colors"], s["viewmats"], s["Ks"],
+              width, height, **kw)
+
+
+def assert_forward_close(got, want, what="render"):
+    err = (got.double() - want.double()).abs()
+    assert err.mean().item() <= FWD_MEAN_TOL, f"{what}: mean abs error {err.mean().item():.3g}"
+    assert err.max().item() <= FWD_MAX_TOL, f"{what}: max abs error {err.max().item():.3g}"
+
+
+def assert_grad_close(got, want, what):
+    got, want = got.double(), want.double()
+    ref = want.norm().item()
+    diff = (got - want).norm().item()
+    if ref == 0.0:
+        assert diff <= 1e-10, f"{what}: reference gradient is zero, got norm {diff:.3g}"
+    else:
+        assert diff <= GRAD_REL_TOL * ref, f"{what}: relative error {diff / ref:.3g} (ref norm {ref:.3g})"
+
+
+def compare(rng, scene, width, height, grad_keys, **kw):
+    """Render with the Warp path and the float64 reference; compare outputs, meta and gradients.
+
+    The loss weights every output (renders, alphas, meta means2d/covars2d/depths) with fresh random
+    weights, so each backward path is exercised. Returns the two (renders, alphas, meta) triples.
+    """
+    results, grads = [], []
+    weights = None
+    for fn in (render.rasterization, reference.rasterization):
+        leaves = {k: v.detach().clone().requires_grad_(k in grad_keys) for k, v in scene.items()}
+        renders, alphas, meta = call(fn, leaves, width, height, **kw)
+        meta["means2d"].retain_grad()
+        if weights is None:
+            draw = lambda t: torch.rand(t.shape, generator=rng, dtype=torch.float64).to(t.device)
+            weights = [draw(renders), draw(alphas), draw(meta["covars2d"]), draw(meta["depths"])]
+        loss = (
+            (renders.double() * weights[0]).sum() + (alphas.double() * weights[1]).sum()
+            + 1e-3 * (meta["covars2d"].double() * weights[2]).sum()
+            + 0.1 * (meta["depths"].double() * weights[3]).sum()
+        )
+        loss.backward()
+        results.append((renders, alphas, meta))
+        grads.append({k: leaves[k].grad for k in grad_keys} | {"means2d": meta["means2d"].grad})
+    (r1, a1, m1), (r0, a0, m0) = results
+    assert r1.shape == r0.shape and a1.shape == a0.shape
+    assert_forward_close(r1, r0)
+    assert_forward_close(a1, a0, "alphas")
+    assert_forward_close(m1["means2d"], m0["means2d"].to(m1["means2d"].dtype), "means2d")
+    valid = m0["radii"].max(-1).values > 0
+    assert ((m1["radii"] - m0["radii"]).abs() <= 1).all()
+    assert (m1["radii"] == m0["radii"]).double().mean() >= 0.99
+    touched = (m1["n_touched"] - m0["n_touched"]).abs()
+    assert touched.sum() <= 2 + 0.01 * m0["n_touched"].sum(), "n_touched disagrees"
+    if valid.any():
+        rel = (m1["covars2d"].double() - m0["covars2d"]).norm() / m0["covars2d"].norm()
+        assert rel <= 1e-5
+    for k in grads[1]:
+        if grads[1][k] is not None:
+            assert grads[0][k] is not None, f"no gradient for {k}"
+            assert grads[0][k].dtype == grads[1][k].dtype or k == "means2d"
+            assert_grad_close(grads[0][k], grads[1][k], k)
+    return results
+
+
+def test_small_poses_are_rigid(rng):
+    poses = small_poses(rng, 4)
+    rot = poses[:, :3, :3]
+    torch.testing.assert_close(rot @ rot.transpose(1, 2), torch.eye(3, dtype=torch.float64).expand(4, 3, 3))
+    torch.testing.assert_close(torch.linalg.det(rot), torch.ones(4, dtype=torch.float64))
+    torch.testing.assert_close(poses[:, 3], torch.tensor([0, 0, 0, 1.0], dtype=torch.float64).expand(4, 4))
