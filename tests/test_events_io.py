@@ -55,6 +55,20 @@ def test_window_includes_both_ends():
     assert len(ev.slice(-1, 0.0)) == 1
 
 
+def test_to_torch_on_device_relative_times(rng, device):
+    ev = random_events(rng)
+    ev = EventStream(ev.x, ev.y, ev.t + 1.6e9, ev.p, ev.width, ev.height)  # epoch seconds
+    cols = ev.to_torch(device)
+    assert all(c.device.type == device.type for c in cols.values())
+    assert cols["x"].dtype == torch.int32 and cols["t"].dtype == torch.float32
+    assert cols["t"][0].item() == 0.0
+    err = np.abs(cols["t"].cpu().numpy().astype(np.float64) - (ev.t - ev.t[0])).max()
+    assert err < 1e-7  # float32 relative to the first event keeps sub-microsecond precision
+    assert np.array_equal(cols["p"].cpu().numpy(), ev.p.astype(np.float32))
+    t_ref = float(ev.t[10])
+    assert ev.to_torch(device, t_ref=t_ref)["t"][10].item() == 0.0
+
+
 def test_size_inferred_when_unknown():
     ev = EventStream.from_arrays([3, 7], [2, 5], [0.0, 1.0], [1, 0])
     assert (ev.width, ev.height) == (8, 6)

@@ -26,7 +26,7 @@ import numpy as np
 from motiongs.errors import DataError
 from motiongs.events.stream import EventStream
 
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+TIME_UNITS = {"s": 1.0, "ms": 1e3, "us": 1e6, "ns": 1e9}  # ticks per second (divide: correctly rounded)
 READ_SUFFIXES = (".txt", ".h5", ".hdf5", ".npz", ".aedat4")
 WRITE_SUFFIXES = (".txt", ".h5", ".npz")
 _COLUMN_NAMES = (("x", "y", "t", "p"), ("xs", "ys", "ts", "ps"))
@@ -61,7 +61,7 @@ def read_events(
     unit = time_unit if time_unit != "auto" else (declared_unit or _guess_time_unit(t))
     if unit not in TIME_UNITS:
         raise DataError(path, f"unknown time unit {unit!r} stated in the file (expected one of {tuple(TIME_UNITS)})")
-    t = np.asarray(t, dtype=np.float64) * TIME_UNITS[unit] if unit != "s" else np.asarray(t, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64) / TIME_UNITS[unit]
     if size is not None:
         for name, given, stated in (("width", width, size[0]), ("height", height, size[1])):
             if given is not None and int(given) != int(stated):
