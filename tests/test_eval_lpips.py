@@ -56,6 +56,14 @@ def test_batch_scores_each_pair(rng, device):
 
 
 @needs_weights
+def test_float64_and_float32_agree(rng, device):
+    a, b = _pair(rng, device)
+    d32, d64 = L.lpips_per_image(a, b), L.lpips_per_image(a.double(), b.double())
+    assert d32.dtype == torch.float32 and d64.dtype == torch.float64
+    assert float(d32) == pytest.approx(float(d64), rel=1e-5, abs=1e-7)
+
+
+@needs_weights
 def test_matches_an_independent_float64_computation(rng):
     """The same distance written out per layer in float64 numpy-style torch, channels-last."""
     a, b = _pair(rng, "cpu", 40, 36)
@@ -65,8 +73,9 @@ def test_matches_an_independent_float64_computation(rng):
 
     def feats(x):
         x = (2 * x.double() - 1).permute(2, 0, 1)[None]
-        x = (x - torch.tensor([-0.030, -0.088, -0.188]).double().view(1, 3, 1, 1)) / torch.tensor(
-            [0.458, 0.448, 0.450]).double().view(1, 3, 1, 1)
+        f64 = torch.float64
+        x = (x - torch.tensor([-0.030, -0.088, -0.188], dtype=f64).view(1, 3, 1, 1)) / torch.tensor(
+            [0.458, 0.448, 0.450], dtype=f64).view(1, 3, 1, 1)
         out = []
         x = F.relu(F.conv2d(x, w["features.0.weight"], w["features.0.bias"], stride=4, padding=2))
         out.append(x)
@@ -86,7 +95,8 @@ def test_matches_an_independent_float64_computation(rng):
         na = fa / (fa.norm(dim=-1, keepdim=True) + 1e-10)
         nb = fb / (fb.norm(dim=-1, keepdim=True) + 1e-10)
         total += float((((na - nb) ** 2) @ w[f"lin{j}.weight"].flatten()).mean())
-    assert L.lpips(a, b) == pytest.approx(total, rel=1e-4)
+    assert L.lpips(a, b) == pytest.approx(total, rel=1e-5)
+    assert L.lpips(a.double(), b.double()) == pytest.approx(total, rel=1e-12)
 
 
 def test_missing_weights_raise_a_clear_error(tmp_path, rng):

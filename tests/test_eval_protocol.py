@@ -76,12 +76,12 @@ def test_evaluate_run_scores_the_protocol(tiny):
     assert m["ate_keyframes"]["n_pairs"] == len(KEYFRAMES)
     assert m["ate_rmse_cm"] < 2.0  # noise of 4 mm per axis, scaled by 2
 
-    r = torch.from_numpy(load_image(run / "renders" / "frame_000005.png"))
-    s = torch.from_numpy(load_image(seq / "sharp" / "frame_00000005.png"))
+    r = torch.from_numpy(load_image(run / "renders" / "frame_000005.png")).double()
+    s = torch.from_numpy(load_image(seq / "sharp" / "frame_00000005.png")).double()
     assert m["psnr"] == pytest.approx(float(psnr_per_image(r, s)[0]), rel=1e-9)
     assert m["ssim"] == pytest.approx(float(ssim_per_image(r, s)[0]), rel=1e-9)
     if L.available():
-        assert m["lpips"] == pytest.approx(L.lpips(r, s), rel=1e-6) and m["lpips"] > 0
+        assert m["lpips"] == pytest.approx(L.lpips(r, s), rel=1e-9) and m["lpips"] > 0
 
     saved = json.loads((run / "metrics.json").read_text())
     assert saved["tracking_fps"] == 3.5 and saved["ate_rmse_cm"] == m["ate_rmse_cm"]

@@ -46,23 +46,34 @@ def psnr(img: torch.Tensor, gt: torch.Tensor, gt_positive_only: bool = False) ->
     return float(psnr_per_image(img, gt, gt_positive_only).mean())
 
 
-def gaussian_window(size: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA, dtype=torch.float32,
-                    device=None) -> torch.Tensor:
-    """[size, size] normalised Gaussian, the outer product of the 1D window."""
+def gaussian_1d(size: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA, dtype=torch.float32, device=None) -> torch.Tensor:
+    """[size] normalised Gaussian taps, centred on size // 2."""
     x = torch.arange(size, dtype=torch.float64) - size // 2
     g = torch.exp(-(x ** 2) / (2.0 * sigma ** 2))
-    g = g / g.sum()
-    return torch.outer(g, g).to(dtype=dtype, device=device)
+    return (g / g.sum()).to(dtype=dtype, device=device)
+
+
+def gaussian_window(size: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA, dtype=torch.float32,
+                    device=None) -> torch.Tensor:
+    """[size, size] window of 3DGS, the outer product of the 1D taps."""
+    g = gaussian_1d(size, sigma, dtype, device)
+    return torch.outer(g, g)
 
 
 def ssim_map(img: torch.Tensor, gt: torch.Tensor, window: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA) -> torch.Tensor:
-    """The SSIM map of 3DGS: Gaussian-weighted local statistics, zero padding. Returns [B, C, H, W]."""
+    """The SSIM map of 3DGS: Gaussian-weighted local statistics, zero padding. Returns [B, C, H, W].
+
+    The 2D window is separable, so it runs as a row then a column pass: the same sums as the 11 x 11
+    convolution of 3DGS up to rounding, 5x fewer taps (float64 on a CPU: seconds instead of a minute).
+    """
     img, gt = _batched(img, gt)
     x = img.permute(0, 3, 1, 2)  # [B, C, H, W]
     y = gt.permute(0, 3, 1, 2).to(x.dtype)
-    C = x.shape[1]
-    w = gaussian_window(window, sigma, x.dtype, x.device).expand(C, 1, window, window).contiguous()
-    blur = lambda z: F.conv2d(z, w, padding=window // 2, groups=C)
+    C, r = x.shape[1], window // 2
+    g = gaussian_1d(window, sigma, x.dtype, x.device)
+    g_row = g.view(1, 1, 1, window).expand(C, 1, 1, window)
+    g_col = g.view(1, 1, window, 1).expand(C, 1, window, 1)
+    blur = lambda z: F.conv2d(F.conv2d(z, g_row, padding=(0, r), groups=C), g_col, padding=(r, 0), groups=C)
     mu_x, mu_y = blur(x), blur(y)
     var_x = blur(x * x) - mu_x ** 2
     var_y = blur(y * y) - mu_y ** 2

@@ -32,9 +32,10 @@ class LPIPSUnavailable(MotionGSError):
     """The LPIPS weight file is missing or unreadable."""
 
 
-def load_weights(path: Path = WEIGHTS, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
-    """The LPIPS arrays as float32 tensors on device (cached per path and device)."""
-    key = (str(path), str(device))
+def load_weights(path: Path = WEIGHTS, device: torch.device | str = "cpu",
+                 dtype: torch.dtype = torch.float32) -> dict[str, torch.Tensor]:
+    """The LPIPS arrays as tensors on device (cached per path, device and dtype)."""
+    key = (str(path), str(device), dtype)
     if key not in _cache:
         if not Path(path).is_file():
             raise LPIPSUnavailable(
@@ -49,7 +50,7 @@ def load_weights(path: Path = WEIGHTS, device: torch.device | str = "cpu") -> di
         missing = [k for k in needed + [f"lin{j}.weight" for j in range(5)] if k not in arrays]
         if missing:
             raise LPIPSUnavailable(f"{path}: LPIPS weight file lacks {', '.join(missing)}")
-        _cache[key] = {k: v.to(device) for k, v in arrays.items()}
+        _cache[key] = {k: v.to(device=device, dtype=dtype) for k, v in arrays.items()}
     return _cache[key]
 
 
@@ -71,6 +72,7 @@ def alexnet_features(x: torch.Tensor, w: dict[str, torch.Tensor]) -> list[torch.
 def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path = WEIGHTS) -> torch.Tensor:
     """LPIPS-Alex distance of each image pair. img, gt: [B, H, W, 3] or [H, W, 3] in [0, 1]. Returns [B].
 
+    Runs in float64 for float64 input (exact on any card: no TF32 convolutions), else in float32.
     Images smaller than 31 x 31 pixels leave AlexNet's deepest layers empty and are refused.
     """
     if img.shape != gt.shape:
@@ -81,12 +83,13 @@ def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path = WEIGHTS
         raise ValueError(f"expected [B, H, W, 3] images, got {tuple(img.shape)}")
     if min(img.shape[1:3]) < 31:
         raise ValueError(f"LPIPS needs images of at least 31 x 31 pixels, got {tuple(img.shape[1:3])}")
-    w = load_weights(weights, img.device)
-    shift = torch.tensor(SHIFT, device=img.device).view(1, 3, 1, 1)
-    scale = torch.tensor(SCALE, device=img.device).view(1, 3, 1, 1)
-    prep = lambda z: ((2.0 * z.float().permute(0, 3, 1, 2) - 1.0) - shift) / scale  # [B, 3, H, W]
+    dtype = torch.float64 if img.dtype == torch.float64 else torch.float32
+    w = load_weights(weights, img.device, dtype)
+    shift = torch.tensor(SHIFT, device=img.device, dtype=dtype).view(1, 3, 1, 1)
+    scale = torch.tensor(SCALE, device=img.device, dtype=dtype).view(1, 3, 1, 1)
+    prep = lambda z: ((2.0 * z.to(dtype).permute(0, 3, 1, 2) - 1.0) - shift) / scale  # [B, 3, H, W]
     fa, fb = alexnet_features(prep(img), w), alexnet_features(prep(gt), w)
-    total = torch.zeros(img.shape[0], device=img.device)
+    total = torch.zeros(img.shape[0], device=img.device, dtype=dtype)
     for j, (a, b) in enumerate(zip(fa, fb)):
         a = a / (a.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)
         b = b / (b.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)

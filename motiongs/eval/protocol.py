@@ -6,7 +6,8 @@
 - Images: PSNR / SSIM / LPIPS of the final map's render at each eval frame's estimated mid-exposure
   pose against the sharp ground-truth image, on frames 0, 5, 10, ... that are not keyframes (MonoGS's
   `range(0, n, 5)` minus the keyframes), averaged per image. PSNR over all pixels (`psnr`) and over
-  values with gt > 0 as MonoGS computes it (`psnr_gt_positive`). Images compared as stored: linear.
+  values with gt > 0 as MonoGS computes it (`psnr_gt_positive`). Images compared as stored (linear),
+  renders clipped to [0, 1], all metrics in float64.
 
 A run folder (written by `motiongs map`): trajectory.txt (TUM, camera-to-world, one pose per frame at
 its timestamp), keyframes.txt (frame indices, one a line), renders/frame_%06d.png (linear PNG).
@@ -106,8 +107,9 @@ def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, u
         if render.shape != gt.shape:
             raise DataError(path, f"render is {render.shape[1]}x{render.shape[0]}, the ground truth "
                                   f"{seq.frames[i].sharp_path} is {gt.shape[1]}x{gt.shape[0]}")
-        r = torch.from_numpy(np.clip(render, 0.0, 1.0)).to(device)
-        g = torch.from_numpy(np.clip(gt, 0.0, 1.0)).to(device)
+        # float64: exact on any card (float32 convolutions may run as TF32 on recent GPUs)
+        r = torch.from_numpy(np.clip(render, 0.0, 1.0)).to(device=device, dtype=torch.float64)
+        g = torch.from_numpy(np.clip(gt, 0.0, 1.0)).to(device=device, dtype=torch.float64)
         row = {
             "frame": i, "psnr": float(psnr_per_image(r, g)[0]),
             "psnr_gt_positive": float(psnr_per_image(r, g, gt_positive_only=True)[0]),
