@@ -1,8 +1,9 @@
-"""`motiongs eval RUN [--gt SEQ]`: score a run folder on the protocol of DESIGN section 6."""
+"""Score a run folder (`motiongs eval RUN [--gt SEQ]`): ATE, PSNR, SSIM, LPIPS on the protocol of DESIGN §6."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -50,14 +51,14 @@ def print_table(m: dict) -> None:
     table.add_column("over")
     kf, allf = m.get("ate_keyframes") or {}, m.get("ate_all_frames") or {}
     align = (kf or allf).get("alignment", "")
-    table.add_row(f"ATE RMSE [cm] ({align})", _fmt(kf.get("rmse_cm"), ".3f"), f"{kf.get('n_pairs', 0)} keyframes")
-    table.add_row(f"ATE RMSE [cm] ({align})", _fmt(allf.get("rmse_cm"), ".3f"), f"{allf.get('n_pairs', 0)} frames")
-    table.add_row("ATE mean / median / max [cm]",
+    table.add_row(f"ATE RMSE, cm ({align})", _fmt(kf.get("rmse_cm"), ".3f"), f"{kf.get('n_pairs', 0)} keyframes")
+    table.add_row(f"ATE RMSE, cm ({align})", _fmt(allf.get("rmse_cm"), ".3f"), f"{allf.get('n_pairs', 0)} frames")
+    table.add_row("ATE mean / median / max, cm",
                   " / ".join(_fmt(allf.get(k), ".3f") for k in ("mean_cm", "median_cm", "max_cm")), "frames")
     table.add_row("alignment scale", _fmt(allf.get("scale"), ".4f"), "frames")
     n_img = f"{m.get('n_eval_frames') or 0} eval frames"
-    table.add_row("PSNR [dB]", _fmt(m.get("psnr"), ".2f"), n_img)
-    table.add_row("PSNR gt>0 [dB]", _fmt(m.get("psnr_gt_positive"), ".2f"), n_img)
+    table.add_row("PSNR, dB", _fmt(m.get("psnr"), ".2f"), n_img)
+    table.add_row("PSNR over gt > 0, dB", _fmt(m.get("psnr_gt_positive"), ".2f"), n_img)
     table.add_row("SSIM", _fmt(m.get("ssim"), ".4f"), n_img)
     table.add_row("LPIPS (alex)", _fmt(m.get("lpips"), ".4f"), n_img)
     if m.get("render_fps") is not None:
@@ -81,12 +82,13 @@ def run(args: argparse.Namespace) -> int:
     seq_dir = Path(args.gt) if args.gt else recorded_sequence(run_dir)
     if seq_dir is None:
         raise DataError(run_dir / "config.yaml", "records no sequence (system.sequence); pass --gt SEQ")
-    device = resolve_device(args.device)
-    metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, device=device, use_lpips=not args.no_lpips)
-    if args.fps:
-        metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
-        metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
-        write_metrics(run_dir / "metrics.json", metrics)
+    with contextlib.redirect_stdout(sys.stderr):  # Warp's start-up banner must not mix into --json output
+        device = resolve_device(args.device)
+        metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, device=device, use_lpips=not args.no_lpips)
+        if args.fps:
+            metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
+            metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+            write_metrics(run_dir / "metrics.json", metrics)
     if args.json:
         json.dump(metrics, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -103,7 +105,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     p.add_argument("--align", choices=ALIGNMENTS, default="sim3",
                    help="trajectory alignment before ATE (default sim3: monocular scale is unknown)")
-    p.add_argument("--device", default="cpu", help="auto|cpu|cuda for the image metrics (default cpu)")
+    p.add_argument("--device", default="auto", help="auto|cpu|cuda for the image metrics (default auto)")
     p.add_argument("--no-lpips", action="store_true", help="skip LPIPS")
     p.add_argument("--fps", action="store_true", help="also time rendering of RUN/map.ply (use a GPU)")
     p.set_defaults(func=run)
