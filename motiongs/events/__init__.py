@@ -2,6 +2,8 @@
 the event alignment loss L_LI (eq. 12)."""
 
 from motiongs.events.associate import EventGrid, MotionStats, associate
+from motiongs.events.modulation import blur_covariance_addend, shape_loss, spatial_prior
 from motiongs.events.stream import EventStream
 
-__all__ = ["EventGrid", "EventStream", "MotionStats", "associate"]
+__all__ = ["EventGrid", "EventStream", "MotionStats", "associate", "blur_covariance_addend", "shape_loss",
+           "spatial_prior"]
