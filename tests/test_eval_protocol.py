@@ -16,7 +16,7 @@ from motiongs.errors import DataError
 from motiongs.eval import lpips as L
 from motiongs.eval.ate import ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
-from motiongs.eval.protocol import eval_frame_indices, evaluate_run, measure_fps
+from motiongs.eval.protocol import blurred_input_baseline, eval_frame_indices, evaluate_run, measure_fps
 
 N, W, H = 12, 40, 32  # 40 x 32 is the smallest size LPIPS-Alex takes comfortably
 KEYFRAMES = [0, 3, 7, 10]
@@ -45,7 +45,8 @@ def tiny(tmp_path, rng):
     sharp = [g.uniform(0.05, 0.95, size=(H, W, 3)).astype(np.float32) for _ in range(N)]
     with SequenceWriter(seq, Calibration(30.0, 30.0, W / 2, H / 2, W, H), {"exposure_s": 0.01}) as wr:
         for i in range(N):
-            wr.add_frame(t[i], t[i] - 0.005, t[i] + 0.005, sharp[i], sharp=sharp[i])
+            blurred = 0.5 * (sharp[i] + np.roll(sharp[i], 1, axis=1))  # a one-pixel horizontal smear
+            wr.add_frame(t[i], t[i] - 0.005, t[i] + 0.005, blurred, sharp=sharp[i])
         wr.set_groundtruth(gt)
 
     run = tmp_path / "run"
@@ -86,6 +87,17 @@ def test_evaluate_run_scores_the_protocol(tiny):
     saved = json.loads((run / "metrics.json").read_text())
     assert saved["tracking_fps"] == 3.5 and saved["ate_rmse_cm"] == m["ate_rmse_cm"]
     assert saved["per_frame"][0]["frame"] == 5
+
+
+def test_blurred_input_baseline_scores_the_input_frames(tiny):
+    seq, _ = tiny
+    m = blurred_input_baseline(seq, KEYFRAMES, use_lpips=L.available())
+    assert m["eval_frames"] == [5] and m["n_eval_frames"] == 1
+    b = torch.from_numpy(load_image(seq / "images" / "frame_00000005.png")).double()
+    s = torch.from_numpy(load_image(seq / "sharp" / "frame_00000005.png")).double()
+    assert m["psnr"] == pytest.approx(float(psnr_per_image(b, s)[0]), rel=1e-9)
+    assert m["ssim"] == pytest.approx(float(ssim_per_image(b, s)[0]), rel=1e-9) and m["ssim"] < 0.99
+    assert blurred_input_baseline(seq, use_lpips=False)["eval_frames"] == [0, 5, 10]
 
 
 def test_partial_runs_and_missing_pieces(tiny):
@@ -133,7 +145,7 @@ def test_bad_run_folders_name_the_file(tiny, tmp_path):
 def test_render_of_wrong_size_is_refused(tiny):
     seq, run = tiny
     save_image(run / "renders" / "frame_000005.png", np.zeros((H, W + 2, 3), np.float32))
-    with pytest.raises(DataError, match="frame_000005.png.*42x32"):
+    with pytest.raises(DataError, match="frame_000005.png: image is 42x32"):
         evaluate_run(run, seq)
 
 

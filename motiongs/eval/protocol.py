@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from motiongs.data.images import load_image
-from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory, read_tum
 from motiongs.errors import DataError
 from motiongs.eval import lpips as lpips_mod
@@ -84,31 +84,18 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, use_lpips: bool,
-                  messages: list[str]) -> dict:
-    """Per-frame and mean PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images."""
-    with_gt = [i for i in frames if seq.frames[i].sharp_path is not None]
-    if not (run_dir / "renders").is_dir():
-        messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
-        return {}
-    if not with_gt:
-        messages.append("image metrics skipped: the sequence has no sharp ground-truth images for the eval frames")
-        return {}
-    if len(with_gt) < len(frames):
-        messages.append(f"{len(frames) - len(with_gt)} eval frames have no sharp ground truth and are skipped")
+def score_images(pairs, device: torch.device, use_lpips: bool, messages: list[str]) -> dict:
+    """Per-frame and mean PSNR/SSIM/LPIPS of (frame, image path, image [H, W, 3], gt [H, W, 3]) pairs."""
     if use_lpips and not lpips_mod.available():
         messages.append(f"LPIPS skipped: {lpips_mod.WEIGHTS} not found (build it with tools/convert_lpips.py)")
         use_lpips = False
     per_frame = []
-    for i in with_gt:
-        path = run_dir / RENDER_NAME.format(i)
-        render = load_image(path)
-        gt = load_sharp_image(seq, seq.frames[i])
-        if render.shape != gt.shape:
-            raise DataError(path, f"render is {render.shape[1]}x{render.shape[0]}, the ground truth "
-                                  f"{seq.frames[i].sharp_path} is {gt.shape[1]}x{gt.shape[0]}")
+    for i, path, image, gt in pairs:
+        if image.shape != gt.shape:
+            raise DataError(path, f"image is {image.shape[1]}x{image.shape[0]}, its ground truth is "
+                                  f"{gt.shape[1]}x{gt.shape[0]}")
         # float64: exact on any card (float32 convolutions may run as TF32 on recent GPUs)
-        r = torch.from_numpy(np.clip(render, 0.0, 1.0)).to(device=device, dtype=torch.float64)
+        r = torch.from_numpy(np.clip(image, 0.0, 1.0)).to(device=device, dtype=torch.float64)
         g = torch.from_numpy(np.clip(gt, 0.0, 1.0)).to(device=device, dtype=torch.float64)
         row = {
             "frame": i, "psnr": float(psnr_per_image(r, g)[0]),
@@ -124,6 +111,42 @@ def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, u
     out["n_eval_frames"] = len(per_frame)
     out["per_frame"] = per_frame
     return out
+
+
+def _frames_with_gt(seq, frames: list[int], messages: list[str]) -> list[int]:
+    with_gt = [i for i in frames if seq.frames[i].sharp_path is not None]
+    if not with_gt:
+        messages.append("image metrics skipped: the sequence has no sharp ground-truth images for the eval frames")
+    elif len(with_gt) < len(frames):
+        messages.append(f"{len(frames) - len(with_gt)} eval frames have no sharp ground truth and are skipped")
+    return with_gt
+
+
+def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, use_lpips: bool,
+                  messages: list[str]) -> dict:
+    """PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images on the given frames."""
+    if not (run_dir / "renders").is_dir():
+        messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
+        return {}
+    with_gt = _frames_with_gt(seq, frames, messages)
+    if not with_gt:
+        return {}
+    pairs = ((i, run_dir / RENDER_NAME.format(i), load_image(run_dir / RENDER_NAME.format(i)),
+              load_sharp_image(seq, seq.frames[i])) for i in with_gt)
+    return score_images(pairs, device, use_lpips, messages)
+
+
+def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[int] = (), *,
+                           device: torch.device | str = "cpu", use_lpips: bool = True) -> dict:
+    """The "do nothing" reference row: the sequence's (blurred) input frames scored against the sharp
+    ground truth on the eval frames (pass a run's keyframes to use exactly that run's eval frames)."""
+    seq = read_sequence(sequence_dir, load_events=False)
+    messages: list[str] = []
+    frames = _frames_with_gt(seq, eval_frame_indices(len(seq.frames), keyframe_indices), messages)
+    pairs = ((i, seq.frames[i].image_path, load_frame_image(seq, seq.frames[i]),
+              load_sharp_image(seq, seq.frames[i])) for i in frames)
+    out = score_images(pairs, torch.device(device), use_lpips, messages) if frames else {}
+    return {**out, "eval_frames": frames, "messages": messages}
 
 
 def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: str = "sim3",
