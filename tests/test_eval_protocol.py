@@ -100,6 +100,15 @@ def test_blurred_input_baseline_scores_the_input_frames(tiny):
     assert blurred_input_baseline(seq, use_lpips=False)["eval_frames"] == [0, 5, 10]
 
 
+def test_interpolated_association_equals_nearest_on_a_shared_clock(tiny):
+    seq, run = tiny
+    near = evaluate_run(run, seq, use_lpips=False, write=False)
+    interp = evaluate_run(run, seq, association="interpolate", use_lpips=False, write=False)
+    assert interp["ate_all_frames"]["association"] == "interpolate"
+    assert interp["ate_rmse_cm"] == pytest.approx(near["ate_rmse_cm"], rel=1e-9)
+    assert not (run / "metrics.json").exists()  # write=False
+
+
 def test_partial_runs_and_missing_pieces(tiny):
     seq, run = tiny
     # a run that stopped after 8 frames: eval frames only among them, ATE over the tracked ones

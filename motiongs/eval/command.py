@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from motiongs.errors import DataError
-from motiongs.eval.ate import ALIGNMENTS
+from motiongs.eval.ate import ALIGNMENTS, ASSOCIATIONS
 
 
 def recorded_sequence(run_dir: Path) -> Path | None:
@@ -84,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
         raise DataError(run_dir / "config.yaml", "records no sequence (system.sequence); pass --gt SEQ")
     with contextlib.redirect_stdout(sys.stderr):  # Warp's start-up banner must not mix into --json output
         device = resolve_device(args.device)
-        metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, device=device, use_lpips=not args.no_lpips)
+        metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, association=args.association,
+                               device=device, use_lpips=not args.no_lpips)
         if args.fps:
             metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
             metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
@@ -105,6 +106,8 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON instead of a table")
     p.add_argument("--align", choices=ALIGNMENTS, default="sim3",
                    help="trajectory alignment before ATE (default sim3: monocular scale is unknown)")
+    p.add_argument("--association", choices=ASSOCIATIONS, default="nearest",
+                   help="pose matching: nearest ground-truth stamp within 10 ms (default, as evo) or interpolate")
     p.add_argument("--device", default="auto", help="auto|cpu|cuda for the image metrics (default auto)")
     p.add_argument("--no-lpips", action="store_true", help="skip LPIPS")
     p.add_argument("--fps", action="store_true", help="also time rendering of RUN/map.ply (use a GPU)")

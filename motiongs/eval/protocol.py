@@ -72,9 +72,11 @@ def _subset(traj: Trajectory, rows: np.ndarray) -> Trajectory:
     return Trajectory(t=traj.t[rows].copy(), c2w=traj.c2w[rows].copy())
 
 
-def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, messages: list[str], what: str) -> dict | None:
+def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, association: str, messages: list[str],
+               what: str) -> dict | None:
     try:
-        return {**ate(est, gt, alignment=alignment, max_dt=MAX_DT).summary(), "alignment": alignment}
+        res = ate(est, gt, alignment=alignment, association=association, max_dt=MAX_DT)
+        return {**res.summary(), "alignment": alignment, "association": association}
     except AlignmentError as e:
         messages.append(f"ATE on {what} skipped: {e}")
         return None
@@ -150,8 +152,13 @@ def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[
 
 
 def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: str = "sim3",
-                 device: torch.device | str = "cpu", use_lpips: bool = True, write: bool = True) -> dict:
-    """Score a run folder against its sequence; writes (merges into) RUN/metrics.json when write."""
+                 association: str = "nearest", device: torch.device | str = "cpu", use_lpips: bool = True,
+                 write: bool = True) -> dict:
+    """Score a run folder against its sequence; writes (merges into) RUN/metrics.json when write.
+
+    association "interpolate" reads the ground truth at each estimated stamp (slerp + linear) instead
+    of taking the nearest ground-truth pose: better when the ground truth is sparse or off the clock.
+    """
     run_dir, sequence_dir = Path(run_dir), Path(sequence_dir)
     if alignment not in ALIGNMENTS:
         raise ValueError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
@@ -169,6 +176,8 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
                      "n_keyframes": len(keyframes)}
 
     rows = _rows_at(est, np.array([f.t for f in seq.frames]))  # [n] trajectory row of each frame
+    at_mid = _rows_at(est, np.array([f.t_mid for f in seq.frames]))  # a run may stamp mid-exposure
+    rows = np.where(rows >= 0, rows, at_mid)
     if not (rows >= 0).any():
         raise DataError(run_dir / "trajectory.txt", f"no timestamp matches a frame of {sequence_dir} "
                                                     "(a run of another sequence?)")
@@ -178,13 +187,14 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         messages.append(f"ATE skipped: {sequence_dir / 'groundtruth.txt'} not found")
         metrics["ate_rmse_cm"] = metrics["ate_keyframes"] = metrics["ate_all_frames"] = None
     else:
-        metrics["ate_all_frames"] = _ate_entry(est, seq.groundtruth, alignment, messages, "all frames")
+        metrics["ate_all_frames"] = _ate_entry(est, seq.groundtruth, alignment, association, messages,
+                                               "all frames")
         kf_rows = rows[keyframes] if keyframes else np.zeros(0, dtype=np.int64)
         missing = [k for k, r in zip(keyframes, kf_rows) if r < 0]
         if missing:
             messages.append(f"{len(missing)} keyframes (first: frame {missing[0]}) have no pose in trajectory.txt")
         metrics["ate_keyframes"] = _ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
-                                              messages, "keyframes")
+                                              association, messages, "keyframes")
         metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
 
     frames = eval_frame_indices(n_run, keyframes)
