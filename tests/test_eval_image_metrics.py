@@ -1,11 +1,10 @@
-"""PSNR and SSIM against float64 numpy/scipy oracles and known cases."""
+"""PSNR and SSIM against float64 numpy oracles and known cases."""
 
 import math
 
 import numpy as np
 import pytest
 import torch
-from scipy.ndimage import correlate
 
 from motiongs.eval.image_metrics import gaussian_window, psnr, psnr_per_image, ssim, ssim_map, ssim_per_image
 
@@ -14,13 +13,24 @@ def _img(rng, shape, device):
     return torch.rand(shape, generator=rng, dtype=torch.float32).to(device)
 
 
+def _window_sum(z: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """sum_{dy,dx} w[dy, dx] z[y + dy - r, x + dx - r], zeros outside z: a plain 2D correlation."""
+    r = w.shape[0] // 2
+    zp = np.pad(z, r)
+    out = np.zeros_like(z)
+    for dy in range(w.shape[0]):
+        for dx in range(w.shape[1]):
+            out += w[dy, dx] * zp[dy:dy + z.shape[0], dx:dx + z.shape[1]]
+    return out
+
+
 def _ssim_oracle(x: np.ndarray, y: np.ndarray) -> float:
-    """SSIM the 3DGS way in float64: per channel, 11x11 Gaussian (sigma 1.5), zeros outside the image."""
+    """SSIM the 3DGS way in float64: per channel, full 11x11 Gaussian (sigma 1.5), zeros outside."""
     ax = np.arange(11) - 5.0
     g = np.exp(-(ax ** 2) / (2 * 1.5 ** 2))
     g /= g.sum()
     w = np.outer(g, g)
-    f = lambda z: correlate(z, w, mode="constant", cval=0.0)
+    f = lambda z: _window_sum(z, w)
     maps = []
     for c in range(x.shape[-1]):
         a, b = x[..., c].astype(np.float64), y[..., c].astype(np.float64)
