@@ -105,7 +105,7 @@ class EventSimulator:
             keep = torch.ones_like(t_ev, dtype=torch.bool)
         rows, t_ev = rows[keep], t_ev[keep]
         ev_pix = pix[rows]
-        self.last_event = self.last_event.index_reduce(0, ev_pix, t_ev, reduce="amax")
+        self.last_event = self.last_event.scatter_reduce(0, ev_pix, t_ev, reduce="amax")
         return ev_pix, t_ev, torch.where(rising[rows], 1, -1).to(torch.int8)
 
     def noise_events(self, t0: float, t1: float, rng: np.random.Generator):

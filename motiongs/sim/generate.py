@@ -15,6 +15,7 @@ sensor, all drawn on the host, so a seed gives the same sequence, bit for bit on
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,13 +23,14 @@ import torch
 
 from motiongs.data.sequence import SequenceWriter
 from motiongs.data.tum import Trajectory
+from motiongs.data.types import Calibration
 from motiongs.events.stream import EventStream
 from motiongs.sim.camera import make_calibration, pixel_motion, samples_for, sensor_noise
 from motiongs.sim.esim import EventSimulator, log_luminance
 from motiongs.sim.params import SimParams, params_to_dict, validate
 from motiongs.sim.preview import write_preview
 from motiongs.sim.render import MeshRenderer
-from motiongs.sim.scenes import build_scene
+from motiongs.sim.scenes import Scene, build_scene
 from motiongs.sim.trajectory import CameraPath
 
 RENDER_BATCH_BYTES = 64 << 20  # renders per launch: about this much float32 RGB
@@ -71,18 +73,39 @@ def generate(params: SimParams, root: str | Path, *, device: str | torch.device 
         torch.set_num_threads(threads)
 
 
-def _generate(params: SimParams, root: Path, device: torch.device, progress, name) -> Path:
+@dataclass
+class World:
+    """Everything a sequence is rendered from; rebuilt identically from the same parameters."""
+
+    params: SimParams
+    calib: Calibration
+    scene: Scene
+    path: CameraPath
+    renderer: MeshRenderer
+    t_start: np.ndarray  # [F]
+    t_mid: np.ndarray  # [F]
+    t_end: np.ndarray  # [F]
+
+
+def build_world(params: SimParams, device: str | torch.device = "cpu") -> World:
     p = validate(params)
-    cam, ev = p.camera, p.events
-    calib = make_calibration(cam)
+    calib = make_calibration(p.camera)
     scene = build_scene(p.scene, p.seed)
     t_start, t_mid, t_end = frame_times(p)
     path = CameraPath(scene, p.trajectory, float(t_end[-1]), np.random.default_rng([p.seed, 1]))
-    sensor_rng = np.random.default_rng([p.seed, 2])
-    renderer = MeshRenderer(scene, calib, device, supersample=cam.supersample, shadows=p.scene.shadows)
+    renderer = MeshRenderer(scene, calib, device, supersample=p.camera.supersample, shadows=p.scene.shadows)
     first, _ = renderer.render(path.c2w(t_mid[:1]))
     # one fixed exposure scale for the whole sequence: brightness constancy, no auto-exposure
-    renderer.scale = cam.target_mean / max(float(first.mean()), 1e-6)
+    renderer.scale = p.camera.target_mean / max(float(first.mean()), 1e-6)
+    return World(p, calib, scene, path, renderer, t_start, t_mid, t_end)
+
+
+def _generate(params: SimParams, root: Path, device: torch.device, progress, name) -> Path:
+    w = build_world(params, device)
+    p, calib, scene, path, renderer = w.params, w.calib, w.scene, w.path, w.renderer
+    t_start, t_mid, t_end = w.t_start, w.t_mid, w.t_end
+    cam, ev = p.camera, p.events
+    sensor_rng = np.random.default_rng([p.seed, 2])
     esim = EventSimulator(ev, cam.width, cam.height, device, np.random.default_rng([p.seed, 3]))
     noise_rng = np.random.default_rng([p.seed, 4])
     batch = max(1, RENDER_BATCH_BYTES // (cam.width * cam.height * 12))
