@@ -1,0 +1,95 @@
+"""The event alignment loss L_LI (paper eq. 12) on event frames between consecutive sub-frames.
+
+The paper writes L_LI per event, with the render at t_i and at t_i - delta; rendering at every event
+time is out of reach, and the exposure integral (eq. 1) already renders the sub-frames t_0 < ... <
+t_{n-1}. So the events are summed per pixel between consecutive sub-frame times (kernels/eventframes.py)
+and compared with the rendered log-luminance change over the same interval, in event units:
+
+    r = E_k - (log(eps + Y(t_k)) - log(eps + Y(t_{k-1}))) / theta        (pixels with events)
+    h = max(|log(eps + Y(t_k)) - log(eps + Y(t_{k-1}))| / theta - 1, 0)   (pixels without events)
+
+L_LI = mean over intervals and pixels of rho(r) or w0 rho(h), rho the Charbonnier sqrt(x^2 + e^2) - e.
+A pixel with no event only says that its change stayed below one threshold, hence the hinge.
+"""
+
+from __future__ import annotations
+
+import torch
+import warp as wp
+
+from motiongs import warp_bridge
+from motiongs.events.stream import EventStream
+from motiongs.kernels import eventframes
+from motiongs.slam.config import EventConfig
+
+LUMA = (0.2126, 0.7152, 0.0722)  # Rec. 709 luminance of linear RGB
+
+
+def event_frames(events: dict, times: torch.Tensor, height: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Polarity sums and event counts per pixel for the bins (times[k-1], times[k]], k = 1 .. n-1.
+    ``times`` are in the time base of ``events["t"]``. Runs on the device of the events."""
+    # times [n] -> sums [n - 1, H, W], counts [n - 1, H, W]
+    x = events["x"].to(torch.int32).contiguous()
+    dev_t = x.device
+    y = events["y"].to(device=dev_t, dtype=torch.int32).contiguous()
+    t = events["t"].to(device=dev_t, dtype=torch.float32).contiguous()
+    p = events["p"].to(device=dev_t, dtype=torch.float32).contiguous()
+    tt = times.to(device=dev_t, dtype=torch.float32).contiguous()
+    n = tt.numel()
+    if n >= 2 and bool((tt[1:] < tt[:-1]).any()):
+        raise ValueError("sub-frame times must be non-decreasing")
+    sums = torch.zeros((max(n - 1, 0), height, width), dtype=torch.float32, device=dev_t)
+    counts = torch.zeros_like(sums)
+    if n < 2 or x.numel() == 0:
+        return sums, counts
+    W = warp_bridge.to_warp
+    with warp_bridge.scoped(x) as dev:
+        wp.launch(eventframes.polarity_frames, dim=x.numel(), device=dev,
+                  inputs=[W(x), W(y), W(t), W(p), W(tt), n, W(sums), W(counts)])
+    return sums, counts
+
+
+def luminance(images: torch.Tensor) -> torch.Tensor:
+    """Y of linear RGB [..., 3] (or a single channel [..., 1]) -> [...]."""
+    if images.shape[-1] == 1:
+        return images[..., 0]
+    if images.shape[-1] != 3:
+        raise ValueError(f"expected RGB [..., 3] or grey [..., 1] images, got {tuple(images.shape)}")
+    return (images * images.new_tensor(LUMA)).sum(-1)
+
+
+def charbonnier(r: torch.Tensor, eps: float) -> torch.Tensor:
+    """sqrt(r^2 + eps^2) - eps: quadratic near 0, linear in the tails, 0 at 0."""
+    return torch.sqrt(r * r + eps * eps) - eps
+
+
+def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: float, t_end: float,
+               theta: float, cfg: EventConfig) -> torch.Tensor:
+    """L_LI of one exposure. ``subframes`` [n, H, W, 3] linear RGB (or [n, H, W, 1] luminance) are the
+    sharp renders at ``times`` [n], NORMALISED to the exposure: 0 = t_start, 1 = t_end (as in eq. 2).
+    ``events``: an EventStream (t_start, t_end in its absolute seconds) or a dict from
+    ``EventStream.to_torch`` (t_start, t_end in that dict's time base). Differentiable w.r.t. subframes."""
+    # subframes [n, H, W, C], times [n]
+    n, h, w = subframes.shape[:3]
+    if times.shape != (n,):
+        raise ValueError(f"expected {n} sub-frame times, got shape {tuple(times.shape)}")
+    if not theta > 0:
+        raise ValueError(f"contrast threshold must be > 0, got {theta}")
+    if n < 2:
+        return subframes.sum() * 0.0
+    if isinstance(events, EventStream):
+        cols = events.slice(t_start, t_end).to_torch(subframes.device, t_ref=t_start)
+        base, span = 0.0, float(t_end) - float(t_start)
+    else:
+        cols, base, span = events, float(t_start), float(t_end) - float(t_start)
+    # absolute times in float64 first, so the float32 bin edges are the nearest to the true ones
+    abs_times = (base + times.detach().to(torch.float64) * span).to(torch.float32)
+    sums, counts = event_frames(cols, abs_times, h, w)
+    sums, counts = sums.to(subframes), counts.to(subframes)
+
+    log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
+    dl = (log_y[1:] - log_y[:-1]) / theta  # [n - 1, H, W], in events
+    with_events = counts > 0
+    on = charbonnier(sums - dl, cfg.charbonnier_eps)
+    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)
+    return torch.where(with_events, on, cfg.no_event_weight * off).mean()

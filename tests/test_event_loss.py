@@ -1,0 +1,169 @@
+"""Event frames against a torch scatter oracle; L_LI zero for consistent renders, growing when wrong."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from motiongs.events import EventStream, event_frames, event_loss
+from motiongs.events.loss import luminance
+from motiongs.slam.config import EventConfig
+
+H, W = 19, 23
+THETA = 0.2
+
+
+def frames_oracle(ev, times, h, w):
+    """Scatter in torch: bin k-1 holds times[k-1] < t <= times[k]."""
+    t = ev["t"].float().cpu()
+    k = torch.searchsorted(times.float().cpu(), t, right=False)  # first index with times[k] >= t
+    x, y, p = ev["x"].long().cpu(), ev["y"].long().cpu(), ev["p"].float().cpu()
+    ok = (k >= 1) & (k <= times.numel() - 1) & (t > times[0]) & (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    sums = torch.zeros(times.numel() - 1, h, w)
+    counts = torch.zeros_like(sums)
+    sums.index_put_((k[ok] - 1, y[ok], x[ok]), p[ok], accumulate=True)
+    counts.index_put_((k[ok] - 1, y[ok], x[ok]), torch.ones(int(ok.sum())), accumulate=True)
+    return sums, counts
+
+
+def random_events(rng, m, t_lo, t_hi, times=None):
+    ev = {"x": torch.randint(-1, W + 1, (m,), generator=rng, dtype=torch.int32),
+          "y": torch.randint(-1, H + 1, (m,), generator=rng, dtype=torch.int32),
+          "t": (t_lo + (t_hi - t_lo) * torch.rand(m, generator=rng, dtype=torch.float64)).float(),
+          "p": (torch.randint(0, 2, (m,), generator=rng) * 2 - 1).float()}
+    if times is not None:  # events exactly on the bin edges
+        idx = torch.randint(0, times.numel(), (m // 5,), generator=rng)
+        ev["t"][: m // 5] = times[idx]
+    return ev
+
+
+@pytest.mark.parametrize("n", [2, 5, 9])
+def test_event_frames_match_scatter(device, rng, n):
+    inner = torch.sort(torch.rand(n - 2, generator=rng, dtype=torch.float64)).values
+    times = (0.1 + 0.5 * torch.cat([torch.zeros(1, dtype=torch.float64), inner, torch.ones(1, dtype=torch.float64)]))
+    times = times.float()
+    ev = random_events(rng, 20000, 0.0, 0.7, times)
+    sums, counts = event_frames({k: v.to(device) for k, v in ev.items()}, times.to(device), H, W)
+    ref_s, ref_c = frames_oracle(ev, times, H, W)
+    assert sums.device.type == device.type and sums.shape == (n - 1, H, W)
+    assert torch.equal(sums.cpu(), ref_s) and torch.equal(counts.cpu(), ref_c)
+    assert ref_c.sum() > 1000
+
+
+def consistent_scene(rng, n, h=H, w=W):
+    """Sub-frames whose log-luminance steps by exactly theta x the events of each interval."""
+    e = torch.randint(-1, 2, (n - 1, h, w), generator=rng).double()
+    e[:, ::3, ::2] = 0  # pixels without events too
+    l0 = -2.0 + torch.rand(h, w, generator=rng, dtype=torch.float64) * 0.5
+    logs = torch.cat([l0[None], l0[None] + THETA * torch.cumsum(e, 0)])  # [n, H, W]
+    cfg = EventConfig()
+    y = torch.exp(logs) - cfg.log_eps
+    frames = y[..., None].expand(n, h, w, 3).float()  # grey: Y = R = G = B
+    times = torch.linspace(0, 1, n).double()  # float32 values: the loss's bin edges are the same numbers
+    xs, ys, ts, ps = [], [], [], []
+    for k in range(1, n):
+        kk, yy, xx = torch.nonzero(e[k - 1:k] != 0, as_tuple=True)
+        lo, hi = times[k - 1].item(), times[k].item()
+        tt = lo + (hi - lo) * (0.05 + 0.95 * torch.rand(len(yy), generator=rng, dtype=torch.float64))
+        tt[::7] = hi  # on the edge: belongs to this interval
+        xs.append(xx), ys.append(yy), ts.append(tt), ps.append(e[k - 1][yy, xx])
+    t = torch.cat(ts)
+    o = torch.argsort(t)
+    ev = {"x": torch.cat(xs)[o].int(), "y": torch.cat(ys)[o].int(), "t": t[o], "p": torch.cat(ps)[o].float()}
+    return frames, times, ev
+
+
+def test_loss_zero_when_consistent_and_grows_with_shift(device, rng):
+    cfg = EventConfig()
+    n = 6
+    frames, times, ev = consistent_scene(rng, n)
+    t0, t1 = 2.0, 2.05  # exposure in the events' time base
+    evd = {"x": ev["x"], "y": ev["y"], "t": (t0 + (t1 - t0) * ev["t"]).float(), "p": ev["p"]}
+    evd = {k: v.to(device) for k, v in evd.items()}
+    loss = lambda f: event_loss(f.to(device), times.to(device), evd, t0, t1, THETA, cfg).item()
+    base = loss(frames)
+    assert base < 1e-4, base
+    shifted = [loss(torch.roll(frames, s, dims=2)) for s in (1, 2, 3)]
+    assert shifted[0] > 100 * max(base, 1e-4)
+    # a wrong time order (sub-frames reversed) is just as inconsistent
+    assert loss(frames.flip(0)) > 100 * max(base, 1e-4)
+
+
+def test_stream_and_dict_inputs_agree(device, rng):
+    cfg = EventConfig()
+    frames, times, ev = consistent_scene(rng, 4)
+    t0, t1 = 1000.0, 1000.04  # absolute seconds, late in a recording
+    t_abs = t0 + (t1 - t0) * ev["t"]
+    stream = EventStream(ev["x"].numpy(), ev["y"].numpy(), t_abs.numpy(), ev["p"].numpy().astype(np.int8), W, H)
+    a = event_loss(frames.to(device), times.to(device), stream, t0, t1, THETA, cfg)
+    cols = stream.to_torch(device, t_ref=t0)
+    b = event_loss(frames.to(device), times.to(device), cols, 0.0, t1 - t0, THETA, cfg)
+    torch.testing.assert_close(a, b)
+    assert a.item() < 1e-4
+
+
+def sine_scene(shift, h=24, w=32, n_fine=400, times=None, travel=6.0):
+    """A smooth texture translating by ``travel`` pixels over the exposure; linear RGB."""
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float64) + 0.5, torch.arange(w, dtype=torch.float64) + 0.5,
+                            indexing="ij")
+
+    def image(t):
+        u = xs - travel * t - shift
+        return 0.45 + 0.3 * torch.sin(2 * math.pi * u / 11) * torch.cos(2 * math.pi * ys / 13) \
+            + 0.1 * torch.sin(2 * math.pi * (u + ys) / 7)
+
+    if times is not None:
+        return torch.stack([image(t) for t in times.tolist()])[..., None].expand(-1, h, w, 3).float()
+    return image
+
+
+def esim_events(image, n_fine=400, log_eps=1e-3):
+    """ESIM-style: per pixel a reference log level; one event per threshold crossing at fine steps."""
+    ts = torch.linspace(0, 1, n_fine + 1, dtype=torch.float64)
+    ref = torch.log(log_eps + image(0.0))
+    out = []
+    for t in ts[1:].tolist():
+        lv = torch.log(log_eps + image(t))
+        k = torch.trunc((lv - ref) / THETA)
+        ref = ref + k * THETA
+        for j in range(1, int(k.abs().max().item()) + 1):
+            yy, xx = torch.nonzero(k.abs() >= j, as_tuple=True)
+            out.append((xx, yy, torch.full((len(xx),), t, dtype=torch.float64), torch.sign(k[yy, xx])))
+    x, y, t, p = (torch.cat(c) for c in zip(*out))
+    return {"x": x.int(), "y": y.int(), "t": t.float(), "p": p.float()}
+
+
+def test_loss_minimal_at_true_motion(device):
+    """ESIM events of a moving texture: the loss of renders at the true motion is the smallest, and it
+    grows with the error of a constant offset (a wrong pose)."""
+    cfg = EventConfig()
+    ev = {k: v.to(device) for k, v in esim_events(sine_scene(0.0)).items()}
+    times = torch.linspace(0, 1, 9, dtype=torch.float64)
+    loss = lambda s: event_loss(sine_scene(s, times=times).to(device), times.float().to(device), ev, 0.0, 1.0,
+                                THETA, cfg).item()
+    vals = {s: loss(s) for s in (0.0, 0.5, 1.0, 2.0, -0.5, -1.0, -2.0)}
+    assert vals[0.0] < vals[0.5] < vals[1.0] < vals[2.0]
+    assert vals[0.0] < vals[-0.5] < vals[-1.0] < vals[-2.0]
+
+
+def test_loss_gradient_matches_finite_differences(rng):
+    cfg = EventConfig()
+    n, h, w = 3, 5, 6
+    frames = (0.2 + 0.6 * torch.rand(n, h, w, 3, generator=rng, dtype=torch.float64)).requires_grad_(True)
+    ev = random_events(rng, 200, 0.0, 1.0)
+    ev = {k: v for k, v in ev.items()}
+    ev["x"] = ev["x"].clamp(0, w - 1)
+    ev["y"] = ev["y"].clamp(0, h - 1)
+    times = torch.tensor([0.0, 0.4, 1.0], dtype=torch.float64)
+    f = lambda fr: event_loss(fr, times, ev, 0.0, 1.0, THETA, cfg)
+    assert torch.autograd.gradcheck(f, (frames,), eps=1e-6, atol=1e-6)
+    # black renders stay finite (log eps), no events at all is fine
+    zero = torch.zeros(n, h, w, 3, dtype=torch.float64, requires_grad=True)
+    event_loss(zero, times, {k: v[:0] for k, v in ev.items()}, 0.0, 1.0, THETA, cfg).backward()
+    assert torch.isfinite(zero.grad).all()
+
+
+def test_luminance_weights():
+    rgb = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+    torch.testing.assert_close(luminance(rgb), torch.tensor([0.2126, 0.7152, 0.0722, 1.0]))
