@@ -1,0 +1,79 @@
+"""`motiongs simulate`: arguments, errors, the benchmark suite configs, the cached demo sequence."""
+
+from importlib import resources
+from pathlib import Path
+
+import pytest
+import yaml
+
+from motiongs.cli import main
+from motiongs.data.sequence import read_sequence
+from motiongs.sim.demo import demo_sequence
+from motiongs.sim.params import load_params
+from motiongs.sim.scenes import SCENES
+
+TINY = ["--frames", "2", "--size", "32x24", "--device", "cpu", "--set", "scene.texture_size=16"]
+
+
+def test_simulate_writes_a_sequence(tmp_path, capsys):
+    out = tmp_path / "seq"
+    assert main(["simulate", str(out), "--scene", "studio", "--seed", "5", "--exposure", "30", *TINY]) == 0
+    seq = read_sequence(out)
+    assert len(seq) == 2 and seq.meta["seed"] == 5 and seq.meta["params"]["scene"]["name"] == "studio"
+    assert seq.frames[0].exposure == pytest.approx(0.03)
+    assert (out / "preview.png").is_file()
+    # a second run refuses to overwrite, unless asked
+    assert main(["simulate", str(out), *TINY]) == 2
+    assert "already there" in capsys.readouterr().err
+    assert main(["simulate", str(out), "--overwrite", "--seed", "6", *TINY]) == 0
+    assert read_sequence(out).meta["seed"] == 6
+
+
+@pytest.mark.parametrize("bad, message", [
+    (["--size", "32by24"], "--size"),
+    (["--scene", "moon"], "unknown scene"),
+    (["--set", "camera.nope=1"], "unknown key"),
+    (["--set", "camera.exposure_s=1.0"], "exposure_s"),
+    (["--frames", "0"], "frames"),
+    (["--device", "gpu7"], "--device"),
+])
+def test_bad_arguments_give_one_clear_line(tmp_path, capsys, bad, message):
+    assert main(["simulate", str(tmp_path / "x"), *bad]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_list_scenes(capsys):
+    assert main(["simulate", "--list-scenes"]) == 0
+    assert capsys.readouterr().out.split() == list(SCENES)
+
+
+def test_suite_configs():
+    folder = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
+    names = yaml.safe_load((folder / "suite.yaml").read_text())["sequences"]
+    assert len(names) >= 5
+    combos = set()
+    for n in names:
+        p = load_params(f"benchmark/{n}.yaml")
+        assert 100 <= p.frames <= 300 and p.camera.width >= 320 and p.camera.height >= 240
+        assert p.events.threshold_pos == p.events.threshold_neg == 0.2
+        combos.add((p.scene.name, p.trajectory.speed, p.camera.exposure_s, p.camera.noise, p.camera.gain))
+    assert len(combos) == len(names) and len({c[0] for c in combos}) >= 5
+    easy, hard = load_params("benchmark/easy.yaml"), load_params("benchmark/hard.yaml")
+    assert easy.trajectory.speed < hard.trajectory.speed and easy.camera.exposure_s < hard.camera.exposure_s
+    assert hard.camera.noise and not easy.camera.noise
+
+
+def test_suite_rejects_per_sequence_options(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path), "--suite", "--scene", "office"]) == 2
+    assert "--suite" in capsys.readouterr().err
+
+
+def test_demo_sequence_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("MOTIONGS_CACHE", str(tmp_path / "cache"))
+    root = demo_sequence(frames=3, size=(32, 24))
+    assert root.parent == tmp_path / "cache" and len(read_sequence(root)) == 3
+    stamp = (root / "meta.yaml").stat().st_mtime_ns
+    assert demo_sequence(frames=3, size=(32, 24)) == root
+    assert (root / "meta.yaml").stat().st_mtime_ns == stamp  # reused, not regenerated
+    assert not list((tmp_path / "cache").glob("*.tmp-*"))
