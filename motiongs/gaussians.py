@@ -147,10 +147,11 @@ class GaussianMap:
 
     def densify_and_prune(self, grad_threshold: float, extent: float, split_scale: float, prune_opacity: float,
                           prune_scale: float, max_gaussians: int, optimizer=None,
-                          generator: torch.Generator | None = None) -> tuple[int, int, int]:
+                          generator: torch.Generator | None = None) -> tuple[int, int, int, torch.Tensor]:
         """Adaptive density control (3DGS): clone small and split large Gaussians whose mean screen
         gradient exceeds ``grad_threshold``; prune transparent or oversized ones. Returns
-        (cloned, split, pruned)."""
+        (cloned, split, pruned, keep): ``keep`` [N + cloned + 2 split] says which of the Gaussians
+        after appending survived (to re-index anything measured per Gaussian)."""
         grad = self.grad_accum / self.grad_count.clamp_min(1)
         big = self.scales.max(dim=-1).values > split_scale * extent
         hot = grad >= grad_threshold
@@ -174,7 +175,7 @@ class GaussianMap:
         self.keep(~drop, optimizer)
         self.grad_accum.zero_()
         self.grad_count.zero_()
-        return n_clone, n_split, int(drop.sum())
+        return n_clone, n_split, int(drop.sum()), ~drop
 
     def _split_children(self, mask: torch.Tensor, generator) -> GaussianMap:
         """Two children per parent, drawn from the parent's Gaussian, 1.6x smaller (3DGS)."""

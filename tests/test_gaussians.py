@@ -76,10 +76,10 @@ def test_densify_clone_split_prune(rng, device):
     grad = torch.tensor([1.0, 0.0, 1.0, 0.0, 0.0, 0.0], device=device)  # 0 clones, 2 splits
     g.accumulate_grad(grad, torch.ones(6, dtype=torch.bool, device=device))
     parent_mean = g.means[2].detach().clone()
-    n_clone, n_split, n_pruned = g.densify_and_prune(0.5, extent=1.0, split_scale=0.01, prune_opacity=0.05,
+    n_clone, n_split, n_pruned, keep = g.densify_and_prune(0.5, extent=1.0, split_scale=0.01, prune_opacity=0.05,
                                                      prune_scale=10.0, max_gaussians=100, generator=rng)
     assert (n_clone, n_split, n_pruned) == (1, 1, 2)  # pruned: the split parent and the transparent one
-    assert len(g) == 6 + 1 + 2 - 2
+    assert len(g) == 6 + 1 + 2 - 2 and keep.tolist() == [True, True, False, True, True, False, True, True, True]
     s = g.scales.detach()
     children = torch.isclose(s.max(-1).values, torch.tensor(0.1 / 1.6, device=device))
     assert int(children.sum()) == 2

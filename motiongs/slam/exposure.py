@@ -1,0 +1,114 @@
+"""One exposure, rendered the way the ablation switches say, plus the event terms that go with it.
+
+``prepare_exposure`` runs once per (frame, pose estimate): it associates the exposure's events with
+the projected Gaussians (eqs. 3-4), builds the spatial prior and the renderer's covariance addend
+(eq. 5) when spatial modulation is on, and picks the sub-frame count (eqs. 7-8) when temporal
+modulation is on. ``render_exposure`` is then called at every optimisation step (eq. 1 / 2), and
+``event_terms`` evaluates L_LI (eq. 12) and L_shape (eq. 6) on that render.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from motiongs import blur, lie, render
+from motiongs.events.stream import EventStream
+from motiongs.gaussians import GaussianMap
+from motiongs.slam.config import Config
+
+
+@dataclass
+class ExposureContext:
+    """What stays fixed while one exposure's poses (or the map) are optimised."""
+
+    n_samples: int  # sub-frames of the exposure integral (1 without the blur model)
+    events: EventStream | None  # the events inside [t_start, t_end] (None when events are off)
+    t_start: float
+    t_end: float
+    stats: object | None = None  # events.MotionStats of the Gaussians (None when events are off)
+    prior: torch.Tensor | None = None  # [N, 2, 2] event-aligned prior covariance (spatial modulation)
+    covars2d_add: torch.Tensor | None = None  # [N, 2, 2] blur addend for the renderer (spatial modulation)
+    visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
+
+
+def raster_kwargs(cfg: Config) -> dict:
+    r = cfg.render
+    return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": r.eps2d, "tile_size": r.tile_size}
+
+
+def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int, cfg: Config,
+                 render_mode: str = "RGB") -> tuple[torch.Tensor, torch.Tensor, dict]:
+    """One pinhole render. viewmat [4, 4], K [3, 3] -> (render [H, W, X], alpha [H, W, 1], meta for C = 1)."""
+    out, alpha, meta = render.rasterization(*gmap.render_args(), viewmat[None], K[None], width, height,
+                                            render_mode=render_mode, **raster_kwargs(cfg))
+    return out[0], alpha[0], meta
+
+
+def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Tensor:
+    """The mid-exposure pose on the geodesic (eq. 2 at t = 1/2). [4, 4] -> [4, 4]."""
+    return lie.interpolate(viewmat_start, viewmat_end, 0.5)
+
+
+def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
+                     width: int, height: int, events: EventStream | None, t_start: float, t_end: float,
+                     cfg: Config) -> ExposureContext:
+    m = cfg.method
+    if not m.blur_model:
+        return ExposureContext(1, None, t_start, t_end)
+    use_events = m.event_loss and events is not None and len(events) > 0
+    ctx = ExposureContext(cfg.blur.n0, events if use_events else None, t_start, t_end)
+    if not (use_events and (m.spatial_modulation or m.temporal_modulation)) or len(gmap) == 0:
+        return ctx
+    from motiongs.events import associate, modulation
+
+    with torch.no_grad():
+        _, _, meta = render_sharp(gmap, mid_pose(viewmat_start, viewmat_end), K, width, height, cfg)
+        means2d, covars2d = meta["means2d"][0], meta["covars2d"][0]  # [N, 2], [N, 2, 2]
+        visible = meta["n_touched"][0] > 0
+        stats = associate(events, means2d, covars2d, t_start, t_end, cfg.events.tau, cfg=cfg.events, valid=visible)
+    ctx.stats, ctx.visible = stats, visible
+    if m.temporal_modulation and bool(visible.any()):
+        exposure = max(t_end - t_start, 1e-9)
+        speed = float(stats.nu[visible].mean()) / exposure  # eq. 7; nu is a displacement over the exposure
+        ctx.n_samples = blur.num_samples(speed, exposure, cfg.blur)
+    if m.spatial_modulation:
+        ctx.prior = modulation.spatial_prior(stats, covars2d, cfg.events)
+        ctx.covars2d_add = modulation.blur_covariance_addend(stats, covars2d, cfg.events, n_subframes=ctx.n_samples)
+    return ctx
+
+
+def render_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
+                    width: int, height: int, ctx: ExposureContext, cfg: Config) -> blur.BlurredRender:
+    """The modelled observation: the exposure integral (blur model) or one sharp render at T_start (A0)."""
+    if not cfg.method.blur_model:
+        out, alpha, meta = render.rasterization(*gmap.render_args(), viewmat_start[None], K[None], width, height,
+                                                **raster_kwargs(cfg))
+        times = torch.full((1,), 0.5, dtype=viewmat_start.dtype, device=viewmat_start.device)
+        return blur.BlurredRender(out[0], out, alpha, meta, times, viewmat_start[None])
+    return blur.render_blurred(*gmap.render_args(), viewmat_start, viewmat_end, K, width, height, ctx.n_samples,
+                               covars2d_add=ctx.covars2d_add, **raster_kwargs(cfg))
+
+
+def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config) -> dict[str, torch.Tensor]:
+    """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled."""
+    terms: dict[str, torch.Tensor] = {}
+    if ctx.events is None:
+        return terms
+    from motiongs.events import loss as event_loss_mod
+
+    theta = cfg.events.contrast_threshold
+    terms["event"] = event_loss_mod.event_loss(result.subframes, result.times, ctx.events, ctx.t_start, ctx.t_end,
+                                               theta, cfg.events)
+    if ctx.prior is not None:
+        from motiongs.events import modulation
+
+        # L_shape constrains the projection of the 3D Gaussian itself (the renderer's covars2d include
+        # the blur addend, which is fixed here): take the mid-exposure sub-frame, addend removed.
+        mid = result.meta["covars2d"].shape[0] // 2
+        covars2d_hat = result.meta["covars2d"][mid]  # [N, 2, 2]
+        if ctx.covars2d_add is not None:
+            covars2d_hat = covars2d_hat - ctx.covars2d_add
+        terms["shape"] = modulation.shape_loss(covars2d_hat, ctx.prior, ctx.visible)
+    return terms

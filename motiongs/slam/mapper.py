@@ -1,0 +1,291 @@
+"""The mapping back-end (paper, Mapping with Keyframe Management): monocular initialisation, Gaussian
+insertion at new keyframes, window bundle adjustment (eq. 13), densify/prune, final refinement.
+
+Every keyframe keeps its blurred image, its events and its exposure poses (T_start, T_end) as base
+poses plus optimisable left deltas. The window BA renders each selected keyframe with the exposure
+integral and minimises lambda_photo L_photo + lambda_evt L_LI + lambda_shape L_shape per keyframe plus
+lambda_iso times the isotropy regulariser, over the Gaussians and the poses of the newest keyframes.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+import torch
+
+from motiongs import lie
+from motiongs.events.stream import EventStream
+from motiongs.gaussians import GaussianMap
+from motiongs.slam import exposure, losses
+from motiongs.slam.config import Config
+from motiongs.slam.keyframes import KeyframeWindow
+
+
+@dataclass
+class Keyframe:
+    frame_index: int
+    image: torch.Tensor  # [H, W, 3] the observed (blurred) image
+    events: EventStream | None
+    t_start: float
+    t_end: float
+    base: torch.Tensor  # [2, 4, 4] world-to-camera exposure start and end (end = start without blur model)
+    brightness: torch.Tensor  # [2] affine (a, b), a leaf optimised with the poses
+    visible: torch.Tensor  # [N] bool, Gaussians visible when the keyframe was made
+    rho: torch.Tensor = field(default=None)  # [2, 3] translation parts of the left deltas, a leaf
+    omega: torch.Tensor = field(default=None)  # [2, 3] rotation parts, a leaf
+    ctx: exposure.ExposureContext | None = None  # event context for the map version ``ctx_version``
+    ctx_version: int = -1
+
+    def __post_init__(self):
+        self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
+        self.omega = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
+        self.brightness = self.brightness.detach().clone().requires_grad_(True)
+
+    def viewmats(self) -> tuple[torch.Tensor, torch.Tensor]:
+        T = lie.apply_delta(self.base, torch.cat([self.rho, self.omega], -1))
+        return T[0], T[1]
+
+    def fold(self, blur_model: bool) -> None:
+        """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
+        Without the blur model the exposure has one pose: the end follows the start."""
+        with torch.no_grad():
+            T = torch.stack(self.viewmats())
+            self.base = (T if blur_model else T[:1].expand(2, 4, 4)).detach().clone()
+            self.rho.zero_()
+            self.omega.zero_()
+
+
+class Mapper:
+    def __init__(self, cfg: Config, K: torch.Tensor, width: int, height: int, generator: torch.Generator):
+        self.cfg, self.K, self.width, self.height = cfg, K, width, height  # K [3, 3]
+        self.device = K.device
+        self.gen = generator  # CPU generator: draws are the same on every device
+        self.gmap = GaussianMap.empty(self.device)
+        self.keyframes: list[Keyframe] = []
+        self.window = KeyframeWindow(cfg.keyframes)
+        self.extent = cfg.mapping.init_depth_mean  # scene scale: monocular maps are in units of it
+        self.opt = None
+        self.lock = threading.RLock()  # held while the map changes; the tracker snapshots under it
+        self.iteration = 0  # BA iterations so far (densify schedule)
+        self.version = 0  # bumped whenever the map changes structure (event contexts go stale)
+
+    # ------------------------------------------------------------------ set-up
+    def _lrs(self) -> dict[str, float]:
+        m = self.cfg.mapping
+        return {"means": m.lr_means * self.extent, "quats": m.lr_quats, "log_scales": m.lr_scales,
+                "opacity_logits": m.lr_opacity, "sh_dc": m.lr_colors}
+
+    def snapshot(self) -> GaussianMap:
+        with self.lock:
+            return self.gmap.detached()
+
+    def initialise(self, frame_index: int, image: torch.Tensor, events: EventStream | None, t_start: float,
+                   t_end: float, viewmat: torch.Tensor, iters: int | None = None) -> None:
+        """Frame 0: depths drawn from N(init_depth_mean, init_depth_std^2) (MonoGS' monocular choice: no
+        depth is known; the map's scale is fixed by this mean), twice the keyframe density, then
+        ``init_iters`` BA iterations on this keyframe alone."""
+        m = self.cfg.mapping
+        with self.lock:
+            n = max(1, self.width * self.height * 2 // m.sample_stride)
+            depth = m.init_depth_mean + m.init_depth_std * torch.randn(n, generator=self.gen)
+            self._insert(image, viewmat, depth.clamp_min(0.2 * m.init_depth_mean).to(self.device), n)
+            self.opt = self.gmap.optimizer(self._lrs())
+            kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
+                          torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
+                                                                          device=self.device))
+            self.keyframes.append(kf)
+            self.window.add(0, kf.visible)
+        self.optimise(m.init_iters if iters is None else iters)
+
+    def add_keyframe(self, frame_index: int, image: torch.Tensor, events: EventStream | None, t_start: float,
+                     t_end: float, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor,
+                     brightness: torch.Tensor, visible: torch.Tensor) -> None:
+        """A new keyframe: Gaussians from its rendered depth, then into the window (may evict)."""
+        m = self.cfg.mapping
+        with self.lock:
+            mid = exposure.mid_pose(viewmat_start, viewmat_end)
+            with torch.no_grad():
+                depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, self.K, self.width, self.height,
+                                                            self.cfg, render_mode="ED")
+            n = max(1, self.width * self.height // m.sample_stride)
+            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+            depth = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
+            self._insert(image, mid, depth, n, pix)
+            kf = Keyframe(frame_index, image, events, t_start, t_end,
+                          torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible)
+            self.keyframes.append(kf)
+            self.window.add(len(self.keyframes) - 1, visible)
+            self.version += 1
+
+    def _depth_at(self, depth: torch.Tensor, alpha: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
+        """Rendered depth where the map is opaque (alpha > 0.95); elsewhere the median opaque depth with
+        noise of the opaque depths' spread (MonoGS' monocular rule). depth, alpha [H, W]; pix [n]."""
+        d, a = depth.reshape(-1), alpha.reshape(-1)
+        solid = a > 0.95
+        if bool(solid.any()):
+            med, std = d[solid].median(), d[solid].std().nan_to_num(0.0)
+        else:
+            med, std = torch.tensor(self.cfg.mapping.init_depth_mean), torch.tensor(self.cfg.mapping.init_depth_std)
+        noise = torch.randn(len(pix), generator=self.gen).to(self.device)
+        fill = (med + 0.5 * std * noise).clamp_min(0.2 * float(med))
+        return torch.where(solid[pix], d[pix], fill)
+
+    def _insert(self, image: torch.Tensor, viewmat: torch.Tensor, depth: torch.Tensor, n: int,
+                pix: torch.Tensor | None = None) -> None:
+        """Back-project pixels ``pix`` [n] (random when None) at ``depth`` [n] from ``viewmat`` [4, 4]:
+        isotropic Gaussians as wide as their share of the image (sqrt(H W / n) pixels apart)."""
+        if pix is None:
+            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+        u = (pix % self.width).float() + 0.5
+        v = torch.div(pix, self.width, rounding_mode="floor").float() + 0.5
+        K = self.K
+        cam = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1) * depth[:, None]
+        c2w = lie.se3_inverse(viewmat)
+        world = cam @ c2w[:3, :3].T + c2w[:3, 3]
+        spacing = (self.width * self.height / n) ** 0.5  # pixels between neighbouring samples
+        scales = 0.5 * spacing * depth / K[0, 0]
+        rgb = image.reshape(-1, 3)[pix]
+        new = GaussianMap.from_points(world, rgb, scales, self.cfg.mapping.init_opacity)
+        self.gmap.append(new, self.opt)
+
+    # ------------------------------------------------------------------ bundle adjustment
+    def optimise(self, iters: int, refine: bool = False) -> float:
+        """``iters`` window BA iterations (``refine``: every keyframe, Gaussians only, no densify).
+        Returns the last loss."""
+        cfg, m = self.cfg, self.cfg.mapping
+        loss_value = 0.0
+        if iters <= 0:
+            return loss_value
+        with self.lock:
+            pose_kfs = [] if refine else self._pose_keyframes()
+            pose_opt = self._pose_optimizer(pose_kfs)
+        for _ in range(iters):
+            with self.lock:  # per iteration, so a concurrent tracker can snapshot the map in between
+                selection = self._selection(refine)
+                self.opt.zero_grad(set_to_none=True)
+                if pose_opt is not None:
+                    pose_opt.zero_grad(set_to_none=True)
+                total = cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
+                means2d = []
+                for kf in selection:
+                    term, meta = self._keyframe_loss(kf)
+                    total = total + term / len(selection)
+                    if meta["means2d"].requires_grad:
+                        meta["means2d"].retain_grad()
+                        means2d.append(meta)
+                total.backward()
+                self.opt.step()
+                if pose_opt is not None:
+                    pose_opt.step()
+                self._accumulate_densify_stats(means2d)
+                self.iteration += 1
+                loss_value = float(total.detach())
+                if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
+                    self.densify()
+        with self.lock:
+            for kf in pose_kfs:
+                kf.fold(cfg.method.blur_model)
+        return loss_value
+
+    def _pose_keyframes(self) -> list[Keyframe]:
+        """The newest pose_window keyframes of the window; keyframe 0's start pose fixes the gauge."""
+        ids = self.window.ids[-self.cfg.mapping.pose_window:] if self.cfg.mapping.pose_window > 0 else []
+        return [self.keyframes[i] for i in ids]
+
+    def _pose_optimizer(self, kfs: list[Keyframe]):
+        if not kfs:
+            return None
+        tc, scale = self.cfg.tracking, self.cfg.mapping.pose_lr_scale
+        return torch.optim.Adam([
+            {"params": [kf.brightness for kf in kfs], "lr": tc.lr_exposure},
+            {"params": [kf.rho for kf in kfs], "lr": scale * tc.lr_trans},
+            {"params": [kf.omega for kf in kfs], "lr": scale * tc.lr_rot},
+        ])
+
+    def _selection(self, refine: bool) -> list[Keyframe]:
+        if refine:
+            i = int(torch.randint(0, len(self.keyframes), (1,), generator=self.gen))
+            return [self.keyframes[i]]
+        chosen = list(self.window.ids)
+        others = [i for i in range(len(self.keyframes)) if i not in chosen]
+        if others and self.cfg.mapping.extra_keyframes > 0:
+            order = torch.randperm(len(others), generator=self.gen)[: self.cfg.mapping.extra_keyframes]
+            chosen += [others[int(j)] for j in order]
+        return [self.keyframes[i] for i in chosen]
+
+    def _keyframe_loss(self, kf: Keyframe) -> tuple[torch.Tensor, dict]:
+        cfg = self.cfg
+        vs, ve = kf.viewmats()
+        if kf.frame_index == self.keyframes[0].frame_index:
+            vs = kf.base[0]  # gauge: the first exposure start stays where it is
+        if not cfg.method.blur_model:
+            ve = vs
+        if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
+            kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
+                                               self.height, kf.events, kf.t_start, kf.t_end, cfg)
+            kf.ctx_version = self.version
+        result = exposure.render_exposure(self.gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
+        pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
+        weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
+        total = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
+        terms = exposure.event_terms(result, kf.ctx, cfg)
+        if "event" in terms:
+            total = total + cfg.loss.lambda_evt * terms["event"]
+        if "shape" in terms:
+            total = total + cfg.loss.lambda_shape * terms["shape"]
+        return total, result.meta
+
+    def _accumulate_densify_stats(self, metas: list[dict]) -> None:
+        """Screen-space mean gradients in 3DGS' normalisation (pixels scaled by half the image size)."""
+        half = torch.tensor([0.5 * self.width, 0.5 * self.height], device=self.device)
+        for meta in metas:
+            g = meta["means2d"].grad
+            if g is None:
+                continue
+            norm = (g * half).sum(0).norm(dim=-1)  # [N] summed over the exposure's sub-frames
+            seen = (meta["radii"] > 0).any(-1).any(0)
+            self.gmap.accumulate_grad(norm, seen)
+
+    def densify(self) -> None:
+        m = self.cfg.mapping
+        with self.lock:
+            *_, keep = self.gmap.densify_and_prune(m.densify_grad, self.extent, m.split_scale, m.prune_opacity,
+                                                   m.prune_scale, m.max_gaussians, self.opt, self.gen)
+            self.window.remap(keep)
+            for kf in self.keyframes:
+                v = kf.visible
+                v = torch.cat([v, v.new_zeros(len(keep) - len(v))]) if len(v) < len(keep) else v
+                kf.visible = v[keep]
+            self.version += 1
+
+    def final_refine(self, iters: int) -> float:
+        """Gaussians only, every keyframe in turn, poses fixed (MonoGS' final colour refinement)."""
+        return self.optimise(iters, refine=True)
+
+    # ------------------------------------------------------------------ persistence
+    def state_dict(self) -> dict:
+        return {
+            "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "window": list(self.window.ids),
+            "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats()).detach().cpu(),
+                           "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
+                           "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
+        }
+
+    def load_state_dict(self, state: dict, load_keyframe) -> None:
+        """Restore a checkpoint; ``load_keyframe(frame_index) -> (image [H, W, 3], events)`` re-reads the
+        observations (they are not stored in checkpoints)."""
+        dev = self.device
+        with self.lock:
+            self.gmap = GaussianMap.from_state_dict(state["gaussians"], dev)
+            self.opt = self.gmap.optimizer(self._lrs())
+            self.iteration = int(state["iteration"])
+            self.keyframes = []
+            for k in state["keyframes"]:
+                image, events = load_keyframe(k["frame_index"])
+                self.keyframes.append(Keyframe(k["frame_index"], image, events, k["t_start"], k["t_end"],
+                                               k["base"].to(dev), k["brightness"].to(dev), k["visible"].to(dev)))
+            self.window = KeyframeWindow(self.cfg.keyframes)
+            self.window.ids = [int(i) for i in state["window"]]
+            self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}
+            self.version += 1

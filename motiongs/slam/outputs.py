@@ -1,0 +1,126 @@
+"""A run folder (DESIGN section 6): config.yaml, trajectory.txt, keyframes.txt, map.ply, renders/,
+metrics.json, trajectory.png (estimate vs ground truth, Sim(3)-aligned) and side_by_side.png
+(blurred input | our render | sharp ground truth)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from motiongs import lie
+from motiongs.data.images import save_image
+from motiongs.data.sequence import load_frame_image, load_sharp_image
+from motiongs.data.tum import Trajectory, write_tum
+from motiongs.errors import MotionGSError
+from motiongs.eval import protocol
+from motiongs.slam import exposure
+from motiongs.slam.config import Config, save_config
+
+
+def frame_c2w(rec, frame) -> np.ndarray:
+    """Camera-to-world [4, 4] at the frame's timestamp, on the geodesic of its exposure (eq. 2)."""
+    span = frame.t_end - frame.t_start
+    s = float(np.clip((frame.t - frame.t_start) / span, 0.0, 1.0)) if span > 0 else 0.5
+    V = lie.interpolate(rec.viewmat_start.double(), rec.viewmat_end.double(), s)
+    return lie.se3_inverse(V).cpu().numpy()
+
+
+def trajectory(slam) -> Trajectory:
+    idx = sorted(slam.state.records)
+    frames = [slam.seq.frames[i] for i in idx]
+    c2w = np.stack([frame_c2w(slam.state.records[i], f) for i, f in zip(idx, frames)])
+    return Trajectory(t=np.array([f.t for f in frames]), c2w=c2w)
+
+
+def render_frame(slam, i: int) -> np.ndarray:
+    """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1]."""
+    rec = slam.state.records[i]
+    with torch.no_grad():
+        img, _, _ = exposure.render_sharp(slam.mapper.gmap, exposure.mid_pose(rec.viewmat_start, rec.viewmat_end),
+                                          slam.K, slam.width, slam.height, slam.cfg)
+    return img[..., :3].clamp(0, 1).cpu().numpy()
+
+
+def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dict:
+    """Write every output of a finished run; returns the metrics (also in metrics.json)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_config(cfg, run_dir / "config.yaml")
+    est = trajectory(slam)
+    write_tum(run_dir / "trajectory.txt", est)
+    keyframes = sorted(slam.state.keyframes)
+    (run_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in keyframes))
+    slam.mapper.gmap.save_ply(run_dir / "map.ply")
+    eval_frames = protocol.eval_frame_indices(slam.n_frames, keyframes)
+    if cfg.system.save_renders:
+        for i in eval_frames:
+            save_image(run_dir / protocol.RENDER_NAME.format(i), render_frame(slam, i))
+    records = slam.state.records
+    failures = [i for i, r in records.items() if r.failed]
+    run_metrics = {
+        "seconds": slam.state.seconds, "fps": len(records) / max(slam.state.seconds, 1e-9),
+        "device": str(slam.device), "n_gaussians": len(slam.mapper.gmap),
+        "tracking_failures": failures, "n_tracking_failures": len(failures),
+        "tracking_iters_mean": float(np.mean([r.iters for r in records.values()])),
+        "tracking_inlier_ratio_min": float(min(r.inlier_ratio for r in records.values())),
+        "subframes_mean": float(np.mean([r.n_samples for r in records.values()])),
+    }
+    protocol.write_metrics(run_dir / "metrics.json", run_metrics)
+    metrics = dict(run_metrics)
+    if evaluate:
+        metrics.update(protocol.evaluate_run(run_dir, slam.seq.root, device=slam.device))
+    if slam.seq.groundtruth is not None:
+        plot_trajectory(run_dir / "trajectory.png", est, slam.seq.groundtruth)
+    if eval_frames or keyframes:
+        side_by_side(run_dir / "side_by_side.png", slam, (eval_frames or keyframes)[len(eval_frames or keyframes) // 2])
+    return metrics
+
+
+def _display(img: np.ndarray) -> np.ndarray:
+    """Linear [H, W, 3] RGB in [0, 1] -> 8-bit BGR with a display gamma."""
+    return cv2.cvtColor((np.clip(img, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
+
+
+def side_by_side(path: Path, slam, i: int) -> None:
+    frame = slam.seq.frames[i]
+    panels = [("blurred input", load_frame_image(slam.seq, frame)), ("MotionGS render", render_frame(slam, i))]
+    sharp = load_sharp_image(slam.seq, frame)
+    if sharp is not None:
+        panels.append(("ground truth", sharp))
+    scale = max(1, 256 // slam.width)
+    tiles = []
+    for label, img in panels:
+        tile = cv2.resize(_display(img), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+        tile = cv2.copyMakeBorder(tile, 22, 0, 0, 4, cv2.BORDER_CONSTANT, value=(255, 255, 255))
+        cv2.putText(tile, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    cv2.imwrite(str(path), np.concatenate(tiles, axis=1))
+
+
+def plot_trajectory(path: Path, est: Trajectory, gt: Trajectory, size: int = 600) -> None:
+    """Top view on the two axes along which the ground truth moves most, estimate Sim(3)-aligned."""
+    from motiongs.eval.ate import apply_alignment, ate
+
+    try:
+        result = ate(est, gt, "sim3")
+    except MotionGSError:
+        return  # too few poses to align: no plot
+    aligned = apply_alignment(est, result).positions
+    ref = gt.positions
+    axes = np.argsort(-np.ptp(ref, axis=0))[:2]
+    both = np.concatenate([ref[:, axes], aligned[:, axes]])
+    lo, hi = both.min(0), both.max(0)
+    span = max(float((hi - lo).max()), 1e-6)
+    margin = 40
+    to_px = lambda p: (margin + (p[:, axes] - lo) / span * (size - 2 * margin)).astype(np.int32)
+    canvas = np.full((size, size, 3), 255, np.uint8)
+    cv2.polylines(canvas, [to_px(ref)], False, (60, 160, 60), 2, cv2.LINE_AA)
+    cv2.polylines(canvas, [to_px(aligned)], False, (40, 40, 220), 2, cv2.LINE_AA)
+    names = "xyz"
+    cv2.putText(canvas, f"ground truth (green) vs estimate (red), axes {names[axes[0]]}{names[axes[1]]}",
+                (10, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(canvas, f"ATE RMSE {result.rmse_cm:.2f} cm (Sim(3), all frames)", (10, size - 12),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), canvas)

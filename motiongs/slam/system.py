@@ -1,0 +1,267 @@
+"""The SLAM system: the tracking front-end and the mapping back-end over one sequence.
+
+Sequential mode (``system.sequential``, deterministic, for tests) tracks a frame, and when it becomes a
+keyframe inserts it and runs the window BA before the next frame. Concurrent mode runs the back-end in
+a thread fed by a keyframe queue; the front-end tracks against a snapshot of the map taken under the
+mapper's lock at each frame, so both share the device. ``track_only`` localises against a frozen map.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motiongs import lie
+from motiongs.data.sequence import load_frame_image, load_sharp_image
+from motiongs.data.types import Sequence
+from motiongs.errors import DataError
+from motiongs.gaussians import GaussianMap
+from motiongs.slam import exposure
+from motiongs.slam.config import Config
+from motiongs.slam.keyframes import is_new_keyframe
+from motiongs.slam.mapper import Mapper
+from motiongs.slam.tracker import Tracker, TrackResult, predict
+
+CHECKPOINT = "checkpoint.pt"
+
+
+@dataclass
+class FrameRecord:
+    """Per-frame outcome, kept for outputs and metrics."""
+
+    viewmat_start: torch.Tensor  # [4, 4]
+    viewmat_end: torch.Tensor  # [4, 4]
+    brightness: torch.Tensor  # [2]
+    loss: float = 0.0
+    inlier_ratio: float = 1.0
+    iters: int = 0
+    failed: bool = False
+    n_samples: int = 1
+    keyframe: bool = False
+
+
+@dataclass
+class RunState:
+    records: dict[int, FrameRecord] = field(default_factory=dict)
+    keyframes: list[int] = field(default_factory=list)  # frame indices
+    seconds: float = 0.0
+
+
+class SLAM:
+    def __init__(self, seq: Sequence, cfg: Config, device: torch.device, progress=None):
+        self.seq, self.cfg, self.device, self.progress = seq, cfg, device, progress
+        c = seq.calib
+        self.width, self.height = c.width, c.height
+        self.K = torch.tensor(c.K, dtype=torch.float32, device=device)  # [3, 3]
+        self.gen = torch.Generator().manual_seed(cfg.system.seed)
+        self.tracker = Tracker(cfg, self.K, self.width, self.height)
+        self.mapper = Mapper(cfg, self.K, self.width, self.height, self.gen)
+        self.state = RunState()
+        n = len(seq.frames)
+        self.n_frames = min(n, cfg.system.max_frames) if cfg.system.max_frames > 0 else n
+        if cfg.system.input == "sharp" and any(f.sharp_path is None for f in seq.frames[: self.n_frames]):
+            raise DataError(seq.root, "system.input=sharp needs the sharp ground-truth images (sharp.txt)")
+        self.uses_events = cfg.method.blur_model and cfg.method.event_loss
+        if self.uses_events and seq.events is None:
+            raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
+                                      "run with --config ablation/a1.yaml (or a0) for frames only")
+
+    # ------------------------------------------------------------------ inputs
+    def image(self, i: int) -> torch.Tensor:  # [H, W, 3]
+        f = self.seq.frames[i]
+        img = load_sharp_image(self.seq, f) if self.cfg.system.input == "sharp" else load_frame_image(self.seq, f)
+        return torch.from_numpy(np.ascontiguousarray(img)).float().to(self.device)
+
+    def events(self, i: int):
+        if not self.uses_events:
+            return None
+        f = self.seq.frames[i]
+        return self.seq.events.slice(f.t_start, f.t_end)
+
+    # ------------------------------------------------------------------ the run
+    def run(self, checkpoint_dir: Path | None = None, resume: bool = False) -> RunState:
+        cfg = self.cfg
+        start = 0
+        if resume and checkpoint_dir is not None and (checkpoint_dir / CHECKPOINT).is_file():
+            start = self._load_checkpoint(checkpoint_dir / CHECKPOINT)
+        backend = None if cfg.system.sequential else Backend(self.mapper, cfg.mapping.iters)
+        if backend is not None:
+            backend.start()
+        t0 = time.perf_counter() - self.state.seconds
+        try:
+            for i in range(start, self.n_frames):
+                self._step(i, backend)
+                self.state.seconds = time.perf_counter() - t0
+                if self.progress is not None:
+                    self.progress.update(self, i)
+                every = cfg.system.checkpoint_every
+                if checkpoint_dir is not None and every > 0 and (i + 1) % every == 0 and i + 1 < self.n_frames:
+                    if backend is not None:
+                        backend.drain()
+                    self._save_checkpoint(checkpoint_dir / CHECKPOINT, i + 1)
+        finally:
+            if backend is not None:
+                backend.stop()
+        if self.progress is not None:
+            self.progress.message("final refinement")
+        self.mapper.final_refine(cfg.mapping.final_refine_iters)
+        self._sync_keyframe_poses()
+        self.state.seconds = time.perf_counter() - t0
+        return self.state
+
+    def _step(self, i: int, backend) -> None:
+        f = self.seq.frames[i]
+        image, events = self.image(i), self.events(i)
+        if i == 0 and not self.mapper.keyframes:
+            eye = torch.eye(4, device=self.device)
+            self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye)
+            self._last_kf_visible = self.mapper.keyframes[0].visible
+            self.state.records[i] = FrameRecord(eye, eye, torch.zeros(2, device=self.device), keyframe=True)
+            self.state.keyframes.append(i)
+            return
+        self._sync_keyframe_poses()
+        res = self._track(i, image, events, self.mapper.snapshot())
+        last = self.state.keyframes[-1]
+        kf_record = self.state.records[last]
+        moved = _distance(exposure.mid_pose(res.viewmat_start, res.viewmat_end),
+                          exposure.mid_pose(kf_record.viewmat_start, kf_record.viewmat_end))
+        if not res.failed and is_new_keyframe(res.visible, self._last_kf_visible, moved, res.mean_depth,
+                                              self.cfg.keyframes):
+            self.state.records[i].keyframe = True
+            self.state.keyframes.append(i)
+            self._last_kf_visible = res.visible
+            job = (i, image, events, f.t_start, f.t_end, res.viewmat_start, res.viewmat_end, res.brightness,
+                   res.visible)
+            if backend is None:
+                self.mapper.add_keyframe(*job)
+                self.mapper.optimise(self.cfg.mapping.iters)
+            else:
+                backend.submit(job)
+
+    def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
+        f = self.seq.frames[i]
+        prev = [(r.viewmat_start, r.viewmat_end, self.seq.frames[j].t_start, self.seq.frames[j].t_end)
+                for j, r in sorted(self.state.records.items())[-2:]]
+        blur_model = self.cfg.method.blur_model
+        if self.cfg.tracking.constant_velocity:
+            init_s, init_e = predict(prev, f.t_start, f.t_end, blur_model)
+        else:
+            init_s, init_e = prev[-1][0], prev[-1][1]
+        brightness = self.state.records[max(self.state.records)].brightness
+        res = self.tracker.track(gmap, image, init_s, init_e, events, f.t_start, f.t_end, brightness)
+        self.state.records[i] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
+                                            res.inlier_ratio, res.iters, res.failed, res.n_samples)
+        return res
+
+    def _sync_keyframe_poses(self) -> None:
+        """Keyframe poses refined by the window BA replace their tracked estimates."""
+        with self.mapper.lock:
+            for kf in self.mapper.keyframes:
+                rec = self.state.records.get(kf.frame_index)
+                if rec is not None:
+                    rec.viewmat_start, rec.viewmat_end = (v.detach().clone() for v in kf.viewmats())
+
+    # ------------------------------------------------------------------ checkpoints
+    def _save_checkpoint(self, path: Path, next_frame: int) -> None:
+        self._sync_keyframe_poses()
+        state = {
+            "next_frame": next_frame, "mapper": self.mapper.state_dict(), "seconds": self.state.seconds,
+            "keyframes": list(self.state.keyframes), "generator": self.gen.get_state(),
+            "records": {i: {**r.__dict__, "viewmat_start": r.viewmat_start.cpu(), "viewmat_end": r.viewmat_end.cpu(),
+                            "brightness": r.brightness.cpu()} for i, r in self.state.records.items()},
+        }
+        tmp = path.with_suffix(".tmp")
+        torch.save(state, tmp)
+        tmp.replace(path)  # atomic: an interrupted save leaves the previous checkpoint intact
+
+    def _load_checkpoint(self, path: Path) -> int:
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as e:  # torch raises several types for damaged files
+            raise DataError(path, f"checkpoint is unreadable ({e}); delete it to start afresh") from None
+        dev = self.device
+        self.gen.set_state(state["generator"])
+        self.mapper.load_state_dict(state["mapper"], lambda i: (self.image(i), self.events(i)))
+        self.state.keyframes = list(state["keyframes"])
+        self.state.seconds = float(state["seconds"])
+        self._last_kf_visible = self.mapper.keyframes[-1].visible
+        self.state.records = {
+            int(i): FrameRecord(**{**r, "viewmat_start": r["viewmat_start"].to(dev),
+                                   "viewmat_end": r["viewmat_end"].to(dev), "brightness": r["brightness"].to(dev)})
+            for i, r in state["records"].items()}
+        return int(state["next_frame"])
+
+
+def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.device, progress=None) -> RunState:
+    """Localise every frame against a frozen map (``motiongs track``); frame 0 starts at the identity
+    (the pose the map's first keyframe had)."""
+    slam = SLAM(seq, cfg, device, progress)
+    frozen = gmap.detached()
+    eye = torch.eye(4, device=device)
+    t0 = time.perf_counter()
+    for i in range(slam.n_frames):
+        image, events = slam.image(i), slam.events(i)
+        if i == 0:
+            f = seq.frames[0]
+            res = slam.tracker.track(frozen, image, eye, eye, events, f.t_start, f.t_end)
+            slam.state.records[0] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
+                                                res.inlier_ratio, res.iters, res.failed, res.n_samples)
+        else:
+            slam._track(i, image, events, frozen)
+        slam.state.seconds = time.perf_counter() - t0
+        if progress is not None:
+            progress.update(slam, i, n_gaussians=len(frozen))
+    slam.mapper.gmap = frozen
+    return slam.state
+
+
+class Backend(threading.Thread):
+    """The mapping thread: inserts queued keyframes and runs the window BA after each."""
+
+    def __init__(self, mapper: Mapper, iters: int):
+        super().__init__(daemon=True, name="motiongs-mapper")
+        self.mapper, self.iters = mapper, iters
+        self.jobs: queue.Queue = queue.Queue()
+        self.error: BaseException | None = None
+
+    def submit(self, job) -> None:
+        self._check()
+        self.jobs.put(job)
+
+    def drain(self) -> None:
+        self.jobs.join()
+        self._check()
+
+    def stop(self) -> None:
+        self.jobs.put(None)
+        self.join()
+        self._check()
+
+    def _check(self) -> None:
+        if self.error is not None:
+            raise self.error
+
+    def run(self) -> None:
+        while True:
+            job = self.jobs.get()
+            try:
+                if job is None:
+                    return
+                if self.error is None:
+                    self.mapper.add_keyframe(*job)
+                    self.mapper.optimise(self.iters)
+            except BaseException as e:  # handed to the front-end, which re-raises it
+                self.error = e
+            finally:
+                self.jobs.task_done()
+
+
+def _distance(a: torch.Tensor, b: torch.Tensor) -> float:
+    """Distance between the camera centres of two viewmats [4, 4]."""
+    return float((lie.se3_inverse(a)[:3, 3] - lie.se3_inverse(b)[:3, 3]).norm())

@@ -1,0 +1,130 @@
+"""Blur-aware tracking (paper eqs. 10-12): per frame, optimise the exposure start and end poses against
+the frozen map so that the exposure-integral render matches the blurred image and the events.
+
+Parameters are left perturbations Exp(xi) T0 of the constant-velocity prediction T0, one 6-vector for
+T_start and one for T_end (A0: a single sharp pose, T_start = T_end), plus a per-frame affine
+brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
+``converge_eps``. The result carries a quality signal (final loss, inlier ratio) for failure detection.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from motiongs import lie
+from motiongs.events.stream import EventStream
+from motiongs.gaussians import GaussianMap
+from motiongs.slam import exposure, losses
+from motiongs.slam.config import Config
+
+
+@dataclass
+class TrackResult:
+    viewmat_start: torch.Tensor  # [4, 4] world-to-camera at the exposure start
+    viewmat_end: torch.Tensor  # [4, 4] at the exposure end (equal to start without the blur model)
+    brightness: torch.Tensor  # [2] affine (a, b): e^a C + b
+    loss: float  # final total loss
+    inlier_ratio: float  # masked pixels whose photometric residual is below tracking.inlier_residual
+    iters: int
+    converged: bool
+    failed: bool  # inlier_ratio below tracking.min_inlier_ratio
+    visible: torch.Tensor  # [N] bool, Gaussians touched in the final exposure render
+    mean_depth: float  # mean rendered depth at the mid-exposure pose (keyframe translation test)
+    n_samples: int
+
+
+def predict(prev: list[tuple[torch.Tensor, torch.Tensor, float, float]], t_start: float, t_end: float,
+            blur_model: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """Constant-velocity prediction of (T_start, T_end) from the last two tracked frames.
+
+    ``prev`` holds (viewmat_start [4, 4], viewmat_end [4, 4], t_start, t_end) of earlier frames, oldest
+    first. The velocity is the left twist between the last two mid-exposure poses per second, so
+    V(t) = Exp((t - t_b) xi) V_b; with one frame it is that frame's own intra-exposure motion (blur
+    model), or zero."""
+    vs, ve, ts, te = prev[-1]
+    vb, tb = exposure.mid_pose(vs, ve), 0.5 * (ts + te)
+    if len(prev) >= 2:
+        ps, pe, pts, pte = prev[-2]
+        va, ta = exposure.mid_pose(ps, pe), 0.5 * (pts + pte)
+    elif blur_model and te > ts:
+        va, ta, vb, tb = vs, ts, ve, te
+    else:
+        return (vb, vb) if not blur_model else (vs, ve)
+    rate = lie.se3_log(vb @ lie.se3_inverse(va)) / max(tb - ta, 1e-9)  # [6] per second
+    at = lambda t: lie.se3_exp((t - tb) * rate) @ vb
+    if not blur_model:
+        mid = at(0.5 * (t_start + t_end))
+        return mid, mid
+    return at(t_start), at(t_end)
+
+
+class Tracker:
+    def __init__(self, cfg: Config, K: torch.Tensor, width: int, height: int):
+        self.cfg, self.K, self.width, self.height = cfg, K, width, height  # K [3, 3]
+
+    def track(self, gmap: GaussianMap, image: torch.Tensor, init_start: torch.Tensor, init_end: torch.Tensor,
+              events: EventStream | None, t_start: float, t_end: float,
+              brightness: torch.Tensor | None = None) -> TrackResult:
+        """image [H, W, 3]; init_start, init_end [4, 4]; brightness [2] initial (a, b) or None."""
+        cfg, tc = self.cfg, self.cfg.tracking
+        dev = image.device
+        blur_model = cfg.method.blur_model
+        init_start, init_end = init_start.detach(), (init_end if blur_model else init_start).detach()
+        ctx = exposure.prepare_exposure(gmap, init_start, init_end, self.K, self.width, self.height, events,
+                                        t_start, t_end, cfg)
+        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block).float()
+
+        n_poses = 2 if blur_model else 1
+        rho = torch.zeros(n_poses, 3, device=dev, requires_grad=True)  # translation parts
+        omega = torch.zeros(n_poses, 3, device=dev, requires_grad=True)  # rotation parts
+        ab = (brightness.detach().clone() if brightness is not None else torch.zeros(2, device=dev))
+        ab.requires_grad_(True)
+        opt = torch.optim.Adam([{"params": [rho], "lr": tc.lr_trans}, {"params": [omega], "lr": tc.lr_rot},
+                                {"params": [ab], "lr": tc.lr_exposure}])
+        init = torch.stack([init_start, init_end])[:n_poses]  # [P, 4, 4]
+
+        def poses():
+            T = lie.apply_delta(init, torch.cat([rho, omega], -1))  # [P, 4, 4]
+            return T[0], T[-1]
+
+        converged, done = False, 0
+        for _ in range(tc.iters):
+            done += 1
+            opt.zero_grad(set_to_none=True)
+            total, _, _ = self._loss(gmap, *poses(), ab, image, mask, ctx)
+            total.backward()
+            before = torch.cat([rho, omega], -1).detach().clone()
+            opt.step()
+            if (torch.cat([rho, omega], -1).detach() - before).norm() < tc.converge_eps:
+                converged = True
+                break
+
+        with torch.no_grad():
+            vs, ve = poses()
+            total, result, residual = self._loss(gmap, vs, ve, ab, image, mask, ctx)
+            seen = mask * (result.alpha[..., 0] > 0.5).float()
+            inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
+            visible = (result.meta["n_touched"] > 0).any(0)
+            depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve), self.K, self.width,
+                                                    self.height, cfg, render_mode="ED")
+            solid = alpha[..., 0] > 0.5
+            mean_depth = float(depth[..., 0][solid].mean()) if bool(solid.any()) else 1.0
+        ratio = float(inliers)
+        return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
+                           ratio < tc.min_inlier_ratio, visible, mean_depth, ctx.n_samples)
+
+    def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
+        cfg = self.cfg
+        result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
+        pred = losses.apply_brightness(result.image[..., :3], ab)
+        # rendered opacity weights the residual (no map, no evidence); detached so that the pose cannot
+        # lower the loss by looking away from the map
+        weight = mask * result.alpha[..., 0].detach()
+        total = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
+        terms = exposure.event_terms(result, ctx, cfg)
+        if "event" in terms:
+            total = total + cfg.loss.lambda_evt * terms["event"]
+        residual = (pred - image).abs().mean(-1)  # [H, W]
+        return total, result, residual

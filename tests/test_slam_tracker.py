@@ -1,0 +1,97 @@
+"""The tracker on a tiny synthetic case: a textured wall of Gaussians rendered by the reference
+renderer at a known (blurred) exposure; the tracker starts from a perturbed pose and must recover it."""
+
+import pytest
+import torch
+
+from motiongs import blur, lie
+from motiongs.gaussians import GaussianMap
+from motiongs.slam import losses
+from motiongs.slam.config import Config
+from motiongs.slam.tracker import Tracker, predict
+
+W, H = 40, 30
+
+
+def wall(rng, device, n=400):
+    """Gaussians on a jittered grid at 1.5-3 m depth, random colours: a textured relief whose parallax
+    separates sideways translation from rotation."""
+    side = int(n ** 0.5)
+    u, v = torch.meshgrid(torch.linspace(-1.0, 1.0, side), torch.linspace(-0.75, 0.75, side), indexing="xy")
+    depth = 1.5 + 1.5 * torch.rand(side * side, generator=rng)
+    pts = torch.stack([u.reshape(-1) * depth, v.reshape(-1) * depth, depth], -1)
+    pts[:, :2] += 0.02 * torch.randn(side * side, 2, generator=rng)
+    rgb = torch.rand(side * side, 3, generator=rng)
+    return GaussianMap.from_points(pts.to(device), rgb.to(device), 0.04 * depth.to(device),
+                                   opacity=0.9)
+
+
+def intrinsics(device):
+    return torch.tensor([[24.0, 0, W / 2], [0, 24.0, H / 2], [0, 0, 1]], device=device)
+
+
+def pose(xi, device):
+    return lie.se3_exp(torch.tensor(xi, dtype=torch.float32, device=device))
+
+
+def position_error(a, b):  # camera centres of two viewmats
+    return (lie.se3_inverse(a)[:3, 3] - lie.se3_inverse(b)[:3, 3]).norm().item()
+
+
+@pytest.mark.parametrize("blur_model", [False, True])
+def test_tracker_recovers_perturbed_pose(rng, device, blur_model):
+    cfg = Config()
+    cfg.method.blur_model = blur_model
+    cfg.method.event_loss = False
+    cfg.blur.n0 = 5
+    cfg.tracking.iters = 80
+    cfg.tracking.converge_eps = 1e-6
+    K = intrinsics(device)
+    g = wall(rng, device)
+    T0 = pose([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], device)
+    T1 = pose([0.06, 0.01, 0.0, 0.0, 0.02, 0.0], device) if blur_model else T0
+    with torch.no_grad():
+        target = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, cfg.blur.n0).image
+    dx = (torch.rand(6, generator=rng) - 0.5) * torch.tensor([0.06, 0.06, 0.06, 0.03, 0.03, 0.03])
+    start = lie.apply_delta(T0, dx.to(device))
+    end = lie.apply_delta(T1, dx.to(device))
+    err0 = position_error(start, T0) + position_error(end, T1)
+    res = Tracker(cfg, K, W, H).track(g, target, start, end, None, 0.0, 0.01)
+    err = position_error(res.viewmat_start, T0) + position_error(res.viewmat_end, T1)
+    assert err < 0.35 * err0 + 2e-3, (err0, err)
+    assert not res.failed and res.inlier_ratio > 0.8
+    assert res.visible.sum() > 50 and 1.5 < res.mean_depth < 3.0
+
+
+def test_tracker_flags_failure_on_unrelated_image(rng, device):
+    cfg = Config()
+    cfg.method.blur_model = False
+    cfg.tracking.iters = 5
+    K = intrinsics(device)
+    g = wall(rng, device)
+    noise = torch.rand(H, W, 3, generator=rng).to(device)
+    res = Tracker(cfg, K, W, H).track(g, noise, torch.eye(4, device=device), torch.eye(4, device=device),
+                                      None, 0.0, 0.01)
+    assert res.failed and res.inlier_ratio < cfg.tracking.min_inlier_ratio
+
+
+def test_constant_velocity_prediction(device):
+    Ta, Tb = pose([0, 0, 0, 0, 0, 0], device), pose([0.1, 0, 0, 0, 0.05, 0], device)
+    # two frames at mid times 0.005 and 0.105, no blur model: the next mid pose continues the motion
+    s, e = predict([(Ta, Ta, 0.0, 0.01), (Tb, Tb, 0.1, 0.11)], 0.2, 0.21, blur_model=False)
+    torch.testing.assert_close(s, pose([0.2, 0, 0, 0, 0.1, 0], device) @ lie.se3_inverse(pose([0.1, 0, 0, 0, 0.05, 0],
+                                                                                              device)) @ Tb,
+                               atol=1e-5, rtol=1e-5)
+    assert torch.equal(s, e)
+    # one frame with the blur model: its own exposure motion is extrapolated
+    s, e = predict([(Ta, Tb, 0.0, 0.1)], 0.1, 0.2, blur_model=True)
+    torch.testing.assert_close(s, Tb, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(e, Tb @ Tb, atol=1e-5, rtol=1e-5)
+
+
+def test_information_mask_drops_dark_and_flat(device):
+    img = torch.full((32, 32, 3), 0.5, device=device)
+    img[:, 16:] = 0.9  # one vertical edge
+    img[:8] = 0.0  # a dark band
+    m = losses.information_mask(img, rgb_boundary=0.01, grad_factor=1.5, block=32)
+    assert m[8:, 15:17].all() and not m[:, :14].any() and not m[:, 18:].any() and not m[:7].any()
