@@ -8,7 +8,11 @@ from motiongs import reference, render
 
 FWD_MEAN_TOL = 1e-6  # done-when: forward mean abs error
 FWD_MAX_TOL = 5e-3  # isolated pixels where float32 and float64 fall on different sides of a threshold
+CALM_MAX_TOL = 1e-4  # max abs error away from threshold pixels
 GRAD_REL_TOL = 1e-3  # done-when: ||diff|| / ||ref|| per gradient
+ALPHA_BAND = 2e-5  # float32 alphas are within ~1e-6 of float64 ones: 20x margin around 1/255
+T_BAND = 1e-4  # relative band around the 1e-4 transmittance stop (float32 T: ~1e-5 relative)
+ALL_GRADS = ("means", "quats", "scales", "opacities", "colors", "viewmats")
 
 
 def random_scene(rng, n, n_cams, width, height, device, *, sh_degree=None, channels=3, dtype=torch.float64):
@@ -49,15 +53,54 @@ def hat(xi):
 
 
 def call(fn, scene, width, height, **kw):
+    """Render a scene dict; optional entries covars and covars2d_add are passed as keywords."""
     s = scene
+    extra = {k: s[k] for k in ("covars", "covars2d_add") if k in s}
     return fn(s["means"], s.get("quats"), s.get("scales"), s["opacities"], s["colors"], s["viewmats"], s["Ks"],
-              width, height, **kw)
+              width, height, **extra, **kw)
 
 
-def assert_forward_close(got, want, what="render"):
-    err = (got.double() - want.double()).abs()
-    assert err.mean().item() <= FWD_MEAN_TOL, f"{what}: mean abs error {err.mean().item():.3g}"
-    assert err.max().item() <= FWD_MAX_TOL, f"{what}: max abs error {err.max().item():.3g}"
+def threshold_pixels(meta, opacities, width, height):
+    """[C, H, W] bool, from the float64 reference's meta: pixels where some Gaussian's alpha lies within
+    ALPHA_BAND of the 1/255 skip threshold, or its T after blending within T_BAND (relative) of the 1e-4
+    stop. There float32 may decide differently from float64 and the image model itself jumps."""
+    out = []
+    for c in range(meta["depths"].shape[0]):
+        order = torch.sort(meta["depths"][c], stable=True).indices
+        valid = (meta["radii"][c, order] > 0).any(-1)
+        ys, xs = torch.meshgrid(torch.arange(height, dtype=torch.float64) + 0.5,
+                                torch.arange(width, dtype=torch.float64) + 0.5, indexing="ij")
+        pix = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1).to(meta["depths"].device)
+        d = pix[:, None] - meta["means2d"][c, order].detach()[None]
+        con = meta["conics"][c, order].detach()
+        half_q = 0.5 * (con[:, 0] * d[..., 0] ** 2 + con[:, 2] * d[..., 1] ** 2) + con[:, 1] * d[..., 0] * d[..., 1]
+        alpha = torch.clamp_max(opacities.detach()[order] * torch.exp(-half_q), reference.ALPHA_MAX)
+        use = valid & (half_q >= 0) & (alpha >= reference.ALPHA_MIN)
+        near_alpha = valid & ((alpha - reference.ALPHA_MIN).abs() < ALPHA_BAND)
+        t_after = torch.cumprod(1 - torch.where(use, alpha, 0.0), -1)
+        near_t = use & ((t_after / reference.T_MIN - 1).abs() < T_BAND)
+        out.append((near_alpha | near_t).any(-1).reshape(height, width))
+    return torch.stack(out) if out else torch.zeros(0, height, width, dtype=torch.bool)
+
+
+def assert_forward_close(got, want, flagged, what="render", depth_channels=0, depth_scale=1.0, ed=False):
+    """Done-when forward check. Off threshold pixels: mean abs error <= 1e-6 and max <= 1e-4 on every
+    channel. On threshold pixels (few, see `threshold_pixels`): <= 5e-3 on colour/alpha channels, 5e-3
+    times the largest depth on D; ED = D / alpha has no bound there (a flipped Gaussian at low alpha
+    moves the ratio arbitrarily), only the number of such pixels is bounded."""
+    err = (got.double() - want.double()).abs()  # [C, H, W, X]
+    assert flagged.double().mean() <= 0.03, f"{what}: {flagged.double().mean():.1%} threshold pixels"
+    calm = err[~flagged]
+    if calm.numel():
+        assert calm.mean().item() <= FWD_MEAN_TOL, f"{what}: mean abs error {calm.mean().item():.3g}"
+        assert calm.max().item() <= CALM_MAX_TOL, f"{what}: max abs error {calm.max().item():.3g} off thresholds"
+    edge = err[flagged]
+    x = err.shape[-1]
+    if edge.numel():
+        colour = edge[:, : x - depth_channels]
+        assert colour.numel() == 0 or colour.max().item() <= FWD_MAX_TOL, f"{what}: threshold pixel error"
+        if depth_channels and not ed:
+            assert edge[:, -1].max().item() <= FWD_MAX_TOL * depth_scale, f"{what}: threshold pixel depth error"
 
 
 def assert_grad_close(got, want, what):
@@ -95,9 +138,14 @@ def compare(rng, scene, width, height, grad_keys, **kw):
         grads.append({k: leaves[k].grad for k in grad_keys} | {"means2d": meta["means2d"].grad})
     (r1, a1, m1), (r0, a0, m0) = results
     assert r1.shape == r0.shape and a1.shape == a0.shape
-    assert_forward_close(r1, r0)
-    assert_forward_close(a1, a0, "alphas")
-    assert_forward_close(m1["means2d"], m0["means2d"].to(m1["means2d"].dtype), "means2d")
+    flagged = threshold_pixels(m0, scene["opacities"], width, height)
+    mode = kw.get("render_mode", "RGB")
+    depth_channels = 1 if "D" in mode else 0
+    zmax = max(m0["depths"].abs().max().item(), 1.0) if m0["depths"].numel() else 1.0
+    assert_forward_close(r1, r0, flagged, "render", depth_channels, zmax, ed="ED" in mode)
+    assert_forward_close(a1, a0, flagged, "alphas")
+    err2d = (m1["means2d"].double() - m0["means2d"]).abs()
+    assert err2d.numel() == 0 or err2d.max() <= 1e-4, "means2d"
     valid = m0["radii"].max(-1).values > 0
     assert ((m1["radii"] - m0["radii"]).abs() <= 1).all()
     assert (m1["radii"] == m0["radii"]).double().mean() >= 0.99

@@ -24,32 +24,21 @@ def test_sh_degrees(rng, device, sh_degree):
     compare(rng, scene, w, h, ALL, sh_degree=sh_degree)
 
 
-def test_backgrounds_and_covars2d_add(rng, device):
+@pytest.mark.parametrize("render_mode", ["RGB", "RGB+ED"])
+def test_backgrounds_and_covars2d_add(rng, device, render_mode):
     w, h = 30, 18
     scene = random_scene(rng, 40, 3, w, h, device)
     a = torch.randn(3, 40, 2, 2, generator=rng, dtype=torch.float64)
     scene["covars2d_add"] = (a @ a.transpose(-1, -2)).to(device)  # positive semi-definite stretch
     bg = torch.rand(3, 3, generator=rng, dtype=torch.float64).to(device)
-    s = scene
-    add = s.pop("covars2d_add").requires_grad_()
-    results = []
-    for fn in (render.rasterization, reference.rasterization):
-        add.grad = None
-        renders, alphas, meta = call(fn, s, w, h, backgrounds=bg, covars2d_add=add, render_mode="RGB+ED")
-        wgt = torch.rand(renders.shape, generator=torch.Generator().manual_seed(1), dtype=torch.float64).to(device)
-        (renders.double() * wgt).sum().backward()
-        results.append((renders.detach(), add.grad.clone()))
-    (r1, g1), (r0, g0) = results
-    assert (r1.double() - r0).abs().mean() <= 1e-6
-    assert (g1 - g0).norm() <= 1e-3 * g0.norm()
-    compare(rng, scene | {"covars2d_add": add.detach()}, w, h, ALL + ("covars2d_add",), backgrounds=bg)
+    compare(rng, scene, w, h, ALL + ("covars2d_add",), backgrounds=bg, render_mode=render_mode)
 
 
 def test_covars_replace_quats_and_scales(rng, device):
     w, h = 21, 21
     scene = random_scene(rng, 30, 2, w, h, device)
     scene["covars"] = reference.quat_scale_to_covar(scene.pop("quats"), scene.pop("scales"))
-    compare(rng, scene, w, h, ("means", "covars", "opacities", "colors", "viewmats"), covars=scene["covars"])
+    compare(rng, scene, w, h, ("means", "covars", "opacities", "colors", "viewmats"))
 
 
 @pytest.mark.parametrize("tile_size", [4, 8, 16])
