@@ -1,6 +1,6 @@
 """Front-to-back alpha blending of the binned Gaussians for C cameras in one launch, and its backward.
 
-One thread per pixel walks its tile's depth-sorted list (the simple, device-agnostic layout; a
+One thread per pixel (tile-major launch) walks its tile's depth-sorted list (the simple layout; a
 block-per-tile version with cooperative loads can replace it behind the same arguments). The forward
 keeps what the backward needs: the final transmittance and the end of the blended prefix per pixel.
 The backward is written by hand (wp.Tape is wrong for run-time-length loops with carried state): it
@@ -24,6 +24,19 @@ _kernels: dict[int, tuple] = {}
 def half_mahalanobis(pix: wp.vec2, mean: wp.vec2, conic: wp.vec3):
     d = pix - mean
     return 0.5 * (conic[0] * d[0] * d[0] + conic[2] * d[1] * d[1]) + conic[1] * d[0] * d[1]
+
+
+@wp.func
+def tile_pixel(tid: int, tile_size: int, tiles_x: int, tiles_y: int):
+    """Thread -> (camera, global tile, px, py), tile-major so that a GPU warp stays inside one tile
+    (one sorted list, no divergence between tiles)."""
+    per_tile = tile_size * tile_size
+    tile = tid // per_tile
+    local = tid - tile * per_tile
+    in_cam = tile % (tiles_x * tiles_y)
+    px = (in_cam % tiles_x) * tile_size + local % tile_size
+    py = (in_cam // tiles_x) * tile_size + local // tile_size
+    return tile // (tiles_x * tiles_y), tile, px, py
 
 
 def kernels(channels: int) -> tuple:
@@ -53,9 +66,10 @@ def _make(channels: int):
         last: wp.array3d(dtype=wp.int32),  # [C, H, W] out, end (exclusive) of the blended prefix
         n_touched: wp.array(dtype=wp.int32),  # [C * N] out, zero-initialised
     ):
-        c, py, px = wp.tid()
+        c, tile, px, py = tile_pixel(wp.tid(), tile_size, tiles_x, tiles_y)
+        if px >= renders.shape[2] or py >= renders.shape[1]:
+            return
         n = opacities.shape[0]
-        tile = c * tiles_x * tiles_y + (py // tile_size) * tiles_x + px // tile_size
         start = ranges[tile, 0]
         end = ranges[tile, 1]
         pix = wp.vec2(float(px) + 0.5, float(py) + 0.5)
@@ -107,9 +121,10 @@ def _make(channels: int):
         v_opacities: wp.array(dtype=float),  # [N] out, accumulated
         v_colors: wp.array(dtype=vec),  # [C * N] out, accumulated
     ):
-        c, py, px = wp.tid()
+        c, tile, px, py = tile_pixel(wp.tid(), tile_size, tiles_x, tiles_y)
+        if px >= last.shape[2] or py >= last.shape[1]:
+            return
         n = opacities.shape[0]
-        tile = c * tiles_x * tiles_y + (py // tile_size) * tiles_x + px // tile_size
         start = ranges[tile, 0]
         pix = wp.vec2(float(px) + 0.5, float(py) + 0.5)
         t_end = t_final[c, py, px]

@@ -133,7 +133,7 @@ class _Rasterize(torch.autograd.Function):
             ranges, ids = _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y)
             if n_cams * n > 0:
                 fwd, _, vec = rasterize.kernels(x)
-                wp.launch(fwd, dim=(n_cams, height, width),
+                wp.launch(fwd, dim=n_cams * tiles_x * tiles_y * tile_size * tile_size,
                           inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
                                   tile_size, tiles_x, tiles_y],
                           outputs=[to_warp(renders, vec), to_warp(alphas.view(n_cams, height, width)),
@@ -157,7 +157,7 @@ class _Rasterize(torch.autograd.Function):
             v_alphas = _zeros_like_or(v_alphas, t_final[..., None])
             _, bwd, vec = rasterize.kernels(x)
             with warp_bridge.scoped(colors):
-                wp.launch(bwd, dim=(n_cams, height, width),
+                wp.launch(bwd, dim=n_cams * tiles_x * tiles_y * tile_size * tile_size,
                           inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
                                   tile_size, tiles_x, tiles_y, to_warp(t_final), to_warp(last),
                                   to_warp(v_renders, vec), to_warp(v_alphas.reshape(n_cams, height, width))],
