@@ -32,9 +32,9 @@ def demo_params(*, frames: int = 40, size: tuple[int, int] = (128, 96), seed: in
     p.scene.texture_size = 128
     p.scene.shadows = False  # a third of the rays: the demo must be quick on a CPU
     p.camera.width, p.camera.height = size
-    p.camera.exposure_s = 0.03
-    p.trajectory.speed = 0.3
-    p.trajectory.yaw_step_deg = 20.0
+    p.camera.exposure_s = 0.04  # about 3-4 px of blur at 128 x 96
+    p.trajectory.speed = 0.6
+    p.trajectory.yaw_step_deg = 35.0
     p.trajectory.aggressive_segments = 0
     p.gt_rate_hz = 100.0
     return validate(p)

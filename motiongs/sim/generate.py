@@ -55,7 +55,7 @@ def _schedule(path: CameraPath, calib, depth, mid_pose, t0, t1, t_next, p: SimPa
         gap_rate = pixel_motion(path.c2w(gap), calib, depth, mid_pose).max() * MOTION_PROBES
         n_gap = samples_for(gap_rate, ev.max_step_motion_px, 2, cam.max_subframes)
         times.append(np.linspace(t1, t_next, n_gap)[1:-1])
-    return np.concatenate(times), n_exp
+    return np.concatenate(times), n_exp, exp_rate
 
 
 def generate(params: SimParams, root: str | Path, *, device: str | torch.device = "cpu",
@@ -112,14 +112,15 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
 
     writer = SequenceWriter(root, calib, {}, events_format=ev.format, bit_depth=cam.bit_depth)
     events: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-    subframes, renders = [], 0
+    subframes, blur, renders = [], [], 0
     preview_index = p.frames // 2
     for i in range(p.frames):
         pose = path.c2w(t_mid[i : i + 1])
         sharp, depth = renderer.render(pose)
         t_next = float(t_start[i + 1]) if i + 1 < p.frames else None
-        times, n_exp = _schedule(path, calib, depth[0].cpu().numpy(), pose[0], t_start[i], t_end[i], t_next, p)
+        times, n_exp, blur_px = _schedule(path, calib, depth[0].cpu().numpy(), pose[0], t_start[i], t_end[i], t_next, p)
         subframes.append(n_exp)
+        blur.append(blur_px)
         renders += len(times)
         acc = torch.zeros((cam.height, cam.width, 3), dtype=torch.float64, device=device)
         step_events = []
@@ -153,7 +154,7 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
     )
     writer.set_events(stream)
     writer.set_groundtruth(_groundtruth(path, p, t_start, t_mid, t_end))
-    writer.meta = _meta(p, name, scene, renderer.scale, subframes, renders, len(stream), device)
+    writer.meta = _meta(p, name, scene, renderer.scale, subframes, blur, renders, len(stream), device)
     out = writer.close()
     write_preview(out / "preview.png", preview[0], preview[1], stream.slice(preview[2], preview[3]))
     return out
@@ -181,7 +182,7 @@ def _groundtruth(path: CameraPath, p: SimParams, t_start, t_mid, t_end) -> Traje
     return Trajectory(t=t, c2w=path.c2w(t))
 
 
-def _meta(p: SimParams, name, scene, scale, subframes, renders, n_events, device) -> dict:
+def _meta(p: SimParams, name, scene, scale, subframes, blur, renders, n_events, device) -> dict:
     ev = p.events
     return {
         "generator": "motiongs simulate",
@@ -197,6 +198,9 @@ def _meta(p: SimParams, name, scene, scale, subframes, renders, n_events, device
         "image_noise": p.camera.noise,
         "exposure_scale": scale,
         "subframes_per_frame": [int(n) for n in subframes],
+        # longest image path of a scene point during each exposure (bound from the sharp depth), pixels
+        "blur_px_per_frame": [round(float(b), 2) for b in blur],
+        "blur_px_mean": round(float(np.mean(blur)), 2),
         "renders": renders,
         "device": device.type,
         "scene_summary": scene.summary(),

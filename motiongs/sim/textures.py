@@ -15,7 +15,7 @@ import numpy as np
 ALBEDO_MIN, ALBEDO_MAX = 0.03, 0.85  # keep clear of black (log-intensity events) and of saturation
 
 
-def palette(rng: np.random.Generator, n: int, sat=(0.1, 0.6), val=(0.3, 0.9)) -> np.ndarray:  # [n, 3]
+def palette(rng: np.random.Generator, n: int, sat=(0.1, 0.6), val=(0.4, 0.9)) -> np.ndarray:  # [n, 3]
     """n random colours, drawn in HSV (perceptual) and converted to linear RGB (sRGB curve ~ 2.2)."""
     cols = [colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sat), rng.uniform(*val)) for _ in range(n)]
     return np.asarray(cols, dtype=np.float64) ** 2.2
@@ -58,7 +58,7 @@ def _mix(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
     return a[None, None, :] * (1 - w[..., None]) + b[None, None, :] * w[..., None]
 
 
-def _grain(rng, size, img, amount=0.15):
+def _grain(rng, size, img, amount=0.06):
     """Multiplicative fine noise: surfaces are never perfectly flat in colour."""
     return img * (1 - amount + 2 * amount * fbm(rng, size, cells=32, octaves=3)[..., None])
 
@@ -111,7 +111,7 @@ def bricks_tex(rng, size):
     fu, fv = uu % 1.0, (v * rows) % 1.0
     mortar = (np.minimum(fu, 1 - fu) < 0.04) | (np.minimum(fv, 1 - fv) < 0.08)
     img[mortar] = 0.5
-    return _grain(rng, size, img, 0.2)
+    return _grain(rng, size, img, 0.1)
 
 
 def wood_tex(rng, size):
