@@ -77,3 +77,17 @@ def test_demo_sequence_is_cached(tmp_path, monkeypatch):
     assert demo_sequence(frames=3, size=(32, 24)) == root
     assert (root / "meta.yaml").stat().st_mtime_ns == stamp  # reused, not regenerated
     assert not list((tmp_path / "cache").glob("*.tmp-*"))
+
+
+def test_suite_writes_every_sequence(tmp_path, capsys):
+    folder = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
+    names = yaml.safe_load((folder / "suite.yaml").read_text())["sequences"]
+    assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", "cpu",
+                 "--set", "scene.texture_size=8", "--set", "camera.min_subframes=4"]) == 0
+    for n in names:
+        seq = read_sequence(tmp_path / n)
+        assert len(seq) == 1 and seq.meta["name"] == n
+        assert seq.meta["params"] == {**seq.meta["params"], "seed": load_params(f"benchmark/{n}.yaml").seed}
+    # a second run keeps what is there
+    assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", "cpu"]) == 0
+    assert "kept" in capsys.readouterr().out
