@@ -147,19 +147,19 @@ def test_loss_minimal_at_true_motion(device):
     assert vals[0.0] < vals[-0.5] < vals[-1.0] < vals[-2.0]
 
 
-def test_loss_gradient_matches_finite_differences(rng):
+def test_loss_gradient_matches_finite_differences(device, rng):
     cfg = EventConfig()
     n, h, w = 3, 5, 6
-    frames = (0.2 + 0.6 * torch.rand(n, h, w, 3, generator=rng, dtype=torch.float64)).requires_grad_(True)
+    frames = (0.2 + 0.6 * torch.rand(n, h, w, 3, generator=rng, dtype=torch.float64)).to(device).requires_grad_(True)
     ev = random_events(rng, 200, 0.0, 1.0)
-    ev = {k: v for k, v in ev.items()}
     ev["x"] = ev["x"].clamp(0, w - 1)
     ev["y"] = ev["y"].clamp(0, h - 1)
-    times = torch.tensor([0.0, 0.4, 1.0], dtype=torch.float64)
+    ev = {k: v.to(device) for k, v in ev.items()}
+    times = torch.tensor([0.0, 0.4, 1.0], dtype=torch.float64, device=device)
     f = lambda fr: event_loss(fr, times, ev, 0.0, 1.0, THETA, cfg)
     assert torch.autograd.gradcheck(f, (frames,), eps=1e-6, atol=1e-6)
     # black renders stay finite (log eps), no events at all is fine
-    zero = torch.zeros(n, h, w, 3, dtype=torch.float64, requires_grad=True)
+    zero = torch.zeros(n, h, w, 3, dtype=torch.float64, device=device, requires_grad=True)
     event_loss(zero, times, {k: v[:0] for k, v in ev.items()}, 0.0, 1.0, THETA, cfg).backward()
     assert torch.isfinite(zero.grad).all()
 

@@ -87,14 +87,21 @@ class EventGrid:
         self.level_nx = torch.tensor(nx, **ints)
         self.level_ny = torch.tensor(ny, **ints)
         self.level_off = torch.tensor(off, **ints)
-        self.cell_start = torch.zeros(sum(sizes), **ints)
-        self.cell_end = torch.zeros(sum(sizes), **ints)
-        self.events = torch.zeros((m, 4), dtype=torch.float32, device=self.device)  # sorted (x+.5, y+.5, t, p)
+        self.cell_start = torch.empty(sum(sizes), **ints)
+        self.cell_end = torch.empty(sum(sizes), **ints)
+        self.events = torch.empty((m, 4), dtype=torch.float32, device=self.device)  # sorted (x+.5, y+.5, t, p)
+        W = warp_bridge.to_warp
+        with warp_bridge.scoped(x):
+            # Warp views made once: every query reuses them
+            self._grid_args = [W(self.events, dtype=wp.vec4), W(self.cell_start), W(self.cell_end),
+                               W(self.level_nx), W(self.level_ny), W(self.level_off)]
+            # Warp's memset: torch's threaded fill is slow on a busy CPU
+            self._grid_args[1].zero_()
+            self._grid_args[2].zero_()
         if m == 0:
             return
         keys = torch.empty(2 * m, dtype=torch.int64, device=self.device)  # radix sort needs 2x capacity
         order = torch.empty(2 * m, **ints)
-        W = warp_bridge.to_warp
         with warp_bridge.scoped(x) as dev:
             xw, yw, tw, pw = W(x), W(y), W(t), W(p)
             kw, ow = W(keys), W(order)
@@ -102,11 +109,10 @@ class EventGrid:
                       inputs=[xw, yw, tw, self.t0, self.t1, self.inv_bin, self.n_bins, self.cell,
                               self.width, self.height, kw, ow])
             wp.utils.radix_sort_pairs(kw, ow, m)
-            wp.launch(hashgrid.gather_sorted, dim=m, device=dev,
-                      inputs=[ow, xw, yw, tw, pw, W(self.events, dtype=wp.vec4)])
+            ev_w, start_w, end_w, nx_w, ny_w, off_w = self._grid_args
+            wp.launch(hashgrid.gather_sorted, dim=m, device=dev, inputs=[ow, xw, yw, tw, pw, ev_w])
             wp.launch(hashgrid.cell_ranges, dim=m, device=dev,
-                      inputs=[kw, ow, xw, yw, m, self.n_levels, self.cell, W(self.level_nx), W(self.level_ny),
-                              W(self.level_off), W(self.cell_start), W(self.cell_end)])
+                      inputs=[kw, ow, xw, yw, m, self.n_levels, self.cell, nx_w, ny_w, off_w, start_w, end_w])
 
     def query(self, means2d: torch.Tensor, covars2d: torch.Tensor, tau: float = 9.0, *, eps: float = 1e-6,
               t0: float | None = None, t1: float | None = None, valid: torch.Tensor | None = None) -> MotionStats:
@@ -126,17 +132,17 @@ class EventGrid:
         cov = covars2d.detach().to(torch.float32).contiguous()
         ok = torch.ones(n, dtype=torch.uint8, device=self.device) if valid is None else \
             valid.to(device=self.device, dtype=torch.uint8).contiguous()
-        v = torch.zeros((n, 2), dtype=torch.float32, device=self.device)
-        nu = torch.zeros(n, dtype=torch.float32, device=self.device)
-        phi = torch.zeros(n, dtype=torch.float32, device=self.device)
-        count = torch.zeros(n, dtype=torch.int32, device=self.device)
+        # the kernel writes every entry
+        v = torch.empty((n, 2), dtype=torch.float32, device=self.device)
+        nu = torch.empty(n, dtype=torch.float32, device=self.device)
+        phi = torch.empty(n, dtype=torch.float32, device=self.device)
+        count = torch.empty(n, dtype=torch.int32, device=self.device)
         if n == 0:
             return MotionStats(v, nu, phi, count)
         W = warp_bridge.to_warp
         with warp_bridge.scoped(mu) as dev:
             wp.launch(hashgrid.query_stats, dim=n, device=dev,
-                      inputs=[W(self.events, dtype=wp.vec4), W(self.cell_start), W(self.cell_end),
-                              W(self.level_nx), W(self.level_ny), W(self.level_off), self.n_levels, self.cell,
+                      inputs=[*self._grid_args, self.n_levels, self.cell,
                               self.width, self.height, self.t0, self.inv_bin, self.n_bins,
                               W(mu, dtype=wp.vec2), W(cov, dtype=wp.mat22), W(ok), q0, q1, float(tau),
                               float(eps), W(v, dtype=wp.vec2), W(nu), W(phi), W(count)])
