@@ -93,12 +93,15 @@ def render_blurred(
     *,
     covars2d_add: torch.Tensor | None = None,  # [N, 2, 2] shared, or [n_samples, N, 2, 2] per sub-frame
     backgrounds: torch.Tensor | None = None,  # [X] shared, or [n_samples, X]
+    rasterizer=None,
     **raster_kwargs,
 ) -> BlurredRender:
     """Blurred render of one exposure (eq. 1), differentiable w.r.t. both exposure poses and the Gaussians.
 
     The n_samples sub-frame poses are T(t_k) of eq. 2 at the times of eq. 9 (`sample_times`). Extra
-    keyword arguments (render_mode, sh_degree, covars, eps2d, near_plane, ...) go to the rasterizer.
+    keyword arguments (render_mode, sh_degree, covars, eps2d, near_plane, ...) go to the rasterizer,
+    `motiongs.render.rasterization` unless `rasterizer` names another function with its signature
+    (tests pass the float64 oracle `motiongs.reference.rasterization`).
     """
     if viewmat_start.shape != (4, 4) or viewmat_end.shape != (4, 4):
         raise ValueError(f"render_blurred: viewmats must be [4, 4], got {list(viewmat_start.shape)}, "
@@ -112,7 +115,8 @@ def render_blurred(
     covars2d_add = _per_subframe(covars2d_add, n, "covars2d_add", (n_gauss, 2, 2))
     if backgrounds is not None:
         backgrounds = _per_subframe(backgrounds, n, "backgrounds", (backgrounds.shape[-1],))
-    subframes, alphas, meta = render.rasterization(
+    rasterize = render.rasterization if rasterizer is None else rasterizer
+    subframes, alphas, meta = rasterize(
         means, quats, scales, opacities, colors, viewmats, K[None].expand(n, 3, 3), width, height,
         covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
     )

@@ -6,11 +6,24 @@ The rasterizer is whatever `motiongs.render.rasterization` is; sharp renders fro
 import pytest
 import torch
 
-from motiongs import blur, lie, render
+from motiongs import blur, lie, reference, render
 from motiongs.errors import ConfigError
 from motiongs.slam.config import BlurConfig
 
 W, H = 16, 12
+
+# The float64 dense oracle, and the production rasterizer (whatever `render.rasterization` is; its
+# kernels compute in float32, so it is held to float32 rounding).
+RASTERIZERS = {
+    "reference": (reference.rasterization, torch.float64, 1e-12),
+    "render": (render.rasterization, torch.float32, 1e-5),
+}
+
+
+@pytest.fixture(params=list(RASTERIZERS))
+def raster(request):
+    """(rasterization function, dtype of the test inputs, absolute image tolerance)."""
+    return RASTERIZERS[request.param]
 
 
 def scene(rng, n=12, dtype=torch.float64, device="cpu"):
@@ -36,9 +49,9 @@ def exposure_poses(rng, dtype=torch.float64, device="cpu", rot=0.08, trans=0.2):
     return T0.to(dtype=dtype, device=device), T1.to(dtype=dtype, device=device)
 
 
-def sharp(g, K, viewmats, **kw):  # [C, 4, 4] -> [C, H, W, 3], one camera per call
-    return torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
-                                           vm[None], K[None], W, H, **kw)[0] for vm in viewmats])
+def sharp(g, K, viewmats, rasterize=reference.rasterization, **kw):  # [C, 4, 4] -> [C, H, W, 3], one call each
+    return torch.cat([rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                                vm[None], K[None], W, H, **kw)[0] for vm in viewmats])
 
 
 # -- eq. 8 and 9 -----------------------------------------------------------------------------------------
@@ -75,72 +88,80 @@ def test_sample_times_eq9():
 
 # -- eq. 1 and 2 -----------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_no_motion_gives_sharp_render(rng, device, dtype):
+def test_no_motion_gives_sharp_render(rng, device, raster):
+    rasterize, dtype, tol = raster
     g, K = scene(rng, dtype=dtype, device=device)
     T0, _ = exposure_poses(rng, dtype, device)
-    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T0.clone(), K=K, width=W, height=H, n_samples=5)
-    ref = sharp(g, K, T0[None])[0]
-    # T0^-1 T0 is the identity up to rounding only, so the sub-frame poses equal T0 to float precision
-    tol = 1e-6 if dtype == torch.float32 else 1e-13
-    assert (out.viewmats - T0).abs().max() < tol
-    assert (out.image - ref).abs().max() < tol * 10
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T0.clone(), K=K, width=W, height=H, n_samples=5,
+                              rasterizer=rasterize)
+    ref = sharp(g, K, T0[None], rasterize)[0]
+    # T0^-1 T0 is the identity up to rounding only, so the sub-frame poses equal T0 to pose precision
+    pose_tol = 1e-6 if dtype == torch.float32 else 1e-14
+    assert (out.viewmats - T0).abs().max() < pose_tol
+    assert (out.image - ref).abs().max() < max(tol, 10 * pose_tol)
     assert ref.abs().max() > 0.1  # the scene is in view
 
 
 @pytest.mark.parametrize("n", [1, 2, 5])
-def test_blurred_is_mean_of_sharp_renders(rng, device, n):
-    g, K = scene(rng, device=device)
-    T0, T1 = exposure_poses(rng, device=device)
-    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+def test_blurred_is_mean_of_sharp_renders(rng, device, raster, n):
+    rasterize, dtype, tol = raster
+    g, K = scene(rng, dtype=dtype, device=device)
+    T0, T1 = exposure_poses(rng, dtype=dtype, device=device)
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+                              rasterizer=rasterize)
     assert out.image.shape == (H, W, 3) and out.subframes.shape == (n, H, W, 3)
     assert out.alphas.shape == (n, H, W, 1) and out.meta["means2d"].shape == (n, 12, 2)
-    poses = lie.interpolate(T0, T1, blur.sample_times(n))
-    assert torch.allclose(out.viewmats, poses, atol=1e-14)
+    poses = lie.interpolate(T0, T1, blur.sample_times(n, dtype=dtype, device=device))
+    pose_tol = 1e-6 if dtype == torch.float32 else 1e-12
+    assert torch.allclose(out.viewmats, poses, atol=pose_tol)
     if n > 1:
-        assert torch.allclose(out.viewmats[0], T0, atol=1e-14) and torch.allclose(out.viewmats[-1], T1, atol=1e-12)
-    sub = sharp(g, K, poses)
-    assert torch.allclose(out.subframes, sub, atol=1e-12)
-    assert torch.allclose(out.image, sub.mean(0), atol=1e-12)
+        assert torch.allclose(out.viewmats[0], T0, atol=pose_tol)
+        assert torch.allclose(out.viewmats[-1], T1, atol=pose_tol)
+    sub = sharp(g, K, poses, rasterize)
+    assert torch.allclose(out.subframes, sub, atol=tol)
+    assert torch.allclose(out.image, sub.mean(0), atol=tol)
     if n > 1:  # the motion really blurs: sub-frames differ
         assert (sub[0] - sub[-1]).abs().max() > 0.05
 
 
-def test_covars2d_add_shared_and_per_subframe(rng, device):
-    g, K = scene(rng, device=device)
-    T0, T1 = exposure_poses(rng, device=device)
+def test_covars2d_add_shared_and_per_subframe(rng, device, raster):
+    rasterize, dtype, tol = raster
+    g, K = scene(rng, dtype=dtype, device=device)
+    T0, T1 = exposure_poses(rng, dtype=dtype, device=device)
     n, N = 3, g["means"].shape[0]
-    a = torch.randn(n, N, 2, 2, generator=rng, dtype=torch.float64).to(device)
+    a = torch.randn(n, N, 2, 2, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
     per = 0.5 * a @ a.transpose(-1, -2)  # [n, N, 2, 2] PSD
-    kw = dict(viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+    kw = dict(viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n, rasterizer=rasterize)
     out = blur.render_blurred(**g, covars2d_add=per, **kw)
-    poses = lie.interpolate(T0, T1, blur.sample_times(n))
-    sub = torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
-                                          poses[k:k + 1], K[None], W, H, covars2d_add=per[k:k + 1])[0]
+    poses = lie.interpolate(T0, T1, blur.sample_times(n, dtype=dtype, device=device))
+    sub = torch.cat([rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                               poses[k:k + 1], K[None], W, H, covars2d_add=per[k:k + 1])[0]
                      for k in range(n)])
-    assert torch.allclose(out.image, sub.mean(0), atol=1e-12)
+    assert torch.allclose(out.image, sub.mean(0), atol=tol)
     shared = blur.render_blurred(**g, covars2d_add=per[0], **kw)
     expanded = blur.render_blurred(**g, covars2d_add=per[:1].expand(n, N, 2, 2), **kw)
-    assert torch.allclose(shared.image, expanded.image, atol=1e-14)
+    assert torch.allclose(shared.image, expanded.image, atol=tol)
     assert not torch.allclose(shared.image, blur.render_blurred(**g, **kw).image, atol=1e-3)
     with pytest.raises(ValueError, match="covars2d_add"):
         blur.render_blurred(**g, covars2d_add=per[:2], **kw)
 
 
-def test_converges_to_dense_exposure_integral(rng, device):
+def test_converges_to_dense_exposure_integral(rng, device, raster):
     """Error against a 129-pose trapezoidal integral falls as N grows (the equal-weight rule is O(1/N))."""
-    g, K = scene(rng, device=device)
-    T0, T1 = exposure_poses(rng, device=device, rot=0.15, trans=0.4)
-    poses = lie.interpolate(T0, T1, blur.sample_times(129))
-    dense = torch.cat([render.rasterization(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
-                                            poses[i:i + 43], K[None].expand(43, 3, 3), W, H)[0]
+    rasterize, dtype, _ = raster
+    g, K = scene(rng, dtype=dtype, device=device)
+    T0, T1 = exposure_poses(rng, dtype=dtype, device=device, rot=0.15, trans=0.4)
+    poses = lie.interpolate(T0, T1, blur.sample_times(129, dtype=dtype, device=device))
+    dense = torch.cat([rasterize(g["means"], g["quats"], g["scales"], g["opacities"], g["colors"],
+                                 poses[i:i + 43], K[None].expand(43, 3, 3), W, H)[0]
                        for i in range(0, 129, 43)])
-    wts = torch.ones(129, dtype=torch.float64, device=device)
+    wts = torch.ones(129, dtype=dtype, device=device)
     wts[0] = wts[-1] = 0.5
     reference = (wts[:, None, None, None] * dense).sum(0) / wts.sum()
     errs = []
     for n in [2, 3, 5, 9, 17, 33]:
-        out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n)
+        out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+                                  rasterizer=rasterize)
         errs.append((out.image - reference).abs().mean().item())
     print("mean abs error vs dense integral, N = 2..33:", [f"{e:.2e}" for e in errs])
     assert all(b < a for a, b in zip(errs, errs[1:]))
@@ -157,7 +178,7 @@ def test_gradients_to_both_exposure_poses(rng, device):
 
     def loss(xi0, xi1):
         out = blur.render_blurred(**g, viewmat_start=lie.apply_delta(T0, xi0), viewmat_end=lie.apply_delta(T1, xi1),
-                                  K=K, width=W, height=H, n_samples=4)
+                                  K=K, width=W, height=H, n_samples=4, rasterizer=reference.rasterization)
         return (weights * out.image).sum()
 
     xi0 = torch.zeros(6, dtype=torch.float64, device=device, requires_grad=True)
@@ -181,7 +202,30 @@ def test_gradients_to_gaussians(rng, device):
     T0, T1 = exposure_poses(rng, device=device)
 
     def image(means, opacities, colors):
-        return blur.render_blurred(means, g["quats"], g["scales"], opacities, colors, T0, T1, K, W, H, 3).image
+        return blur.render_blurred(means, g["quats"], g["scales"], opacities, colors, T0, T1, K, W, H, 3,
+                                   rasterizer=reference.rasterization).image
 
     args = tuple(g[k].clone().requires_grad_() for k in ("means", "opacities", "colors"))
     assert torch.autograd.gradcheck(image, args, eps=1e-6, atol=1e-5)
+
+
+def test_production_gradients_match_oracle(rng, device):
+    """`render.rasterization` (float32 kernels) gives the oracle's gradients to both poses and the Gaussians."""
+    g64, K64 = scene(rng, n=10, device=device)
+    T0, T1 = exposure_poses(rng, device=device)
+    weights = torch.rand(H, W, 3, generator=rng, dtype=torch.float64).to(device)
+    grads = {}
+    for name, dtype in [("reference", torch.float64), ("render", torch.float32)]:
+        rasterize = RASTERIZERS[name][0]
+        g = {k: v.detach().to(dtype).clone().requires_grad_() for k, v in g64.items()}
+        xi0 = torch.zeros(6, dtype=dtype, device=device, requires_grad=True)
+        xi1 = torch.zeros(6, dtype=dtype, device=device, requires_grad=True)
+        out = blur.render_blurred(**g, viewmat_start=lie.apply_delta(T0.to(dtype), xi0),
+                                  viewmat_end=lie.apply_delta(T1.to(dtype), xi1), K=K64.to(dtype), width=W, height=H,
+                                  n_samples=5, rasterizer=rasterize)
+        (weights.to(dtype) * out.image).sum().backward()
+        grads[name] = [xi0.grad, xi1.grad] + [g[k].grad for k in ("means", "scales", "opacities", "colors")]
+    for a, b in zip(grads["reference"], grads["render"]):
+        scale = a.abs().max().item()
+        assert scale > 0
+        assert (a - b.double()).abs().max() < 1e-3 * scale
