@@ -97,7 +97,8 @@ def raycast_kernel(
     background: wp.vec3,
     rgb: wp.array3d(dtype=wp.vec3),  # [C, H, W] out: linear radiance
     depth: wp.array3d(dtype=wp.float32),  # [C, H, W] out: z-depth of the pixel-centre ray, 0 on a miss
-    uv_out: wp.array3d(dtype=wp.vec3),  # [C, H, W] out (or empty): (u, v, face) of the centre ray
+    want_uv: int,
+    uv_out: wp.array3d(dtype=wp.vec3),  # [C, H, W] out if want_uv: (u, v, face) of the centre ray
 ):
     c, y, x = wp.tid()
     m = c2w[c]
@@ -129,13 +130,13 @@ def raycast_kernel(
             if s == centre or s == n_sub:
                 if q.result:
                     depth[c, y, x] = q.t * inv_norm
-                    if uv_out.shape[0] > 0:
+                    if want_uv != 0:
                         uv = face_uv[q.face * 3] * q.u + face_uv[q.face * 3 + 1] * q.v + \
                             face_uv[q.face * 3 + 2] * (1.0 - q.u - q.v)
                         uv_out[c, y, x] = wp.vec3(uv[0], uv[1], float(q.face))
                 else:
                     depth[c, y, x] = 0.0
-                    if uv_out.shape[0] > 0:
+                    if want_uv != 0:
                         uv_out[c, y, x] = wp.vec3(0.0, 0.0, -1.0)
             if s < n_sub:
                 if q.result:

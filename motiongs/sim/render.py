@@ -49,7 +49,7 @@ class MeshRenderer:
         C, H, W = c2w.shape[0], self.calib.height, self.calib.width
         rgb = torch.empty((C, H, W, 3), dtype=torch.float32, device=self.device)
         depth = torch.empty((C, H, W), dtype=torch.float32, device=self.device)
-        uvf = torch.empty((C, H, W, 3) if with_uv else (0, 0, 0, 3), dtype=torch.float32, device=self.device)
+        uvf = torch.empty((C, H, W, 3) if with_uv else (1, 1, 1, 3), dtype=torch.float32, device=self.device)
         k = self.calib
         with warp_bridge.scoped(rgb):
             wp.launch(
@@ -59,7 +59,7 @@ class MeshRenderer:
                     float(k.cy), int(self.supersample), self.max_dist, self.face_tex, self.face_uv, self.face_density,
                     self.texels, self.level_offset, self.tex_size, self.light_pos, self.light_power, self.ambient,
                     int(self.shadows), wp.vec3(0.0, 0.0, 0.0),
-                    warp_bridge.to_warp(rgb, dtype=wp.vec3), warp_bridge.to_warp(depth),
+                    warp_bridge.to_warp(rgb, dtype=wp.vec3), warp_bridge.to_warp(depth), int(with_uv),
                     warp_bridge.to_warp(uvf, dtype=wp.vec3),
                 ],
             )
