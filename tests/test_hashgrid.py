@@ -145,6 +145,17 @@ def test_empty_window_and_no_events(device, rng):
     assert stats.v.shape == (0, 2)
 
 
+def test_non_finite_gaussians_get_nothing(device, rng):
+    cfg = EventConfig()
+    ev = random_events(rng, 2000)
+    means = torch.tensor([[float("nan"), 5.0], [10.0, float("inf")], [20.0, 20.0], [20.0, 20.0]], device=device)
+    covs = torch.eye(2, device=device).repeat(4, 1, 1) * 100
+    covs[2, 0, 0] = float("nan")
+    covs[3] = -covs[3]  # negative definite
+    stats = associate(to(ev, device), means, covs, T0, T1, cfg=cfg, width=W, height=H)
+    assert (stats.count == 0).all() and torch.isfinite(stats.v).all() and torch.isfinite(stats.phi).all()
+
+
 def test_event_stream_input_absolute_times(device, rng):
     """An EventStream is sliced and re-based at t0, so late timestamps keep microsecond resolution."""
     cfg = EventConfig()

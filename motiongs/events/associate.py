@@ -59,8 +59,8 @@ class EventGrid:
         if not t1 >= t0:
             raise ValueError(f"time window [{t0}, {t1}] is empty or reversed")
         cols, self.t0, self.t1, w, h = _event_columns(events, t0, t1, device)
-        self.device = torch.device(device) if device is not None else cols["x"].device
-        x = cols["x"].to(device=self.device, dtype=torch.int32).contiguous()
+        x = cols["x"].to(device=device if device is not None else cols["x"].device, dtype=torch.int32).contiguous()
+        self.device = x.device  # with its index: "cuda" -> cuda:0
         y = cols["y"].to(device=self.device, dtype=torch.int32).contiguous()
         t = cols["t"].to(device=self.device, dtype=torch.float32).contiguous()
         p = cols["p"].to(device=self.device, dtype=torch.float32).contiguous()
