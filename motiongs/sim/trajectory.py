@@ -82,8 +82,10 @@ class CameraPath:
     def _speed_profile(self, t, rng) -> np.ndarray:
         p = self.params
         boost = np.zeros_like(t)
+        # SLAM systems initialise on the first frames: bursts start after the first 2 s when they can
+        lo = min(2.0 + 0.5 * p.aggressive_duration_s, 0.5 * self.duration)
         for _ in range(p.aggressive_segments):
-            c = rng.uniform(0.15, 0.85) * self.duration
+            c = rng.uniform(lo, max(lo, 0.9 * self.duration))
             x = np.clip((t - c) / p.aggressive_duration_s, -0.5, 0.5)
             boost = np.maximum(boost, np.cos(np.pi * x) ** 2)
         return p.speed * (1 + (p.aggressive_gain - 1) * boost)
