@@ -128,7 +128,7 @@ def test_noise_events_rate(device):
     sim = _sim(device, width=50, height=40, noise_rate_hz=100.0)
     pix, t, p = sim.noise_events(1.0, 2.0, np.random.default_rng(0))
     assert abs(len(t) - 200000) < 5 * math.sqrt(200000)
-    assert t.min() >= 1.0 and t.max() < 2.0 and pix.max() < 2000 and set(np.unique(p)) == {-1, 1}
+    assert t.min() > 1.0 and t.max() <= 2.0 and pix.max() < 2000 and set(np.unique(p)) == {-1, 1}
 
 
 def test_log_luminance(device):

@@ -3,6 +3,7 @@ consistent with the images, determinism per seed."""
 
 import os
 
+import h5py
 import numpy as np
 import pytest
 import yaml
@@ -120,3 +121,18 @@ def test_sensor_noise_is_poisson_gaussian():
     want_std = np.sqrt(0.4 * scale + cam.read_noise_e**2) / scale
     assert noisy.mean() == pytest.approx(0.4, abs=3e-4)
     assert noisy.std() == pytest.approx(want_std, rel=0.03)
+
+
+def test_noise_events_keep_the_stream_sorted(tmp_path):
+    p = tiny_params()
+    p.events.noise_rate_hz = 50.0
+    p.events.refractory_s = 1e-4
+    root = generate(p, tmp_path / "noisy", device=DEVICE)
+    clean = read_sequence(generate(tiny_params(), tmp_path / "clean", device=DEVICE)).events
+    ev = read_sequence(root).events
+    with h5py.File(root / "events.h5") as f:  # as written (the reader would sort a stray file)
+        assert np.all(np.diff(f["events/t"][:]) >= 0)
+    t_end = frame_times(p)[2][-1]
+    expected = 50.0 * 32 * 24 * t_end  # noise events over the recording
+    extra = len(ev) - len(clean)  # (the refractory period also drops a few signal events)
+    assert 0.5 * expected < extra < 1.5 * expected

@@ -109,10 +109,10 @@ class EventSimulator:
         return ev_pix, t_ev, torch.where(rising[rows], 1, -1).to(torch.int8)
 
     def noise_events(self, t0: float, t1: float, rng: np.random.Generator):
-        """Shot-noise events, ``noise_rate_hz`` per pixel, uniform in [t0, t1): (pixel, t, p) numpy."""
+        """Shot-noise events, ``noise_rate_hz`` per pixel, uniform in (t0, t1]: (pixel, t, p) numpy."""
         rate = self.params.noise_rate_hz * self.width * self.height * max(t1 - t0, 0.0)
         m = int(rng.poisson(rate)) if rate > 0 else 0
         pix = rng.integers(0, self.width * self.height, m)
-        t = t0 + (t1 - t0) * rng.random(m)
+        t = t1 - (t1 - t0) * rng.random(m)  # random() is in [0, 1): t in (t0, t1]
         p = np.where(rng.random(m) < 0.5, 1, -1).astype(np.int8)
         return pix.astype(np.int64), t, p

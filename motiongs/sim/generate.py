@@ -124,6 +124,7 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
         renders += len(times)
         acc = torch.zeros((cam.height, cam.width, 3), dtype=torch.float64, device=device)
         step_events = []
+        chunk_t0 = esim.last_t if esim.ref is not None else float(times[0])  # this frame's events: (t0, t1]
         for b0 in range(0, len(times), batch):
             chunk = times[b0 : b0 + batch]
             rgb, _ = renderer.render(path.c2w(chunk))
@@ -135,7 +136,7 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
                     esim.reset(L[j], t)
                 else:
                     step_events.append(esim.step(L[j], t))
-        events.append(_collect(step_events, esim, noise_rng, t_start[i], t_next if t_next is not None else t_end[i]))
+        events.append(_collect(step_events, esim, noise_rng, chunk_t0, esim.last_t))
         blurred = (acc / n_exp).float().clamp_(0.0, 1.0).cpu().numpy()
         if cam.noise:
             blurred = sensor_noise(blurred, cam, sensor_rng)
@@ -161,7 +162,9 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
 
 
 def _collect(step_events, esim: EventSimulator, rng, t0: float, t1: float):
-    """One frame interval's events (plus shot noise), sorted by time (ties: step, then pixel order)."""
+    """One frame's events, all in (t0, t1] (its renders' span), plus shot noise in the same span,
+    sorted by time (ties: step, then pixel order). Spans of consecutive frames abut, so the
+    concatenation over frames stays sorted."""
     if step_events:
         pix = torch.cat([s[0] for s in step_events]).cpu().numpy()
         t = torch.cat([s[1] for s in step_events]).cpu().numpy()
