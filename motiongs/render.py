@@ -12,15 +12,43 @@ The only host synchronisation is reading the number of tile intersections before
 from __future__ import annotations
 
 import math
+import os
 
 import torch
 import warp as wp
 
 from motiongs import reference, warp_bridge
+from motiongs.errors import ConfigError
 from motiongs.kernels import binning, project, rasterize
 from motiongs.warp_bridge import to_warp
 
 _F32 = torch.float32
+VARIANTS = ("auto", "simple", "tiled")
+# "simple" (thread per pixel) or "tiled" (block per tile, shared-memory batches, block-reduced
+# backward); "auto" = tiled on CUDA, simple on the CPU. Overridable by MOTIONGS_RASTER_KERNEL.
+_variant = os.environ.get("MOTIONGS_RASTER_KERNEL", "simple")
+
+
+def set_kernel_variant(name: str) -> None:
+    """Choose the blending kernels: "simple", "tiled" or "auto" (see `kernel_variant`)."""
+    global _variant
+    if name not in VARIANTS:
+        raise ConfigError(f"rasterizer kernel must be one of {', '.join(VARIANTS)}, got {name!r}")
+    _variant = name
+
+
+def kernel_variant(device: torch.device, tile_size: int) -> str:
+    """The kernel layout used on `device`. The tiled kernels need tile_size^2 <= 1024 lanes, and on
+    the CPU ``wp.config.enable_cpu_blocks`` (block code runs with one lane otherwise)."""
+    name = _variant
+    if name == "auto":
+        name = "tiled" if device.type == "cuda" and tile_size <= 32 else "simple"
+    if name == "tiled":
+        if tile_size > 32:
+            raise ConfigError(f"tiled rasterizer kernels need tile_size <= 32, got {tile_size}")
+        if device.type == "cpu" and not wp.config.enable_cpu_blocks:
+            raise ConfigError("tiled rasterizer kernels on the CPU need wp.config.enable_cpu_blocks = True")
+    return name
 
 
 def _zeros_like_or(t: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
@@ -116,8 +144,8 @@ def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
 
 
 class _Rasterize(torch.autograd.Function):
-    """means2d [C, N, 2], conics [C, N, 3], colors [C, N, X], opacities [N], depths [C, N] (sort keys only),
-    radii [C, N, 2] -> renders [C, H, W, X], alphas [C, H, W, 1], n_touched [C, N]."""
+    """means2d [C, N, 2], conics [C, N, 3], colors [C, N, X], opacities [C, N], depths [C, N] (sort keys
+    only), radii [C, N, 2] -> renders [C, H, W, X], alphas [C, H, W, 1], n_touched [C, N]."""
 
     @staticmethod
     def forward(ctx, means2d, conics, colors, opacities, depths, radii, width, height, tile_size):
@@ -129,17 +157,17 @@ class _Rasterize(torch.autograd.Function):
         t_final = torch.ones(n_cams, height, width, dtype=_F32, device=dev)
         last = torch.zeros(n_cams, height, width, dtype=torch.int32, device=dev)
         n_touched = torch.zeros(n_cams, n, dtype=torch.int32, device=dev)
+        variant = kernel_variant(dev, tile_size)
         with warp_bridge.scoped(colors):
             ranges, ids = _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y)
             if n_cams * n > 0:
-                fwd, _, vec = rasterize.kernels(x)
-                wp.launch(fwd, dim=n_cams * tiles_x * tiles_y * tile_size * tile_size,
-                          inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
-                                  tile_size, tiles_x, tiles_y],
-                          outputs=[to_warp(renders, vec), to_warp(alphas.view(n_cams, height, width)),
-                                   to_warp(t_final), to_warp(last),
-                                   to_warp(n_touched.view(-1))])
-        ctx.geometry = (width, height, tile_size, tiles_x, tiles_y)
+                fwd, _, vec = rasterize.kernels(x, variant, tile_size)
+                _launch(fwd, variant, n_cams * tiles_x * tiles_y, tile_size,
+                        inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
+                                tile_size, tiles_x, tiles_y],
+                        outputs=[to_warp(renders, vec), to_warp(alphas.view(n_cams, height, width)),
+                                 to_warp(t_final), to_warp(last), to_warp(n_touched.view(-1))])
+        ctx.geometry = (width, height, tile_size, tiles_x, tiles_y, variant)
         ctx.save_for_backward(means2d, conics, colors, opacities, ranges, ids, t_final, last)
         ctx.mark_non_differentiable(n_touched)
         return renders, alphas, n_touched
@@ -147,7 +175,7 @@ class _Rasterize(torch.autograd.Function):
     @staticmethod
     def backward(ctx, v_renders, v_alphas, _v_touched):
         means2d, conics, colors, opacities, ranges, ids, t_final, last = ctx.saved_tensors
-        width, height, tile_size, tiles_x, tiles_y = ctx.geometry
+        width, height, tile_size, tiles_x, tiles_y, variant = ctx.geometry
         n_cams, n, x = colors.shape
         v_means2d, v_conics = torch.zeros_like(means2d), torch.zeros_like(conics)
         v_colors, v_opacities = torch.zeros_like(colors), torch.zeros_like(opacities)
@@ -155,19 +183,26 @@ class _Rasterize(torch.autograd.Function):
             v_renders = _zeros_like_or(v_renders, torch.empty(n_cams, height, width, x, dtype=_F32,
                                                               device=colors.device))
             v_alphas = _zeros_like_or(v_alphas, t_final[..., None])
-            _, bwd, vec = rasterize.kernels(x)
+            _, bwd, vec = rasterize.kernels(x, variant, tile_size)
             with warp_bridge.scoped(colors):
-                wp.launch(bwd, dim=n_cams * tiles_x * tiles_y * tile_size * tile_size,
-                          inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
-                                  tile_size, tiles_x, tiles_y, to_warp(t_final), to_warp(last),
-                                  to_warp(v_renders, vec), to_warp(v_alphas.reshape(n_cams, height, width))],
-                          outputs=_flat(v_means2d, v_conics, v_opacities, v_colors, vec))
+                _launch(bwd, variant, n_cams * tiles_x * tiles_y, tile_size,
+                        inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
+                                tile_size, tiles_x, tiles_y, to_warp(t_final), to_warp(last),
+                                to_warp(v_renders, vec), to_warp(v_alphas.reshape(n_cams, height, width))],
+                        outputs=_flat(v_means2d, v_conics, v_opacities, v_colors, vec))
         return v_means2d, v_conics, v_colors, v_opacities, None, None, None, None, None
+
+
+def _launch(kernel, variant, n_tiles, tile_size, inputs, outputs):
+    if variant == "tiled":  # one block per tile, one lane per pixel
+        wp.launch_tiled(kernel, dim=[n_tiles], inputs=inputs, outputs=outputs, block_dim=tile_size * tile_size)
+    else:  # one thread per pixel of every (padded) tile
+        wp.launch(kernel, dim=n_tiles * tile_size * tile_size, inputs=inputs, outputs=outputs)
 
 
 def _flat(means2d, conics, opacities, colors, vec):
     """Flat [C * N] Warp views (flat index g = camera * N + i), in the kernels' argument order."""
-    return [to_warp(means2d.view(-1, 2), wp.vec2), to_warp(conics.view(-1, 3), wp.vec3), to_warp(opacities),
+    return [to_warp(means2d.view(-1, 2), wp.vec2), to_warp(conics.view(-1, 3), wp.vec3), to_warp(opacities.view(-1)),
             to_warp(colors.view(-1, colors.shape[-1]), vec)]
 
 
@@ -199,7 +234,8 @@ def rasterization(
     )
     channels = reference.channel_colors(prep, depths).to(_F32).contiguous()
     renders, alphas, n_touched = _Rasterize.apply(
-        means2d, conics, channels, prep.opacities.to(_F32).contiguous(), depths.detach(), radii,
+        means2d, conics, channels, prep.opacities.to(_F32)[None].expand(depths.shape[0], -1).contiguous(),
+        depths.detach(), radii,
         width, height, tile_size,
     )
     renders = reference.finish(prep, renders, alphas)
