@@ -104,7 +104,7 @@ class KeyframeConfig:
 class MappingConfig:
     init_iters: int = 1050
     iters: int = 10  # per new keyframe
-    lr_means: float = 1.6e-4  # times the scene extent
+    lr_means: float = 1.6e-3  # times the scene extent (MonoGS)
     lr_colors: float = 2.5e-3
     lr_opacity: float = 0.05
     lr_scales: float = 1e-3
@@ -113,7 +113,8 @@ class MappingConfig:
     init_depth_mean: float = 2.0
     init_depth_std: float = 0.3
     init_opacity: float = 0.5
-    sample_stride: int = 64  # 1 / fraction of pixels back-projected per keyframe
+    sample_stride: int = 16  # 1 / fraction of pixels back-projected per keyframe (MonoGS: 64 at 640x480;
+    # our sequences are 5-25x smaller, so a denser seeding keeps the Gaussian count per view comparable)
     densify_every: int = 100
     densify_grad: float = 2e-4
     prune_opacity: float = 0.05

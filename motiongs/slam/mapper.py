@@ -108,8 +108,13 @@ class Mapper:
             with torch.no_grad():
                 depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, self.K, self.width, self.height,
                                                             self.cfg, render_mode="ED")
+            # MonoGS samples 1/sample_stride of all pixels; where the map is already opaque we sample
+            # a quarter as densely (densification refines covered regions; fresh content needs seeds)
             n = max(1, self.width * self.height // m.sample_stride)
             pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+            covered = alpha[..., 0].reshape(-1)[pix] > 0.95
+            keep = ~covered | (torch.rand(n, generator=self.gen).to(self.device) < 0.25)
+            pix = pix[keep]
             depth = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
             self._insert(image, mid, depth, n, pix)
             kf = Keyframe(frame_index, image, events, t_start, t_end,

@@ -1,0 +1,70 @@
+"""End to end: a tiny simulated sequence through `motiongs map` -> eval, then `motiongs track` against
+the saved map. Asserts that tracking succeeded (ATE far below the camera's own motion) and that the
+outputs open with the standard readers."""
+
+import json
+
+import numpy as np
+import pytest
+from plyfile import PlyData
+
+from motiongs.cli import main
+from motiongs.data.sequence import read_sequence
+from motiongs.data.tum import read_tum
+from motiongs.sim.demo import demo_sequence
+
+TINY = ["--set", "tracking.iters=12", "--set", "mapping.init_iters=40", "--set", "mapping.iters=4",
+        "--set", "mapping.final_refine_iters=5", "--set", "mapping.densify_every=20", "--set", "blur.n0=5",
+        "--set", "system.sequential=true", "--set", "system.progress=false"]
+
+
+@pytest.fixture(scope="module")
+def tiny_sequence(tmp_path_factory):
+    return demo_sequence(tmp_path_factory.mktemp("seq") / "tiny", frames=8, size=(48, 36))  # LPIPS needs >= 31 px
+
+
+def spread_cm(positions):
+    """RMS distance of the ground-truth positions from their mean: the ATE of standing still."""
+    return 100 * float(np.sqrt(((positions - positions.mean(0)) ** 2).sum(1).mean()))
+
+
+@pytest.mark.parametrize("config", ["a0", "a5"])
+def test_map_eval_track(tmp_path, tiny_sequence, device, config, capsys):
+    run = tmp_path / "run"
+    assert main(["map", str(tiny_sequence), "--out", str(run), "--config", config, "--device", str(device),
+                 *TINY]) == 0
+    printed = capsys.readouterr().out
+    assert "ATE RMSE" in printed and "PSNR" in printed
+
+    seq = read_sequence(tiny_sequence, load_events=False)
+    est = read_tum(run / "trajectory.txt")
+    assert len(est) == len(seq.frames)
+    np.testing.assert_allclose(est.t, [f.t for f in seq.frames])
+    ply = PlyData.read(str(run / "map.ply"))
+    assert len(ply["vertex"]) > 50 and "f_dc_0" in ply["vertex"].data.dtype.names
+    metrics = json.loads((run / "metrics.json").read_text())
+    ate_cm = metrics["ate_all_frames"]["rmse_cm"]
+    assert ate_cm < 0.5 * spread_cm(seq.groundtruth.positions), (ate_cm, spread_cm(seq.groundtruth.positions))
+    assert metrics["psnr"] is not None and metrics["psnr"] > 10.0
+    assert metrics["n_tracking_failures"] <= 2
+    for name in ("config.yaml", "keyframes.txt", "trajectory.png", "side_by_side.png"):
+        assert (run / name).is_file(), name
+    assert not (run / "checkpoint.pt").exists()
+
+    if config == "a5":  # localise the same sequence against the frozen map
+        out = tmp_path / "track"
+        assert main(["track", str(tiny_sequence), "--map", str(run), "--out", str(out), "--device", str(device),
+                     *TINY]) == 0
+        est2 = read_tum(out / "trajectory.txt")
+        assert len(est2) == len(seq.frames)
+        assert json.loads((out / "metrics.json").read_text())["ate_all_frames"]["rmse_cm"] < \
+            0.5 * spread_cm(seq.groundtruth.positions)
+
+
+def test_bad_inputs_are_named(tmp_path, capsys):
+    assert main(["map", str(tmp_path / "missing"), "--out", str(tmp_path / "r")]) == 2
+    assert "sequence folder not found" in capsys.readouterr().err
+    assert main(["map", str(tmp_path), "--config", "a5", "--set", "tracking.itres=3"]) == 2
+    assert "unknown key 'itres'" in capsys.readouterr().err
+    assert main(["track", str(tmp_path), "--map", str(tmp_path / "nomap")]) == 2
+    assert "no map.ply" in capsys.readouterr().err
