@@ -39,8 +39,11 @@ def scene(n_events, n_gauss, width, height, sigma_min, sigma_max, device, seed):
     return {k: v.to(device) for k, v in ev.items()}, means.to(device), covs.to(device)
 
 
-def brute_force(ev, means, covs, tau, eps, chunk_elems=1 << 22):
-    """All pairs, chunked over Gaussians: counts and v of eq. 4 (float32)."""
+def brute_force(ev, means, covs, tau, eps, chunk_elems=None):
+    """All pairs, chunked over Gaussians: counts and v of eq. 4 (float32). Chunks of 4M pairs on the
+    CPU (faster there than larger ones), 64M on a GPU."""
+    if chunk_elems is None:
+        chunk_elems = 1 << (26 if means.is_cuda else 22)
     ex = ev["x"].float() + 0.5
     ey = ev["y"].float() + 0.5
     p = ev["p"]

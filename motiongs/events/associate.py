@@ -89,7 +89,8 @@ class EventGrid:
         self.level_off = torch.tensor(off, **ints)
         self.cell_start = torch.empty(sum(sizes), **ints)
         self.cell_end = torch.empty(sum(sizes), **ints)
-        self.events = torch.empty((m, 4), dtype=torch.float32, device=self.device)  # sorted (x+.5, y+.5, t, p)
+        # sorted (x + .5, y + .5, t, p); at least one row: zero-size Warp arrays are trouble on CUDA
+        self.events = torch.empty((max(m, 1), 4), dtype=torch.float32, device=self.device)
         W = warp_bridge.to_warp
         with warp_bridge.scoped(x):
             # Warp views made once: every query reuses them

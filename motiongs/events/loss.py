@@ -38,14 +38,15 @@ def event_frames(events: dict, times: torch.Tensor, height: int, width: int) -> 
     n = tt.numel()
     if n >= 2 and bool((tt[1:] < tt[:-1]).any()):
         raise ValueError("sub-frame times must be non-decreasing")
-    sums = torch.empty((max(n - 1, 0), height, width), dtype=torch.float32, device=dev_t)
+    if n < 2 or x.numel() == 0:  # no Warp arrays of size zero (trouble on CUDA)
+        sums = torch.zeros((max(n - 1, 0), height, width), dtype=torch.float32, device=dev_t)
+        return sums, torch.zeros_like(sums)
+    sums = torch.empty((n - 1, height, width), dtype=torch.float32, device=dev_t)
     counts = torch.empty_like(sums)
     W = warp_bridge.to_warp
     with warp_bridge.scoped(x) as dev:
         W(sums).zero_()  # Warp's memset: torch's threaded fill is slow on a busy CPU
         W(counts).zero_()
-        if n < 2 or x.numel() == 0:
-            return sums, counts
         wp.launch(eventframes.polarity_frames, dim=x.numel(), device=dev,
                   inputs=[W(x), W(y), W(t), W(p), W(tt), n, W(sums), W(counts)])
     return sums, counts
