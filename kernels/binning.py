@@ -8,6 +8,8 @@ in Gaussian order, so equal depths stay in index order.
 
 import warp as wp
 
+wp.set_module_options({"enable_backward": False})  # integer bookkeeping: nothing to differentiate
+
 _FLOAT_BITS = """
     union { float f; int32_t i; } u;
     u.f = x;

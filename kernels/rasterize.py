@@ -23,6 +23,7 @@ T_MIN = wp.constant(1e-4)
 T_TOUCHED = wp.constant(0.5)  # n_touched counts pixels where the Gaussian is blended with T above this
 
 _kernels: dict[tuple, tuple] = {}
+# The kernels below are built with enable_backward=False: their backward is written by hand.
 
 
 @wp.func
@@ -70,7 +71,7 @@ def kernels(channels: int, variant: str = "simple", tile_size: int = 16) -> tupl
 def _make_simple(channels: int):
     vec = wp.types.vector(length=channels, dtype=wp.float32)
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def rasterize_forward(
         ranges: wp.array2d(dtype=wp.int32),  # [C * tiles, 2] sorted-list range [start, end) of every tile
         ids: wp.array(dtype=wp.int32),  # [M] flat Gaussian index per sorted intersection
@@ -121,7 +122,7 @@ def _make_simple(channels: int):
         t_final[c, py, px] = T
         last[c, py, px] = stop
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def rasterize_backward(
         ranges: wp.array2d(dtype=wp.int32),  # [C * tiles, 2]
         ids: wp.array(dtype=wp.int32),  # [M]
@@ -186,7 +187,7 @@ def _make_tiled(channels: int, tile_size: int):
     block = tile_size * tile_size
     n_ch = channels
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def rasterize_forward_tiled(
         ranges: wp.array2d(dtype=wp.int32),  # [C * tiles, 2]
         ids: wp.array(dtype=wp.int32),  # [M]
@@ -249,7 +250,7 @@ def _make_tiled(channels: int, tile_size: int):
             t_final[c, py, px] = T
             last[c, py, px] = stop
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def rasterize_backward_tiled(
         ranges: wp.array2d(dtype=wp.int32),  # [C * tiles, 2]
         ids: wp.array(dtype=wp.int32),  # [M]

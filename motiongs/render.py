@@ -138,7 +138,9 @@ def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
     wp.launch(binning.write_keys_kernel, dim=(n_cams, n),
               inputs=[w_means2d, w_radii, to_warp(depths), to_warp(offsets), tile_size, tiles_x, tiles_y],
               outputs=[w_keys, w_ids])
-    wp.utils.radix_sort_pairs(w_keys, w_ids, total)
+    # only the bits in use: 32 depth bits + enough for the largest global tile id
+    end_bit = 32 + max(1, (n_cams * tiles_x * tiles_y - 1).bit_length())
+    wp.utils.radix_sort_pairs(w_keys, w_ids, total, end_bit=end_bit)
     wp.launch(binning.tile_ranges_kernel, dim=total, inputs=[w_keys, total], outputs=[to_warp(ranges)])
     return ranges, ids[:total]
 

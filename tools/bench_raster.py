@@ -3,6 +3,7 @@
     python tools/bench_raster.py --device cpu                      # tiny CPU size
     python tools/bench_raster.py --device cuda                     # 640x480 / 1200x680, 100k / 500k / 1M
     python tools/bench_raster.py --device cuda --sizes 1200x680:500000 --cameras 9 --append
+    python tools/bench_raster.py --device cuda --kernel both     # simple vs tiled blending kernels
 
 Times are medians over --repeats runs after --warmup runs (CUDA: synchronised wall clock around each
 phase). Peak memory is torch's peak allocation during forward + backward (CUDA only; Warp's sort
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 import torch
+import warp as wp
 
 from motiongs import render, warp_bridge
 
@@ -96,14 +98,15 @@ def machine(device: torch.device) -> str:
 
 def table(rows, device, n_cams) -> str:
     lines = [
-        f"Machine: {machine(device)}; torch {torch.__version__}; C = {n_cams} camera(s); RGB; medians.",
+        f"Machine: {machine(device)}; torch {torch.__version__}; Warp {wp.config.version}; C = {n_cams} "
+        "camera(s); RGB; medians.",
         "",
-        "| image | Gaussians | visible | forward ms | backward ms | peak MiB |",
-        "|---|---|---|---|---|---|",
+        "| kernels | image | Gaussians | visible | forward ms | backward ms | peak MiB |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for (w, h, n), (f, b, peak, vis) in rows:
+    for (kernel, w, h, n), (f, b, peak, vis) in rows:
         mem = "n/a" if peak != peak else f"{peak:.0f}"
-        lines.append(f"| {w}x{h} | {n:,} | {vis:,} | {f:.2f} | {b:.2f} | {mem} |")
+        lines.append(f"| {kernel} | {w}x{h} | {n:,} | {vis:,} | {f:.2f} | {b:.2f} | {mem} |")
     return "\n".join(lines) + "\n"
 
 
@@ -123,17 +126,24 @@ def main() -> None:
     ap.add_argument("--cameras", type=int, default=1)
     ap.add_argument("--warmup", type=int, default=None)
     ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--kernel", default="simple", choices=["simple", "tiled", "both"],
+                    help="blending kernels (render.set_kernel_variant); both = side by side")
     ap.add_argument("--append", action="store_true", help="append the table to docs/benchmarks.md")
     args = ap.parse_args()
     device = warp_bridge.resolve_device(args.device)
     sizes = args.sizes or DEFAULT_SIZES[device.type]
     warmup = args.warmup if args.warmup is not None else (3 if device.type == "cuda" else 1)
     repeats = args.repeats if args.repeats is not None else (20 if device.type == "cuda" else 3)
+    variants = ["simple", "tiled"] if args.kernel == "both" else [args.kernel]
+    if "tiled" in variants and device.type == "cpu":
+        wp.config.enable_cpu_blocks = True  # cooperative block code on the CPU
     rows = []
     for item in sizes.split(","):
         res, n = item.split(":")
         w, h = (int(v) for v in res.lower().split("x"))
-        rows.append(((w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
+        for variant in variants:
+            render.set_kernel_variant(variant)
+            rows.append(((variant, w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
     text = table(rows, device, args.cameras)
     print(text)
     if args.append:
