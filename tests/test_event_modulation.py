@@ -60,6 +60,10 @@ def test_moving_bar_direction_and_speed(device, rng, bright):
         ev = bar_events(n, c0, BAR_W, travel, bright)
         ev = {k: v.to(device) for k, v in ev.items()}
         st = associate(ev, means, covs, 0.0, EXPOSURE, cfg=cfg, width=S, height=S)
+        # the same edge Gaussian projected at MID-exposure sees its events spread symmetrically: v ~ 0
+        mid = associate(ev, means[:1] + (n * travel / 2).float().to(device), covs[:1], 0.0, EXPOSURE, cfg=cfg,
+                        width=S, height=S)
+        assert mid.nu.item() < 0.1 * travel, "mid-exposure projection should not measure the motion"
         assert (st.count > 20).all()
         assert (axis_error_deg(st.phi.cpu().double(), alpha) < 10).all(), st.phi
         along = st.v.cpu().double() @ n
