@@ -1,0 +1,209 @@
+"""Run the ablations A0..A5 (and the reference rows) on the benchmark suite; write docs/results.md.
+
+    python tools/run_suite.py --suite-dir data/suite --out runs/suite --device cuda --budget-min 25
+
+Rows per sequence: "blurred input" (the input frames scored against the sharp ground truth: the
+do-nothing baseline, no trajectory), A0..A5 (configs/ablation/), and "sharp input" (the full system fed
+the ground-truth sharp frames: the upper bound). Every run is a `motiongs map` subprocess with its own
+run folder; a folder whose metrics.json holds an ATE is done and skipped, so the script resumes where
+it stopped. ``--budget-min`` bounds the wall time: no run starts after it, and a running one is
+stopped at it (and reported as such). ``--report-only`` rewrites the tables from what exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+import yaml
+
+VARIANTS = {  # row name -> (config, extra overrides)
+    "A0": ("ablation/a0.yaml", []),
+    "A1": ("ablation/a1.yaml", []),
+    "A2": ("ablation/a2.yaml", []),
+    "A3": ("ablation/a3.yaml", []),
+    "A4": ("ablation/a4.yaml", []),
+    "A5": ("ablation/a5.yaml", []),
+    # the upper bound: sharp frames hold no blur to model, and events spanning an exposure would contradict
+    # a sharp image, so the sharp-input row runs the single-pose system (A0) on the ground-truth frames
+    "sharp": ("ablation/a0.yaml", ["system.input=sharp"]),
+}
+LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
+          "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
+          "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)"}
+REPO = Path(__file__).resolve().parents[1]
+
+
+def suite_names() -> list[str]:
+    path = Path(str(resources.files("motiongs.configs").joinpath("benchmark/suite.yaml")))
+    return [str(n) for n in (yaml.safe_load(path.read_text()) or {}).get("sequences", [])]
+
+
+def done(run: Path) -> bool:
+    m = metrics_of(run)
+    return m is not None and "n_frames" in m  # written by the evaluation, the last step of a run
+
+
+def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
+    config, extra = VARIANTS[variant]
+    cmd = [sys.executable, "-m", "motiongs.cli", "map", str(seq), "--out", str(run), "--config", config,
+           "--device", args.device, "--resume", "--set", "system.progress=false"]
+    for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []):
+        cmd += ["--set", kv]
+    run.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    with open(run / "suite.log", "w") as log:
+        try:
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, timeout=max(1.0, deadline - time.time()))
+        except subprocess.TimeoutExpired:
+            return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
+    if proc.returncode != 0:
+        return f"failed (exit {proc.returncode}, see {run / 'suite.log'})"
+    return f"done in {time.perf_counter() - started:.0f} s"
+
+
+def blurred_row(seq: Path, out: Path, device: str) -> dict:
+    path = out / "blurred_input.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    from motiongs.eval.protocol import blurred_input_baseline
+
+    row = blurred_input_baseline(seq, device="cpu" if device == "auto" else device)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(row, indent=2, default=str))
+    return row
+
+
+def card_name(device: str) -> str:
+    try:
+        import torch
+
+        if device != "cpu" and torch.cuda.is_available():
+            return torch.cuda.get_device_name(0)
+    except Exception:  # the report must not fail for want of a device name
+        pass
+    return f"CPU ({platform.processor() or platform.machine()})"
+
+
+def fmt(v, spec: str) -> str:
+    return "–" if v is None else format(v, spec)
+
+
+def metrics_of(run: Path) -> dict | None:
+    try:
+        return json.loads((run / "metrics.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def report(names: list[str], args, status: dict) -> str:
+    lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
+             f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+             f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
+             "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
+             "brackets); PSNR/SSIM/LPIPS of the final map at the estimated poses on every 5th non-keyframe "
+             "frame against the sharp ground truth. `fail` = frames flagged by the tracking-quality test.",
+             ""]
+    if args.set or args.max_frames:
+        lines += [f"Overrides for every run: `{' '.join(args.set)}`"
+                  + (f", first {args.max_frames} frames only" if args.max_frames else "") + ".", ""]
+    per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
+    for name in names:
+        lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail | frames/s | status |",
+                  "|---|---|---|---|---|---|---|---|"]
+        b = blurred_rows.get(name)
+        if b:
+            per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
+            lines.append(f"| {LABELS['blurred']} | – | {fmt(b.get('psnr'), '.2f')} | {fmt(b.get('ssim'), '.3f')} | "
+                         f"{fmt(b.get('lpips'), '.3f')} | – | – | |")
+        for v in args.variants:
+            m = metrics_of(args.out / name / v)
+            st = status.get((name, v), "")
+            if not m or "n_frames" not in m:
+                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | {st or 'not run'} |")
+                continue
+            per_variant[v].append(m)
+            all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
+            lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
+                         f"{fmt(m.get('psnr'), '.2f')} | {fmt(m.get('ssim'), '.3f')} | {fmt(m.get('lpips'), '.3f')} | "
+                         f"{m.get('n_tracking_failures', '–')} | {fmt(m.get('fps'), '.2f')} | {st} |")
+        lines.append("")
+    lines += ["## Average over the sequences that completed", "",
+              "| variant | sequences | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail |", "|---|---|---|---|---|---|---|"]
+    avg = {}
+    for v, rows in per_variant.items():
+        mean = lambda k, rows=rows: (sum(r[k] for r in rows if r.get(k) is not None) /
+                                     max(1, sum(r.get(k) is not None for r in rows))) \
+            if any(r.get(k) is not None for r in rows) else None
+        avg[v] = {k: mean(k) for k in ("ate_rmse_cm", "psnr", "ssim", "lpips", "n_tracking_failures")}
+        a = avg[v]
+        lines.append(f"| {LABELS[v]} | {len(rows)} | {fmt(a['ate_rmse_cm'], '.2f')} | {fmt(a['psnr'], '.2f')} | "
+                     f"{fmt(a['ssim'], '.3f')} | {fmt(a['lpips'], '.3f')} | {fmt(a['n_tracking_failures'], '.1f')} |")
+    if "A0" in avg and "A5" in avg and avg["A0"]["ate_rmse_cm"] and avg["A5"]["ate_rmse_cm"] is not None:
+        red = 100 * (1 - avg["A5"]["ate_rmse_cm"] / avg["A0"]["ate_rmse_cm"])
+        gain = (avg["A5"]["psnr"] or 0) - (avg["A0"]["psnr"] or 0)
+        lines += ["", f"Paper targets: A5 vs A0 ATE reduction ≥ 50 % (here {red:.1f} %), PSNR gain ≥ 4 dB "
+                      f"(here {gain:+.2f} dB). Averages are over the sequences each variant completed; compare rows "
+                      "only where the sequence counts agree."]
+    return "\n".join(lines) + "\n"
+
+
+blurred_rows: dict[str, dict] = {}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--suite-dir", type=Path, required=True, help="folder with the suite's sequences")
+    p.add_argument("--out", type=Path, default=Path("runs/suite"), help="run folders go to OUT/<seq>/<variant>")
+    p.add_argument("--device", default="auto", help="auto|cpu|cuda")
+    p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of {', '.join(VARIANTS)}")
+    p.add_argument("--sequences", default=None, help="comma list (default: configs/benchmark/suite.yaml)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every run")
+    p.add_argument("--max-frames", type=int, default=0, help="only the first N frames of each sequence")
+    p.add_argument("--budget-min", type=float, default=25.0, help="wall-time budget in minutes")
+    p.add_argument("--generate", action="store_true", help="simulate missing sequences first")
+    p.add_argument("--report-only", action="store_true", help="only rewrite the report from existing runs")
+    p.add_argument("--results", type=Path, default=REPO / "docs" / "results.md")
+    args = p.parse_args(argv)
+    args.variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in args.variants if v not in VARIANTS]
+    if unknown:
+        p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
+    names = [s.strip() for s in args.sequences.split(",")] if args.sequences else suite_names()
+    deadline = time.time() + 60 * args.budget_min
+    status: dict = {}
+    missing = [n for n in names if not (args.suite_dir / n / "meta.yaml").is_file()]
+    if missing and args.generate and not args.report_only:
+        dev = "cpu" if args.device == "auto" else args.device
+        subprocess.run([sys.executable, "-m", "motiongs.cli", "simulate", str(args.suite_dir), "--suite",
+                        "--device", dev], check=False, timeout=max(1.0, deadline - time.time()))
+    for name in names:
+        seq = args.suite_dir / name
+        if not (seq / "meta.yaml").is_file():
+            print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
+            continue
+        blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
+        for v in args.variants:
+            run = args.out / name / v
+            if args.report_only or done(run):
+                continue
+            if time.time() >= deadline:
+                status[(name, v)] = "not started: time budget spent"
+                continue
+            status[(name, v)] = run_one(seq, run, v, args, deadline)
+            print(f"{name} {v}: {status[(name, v)]}", flush=True)
+            args.results.write_text(report(names, args, status))  # partial tables survive an interruption
+    args.results.parent.mkdir(parents=True, exist_ok=True)
+    args.results.write_text(report(names, args, status))
+    print(f"wrote {args.results}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
