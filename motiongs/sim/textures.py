@@ -89,12 +89,12 @@ def tiles_tex(rng, size):
     n = int(rng.choice([4, 6, 8]))
     u, v = _grid(size)
     base = palette(rng, 1)[0]
-    jitter = 0.6 + 0.8 * rng.random((n, n))  # per-tile brightness
+    jitter = 0.8 + 0.4 * rng.random((n, n))  # per-tile brightness
     iu, iv = np.floor(u * n).astype(int), np.floor(v * n).astype(int)
     img = base[None, None, :] * jitter[iv, iu][..., None]
     fu, fv = (u * n) % 1.0, (v * n) % 1.0
     grout = (np.minimum(fu, 1 - fu) < 0.05) | (np.minimum(fv, 1 - fv) < 0.05)
-    img[grout] = palette(rng, 1, sat=(0, 0.1), val=(0.6, 0.9))[0]
+    img[grout] = np.minimum(base * 1.7, ALBEDO_MAX)
     return _grain(rng, size, img, 0.1)
 
 
@@ -105,12 +105,12 @@ def bricks_tex(rng, size):
     r = np.floor(v * rows).astype(int)
     uu = (u * cols + 0.5 * (r % 2)) % cols
     c = np.floor(uu).astype(int)
-    tone = 0.6 + 0.8 * rng.random((rows, cols))
+    tone = 0.8 + 0.4 * rng.random((rows, cols))
     base = palette(rng, 1, sat=(0.4, 0.7), val=(0.4, 0.7))[0]
     img = base[None, None, :] * tone[r, c][..., None]
     fu, fv = uu % 1.0, (v * rows) % 1.0
     mortar = (np.minimum(fu, 1 - fu) < 0.04) | (np.minimum(fv, 1 - fv) < 0.08)
-    img[mortar] = 0.5
+    img[mortar] = np.minimum(base * 1.6, ALBEDO_MAX)
     return _grain(rng, size, img, 0.1)
 
 
@@ -119,12 +119,12 @@ def wood_tex(rng, size):
     u, v = _grid(size)
     p = np.floor(v * planks).astype(int)
     warp = fbm(rng, size, cells=4, octaves=4)
-    rings = 0.5 + 0.5 * np.sin(2 * np.pi * (int(rng.integers(6, 14)) * u + 3.0 * warp + p[:, :1] * 0.37))
-    dark = palette(rng, 1, sat=(0.5, 0.7), val=(0.25, 0.4))[0]
-    light = palette(rng, 1, sat=(0.4, 0.6), val=(0.6, 0.8))[0]
-    img = _mix(dark, light, rings) * (0.75 + 0.5 * rng.random(planks))[p][..., None]
+    rings = 0.5 + 0.5 * np.sin(2 * np.pi * (int(rng.integers(3, 7)) * u + 2.0 * warp + p[:, :1] * 0.37))
+    dark = palette(rng, 1, sat=(0.5, 0.7), val=(0.4, 0.5))[0]
+    light = palette(rng, 1, sat=(0.4, 0.6), val=(0.55, 0.7))[0]
+    img = _mix(dark, light, rings) * (0.85 + 0.3 * rng.random(planks))[p][..., None]
     seam = np.minimum((v * planks) % 1.0, 1 - (v * planks) % 1.0) < 0.02
-    img[seam] *= 0.4
+    img[seam] *= 0.6
     return _grain(rng, size, img, 0.1)
 
 
