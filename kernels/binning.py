@@ -11,7 +11,7 @@ import warp as wp
 wp.set_module_options({"enable_backward": False})  # integer bookkeeping: nothing to differentiate
 
 _FLOAT_BITS = """
-    union { float f; int32_t i; } u;
+    union { float f; int i; } u;
     u.f = x;
     return u.i;
 """

@@ -10,6 +10,7 @@ import warp as wp
 from test_render_common import ALL_GRADS, call, compare, random_scene
 
 from motiongs import render
+from motiongs.errors import ConfigError
 
 
 @pytest.fixture
@@ -64,3 +65,21 @@ def test_tiled_small_and_empty(rng, device, tiled, size):
     empty = {k: (v if k in ("viewmats", "Ks") else v[:0]) for k, v in scene.items()}
     renders, alphas, _ = call(render.rasterization, empty, w, h, tile_size=4)
     assert (renders == 0).all() and (alphas == 0).all()
+
+
+def test_kernel_variant_choice(rng, device):
+    with pytest.raises(ConfigError, match="kernel"):
+        render.set_kernel_variant("fast")
+    old_blocks, old_variant = wp.config.enable_cpu_blocks, render._variant
+    try:
+        render.set_kernel_variant("auto")
+        assert render.kernel_variant(torch.device("cpu"), 16) == "simple"
+        assert render.kernel_variant(torch.device("cuda", 0), 16) == "tiled"
+        assert render.kernel_variant(torch.device("cuda", 0), 64) == "simple"  # 4096 lanes: too many
+        render.set_kernel_variant("tiled")
+        wp.config.enable_cpu_blocks = False
+        with pytest.raises(ConfigError, match="enable_cpu_blocks"):
+            render.kernel_variant(torch.device("cpu"), 16)
+    finally:
+        wp.config.enable_cpu_blocks = old_blocks
+        render.set_kernel_variant(old_variant)
