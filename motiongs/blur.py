@@ -55,7 +55,7 @@ class BlurredRender:
     alphas: torch.Tensor  # [n, H, W, 1] accumulated opacity of each sub-frame
     meta: dict  # the rasterizer's meta for the n cameras (means2d [n, N, 2], radii [n, N, 2], ...)
     times: torch.Tensor  # [n] normalised sample times in [0, 1]
-    viewmats: torch.Tensor  # [n, 4, 4] world-to-camera poses of the sub-frames
+    viewmats: torch.Tensor  # [n, 4, 4] world-to-camera poses of the sub-frames (on the Gaussians' device)
 
     @property
     def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity
@@ -84,8 +84,8 @@ def render_blurred(
     scales: torch.Tensor | None,  # [N, 3]
     opacities: torch.Tensor,  # [N]
     colors: torch.Tensor,  # [N, X] or SH coefficients [N, K, 3] (with sh_degree=)
-    viewmat_start: torch.Tensor,  # [4, 4] world-to-camera at the exposure start
-    viewmat_end: torch.Tensor,  # [4, 4] world-to-camera at the exposure end
+    viewmat_start: torch.Tensor,  # [4, 4] world-to-camera at the exposure start (any device)
+    viewmat_end: torch.Tensor,  # [4, 4] world-to-camera at the exposure end (same device as the start)
     K: torch.Tensor,  # [3, 3]
     width: int,
     height: int,
@@ -110,14 +110,16 @@ def render_blurred(
         raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
     n = int(n_samples)
     times = sample_times(n, dtype=viewmat_start.dtype, device=viewmat_start.device)
-    viewmats = subframe_viewmats(viewmat_start, viewmat_end, times)  # [n, 4, 4]
+    # The poses may live on the CPU while the Gaussians are on a GPU: the geodesic is a few hundred tiny
+    # ops, cheaper on the host, and one copy moves the n poses (autograd carries gradients back).
+    viewmats = subframe_viewmats(viewmat_start, viewmat_end, times).to(means.device)  # [n, 4, 4]
     n_gauss = means.shape[0]
     covars2d_add = _per_subframe(covars2d_add, n, "covars2d_add", (n_gauss, 2, 2))
     if backgrounds is not None:
         backgrounds = _per_subframe(backgrounds, n, "backgrounds", (backgrounds.shape[-1],))
     rasterize = render.rasterization if rasterizer is None else rasterizer
     subframes, alphas, meta = rasterize(
-        means, quats, scales, opacities, colors, viewmats, K[None].expand(n, 3, 3), width, height,
+        means, quats, scales, opacities, colors, viewmats, K.to(means.device)[None].expand(n, 3, 3), width, height,
         covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
     )
     return BlurredRender(subframes.mean(0), subframes, alphas, meta, times, viewmats)

@@ -19,7 +19,7 @@ import math
 import torch
 
 # Below this squared angle the closed forms are replaced by their Taylor series. With 7 terms the
-# truncation error at theta = 0.5 is < 1e-16 relative, and above it the closed forms (written without
+# truncation error at theta = 0.5 is < 3e-16 relative, and above it the closed forms (written without
 # cancelling differences where possible) lose at most a few float32 ulps.
 _SMALL_THETA2 = 0.25
 # The log reads sin(theta) from the antisymmetric part; below this sin^2 it uses arcsin(s)/s as a series.
@@ -27,93 +27,91 @@ _SMALL_SIN2 = 0.01
 # Below this cos(theta) (theta > 2 pi / 3) the log takes its axis from the symmetric part of R.
 _NEAR_PI_COS = -0.5
 
+# Taylor coefficients in theta^2 (k = 0..6) of A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3
+# and D = (1 - A / (2B)) / t^2 = sum_k |B_2k+2| / (2k+2)! t^2k (Bernoulli numbers; converges for t < 2 pi).
+_BERNOULLI = [1 / 6, 1 / 30, 1 / 42, 1 / 30, 5 / 66, 691 / 2730, 7 / 6]  # |B_2|, |B_4|, ..., |B_14|
+_SERIES = [[(-1) ** k / math.factorial(2 * k + 1), (-1) ** k / math.factorial(2 * k + 2),
+            (-1) ** k / math.factorial(2 * k + 3), _BERNOULLI[k] / math.factorial(2 * k + 2)] for k in range(7)]
+# arcsin(s)/s in s^2 (= theta/sin(theta) for theta < pi/2), 9 terms: error < 1e-17 for s^2 < 0.01
+_ASIN = [[math.factorial(2 * k) / (4**k * math.factorial(k) ** 2 * (2 * k + 1))] for k in range(9)]
+# hat(omega) = omega @ _HAT (flattened 3x3), vee(W) = W.flatten() @ _HAT.T / 2
+_HAT = [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]]
 
-def _series(x: torch.Tensor, coeffs: list[float]) -> torch.Tensor:
-    """sum_k coeffs[k] x^k by Horner's rule."""
-    out = torch.full_like(x, coeffs[-1])
-    for c in reversed(coeffs[:-1]):
-        out = out * x + c
+_constants: dict = {}
+
+
+def _const(name: str, like: torch.Tensor) -> torch.Tensor:
+    """Constant tables on the dtype/device of `like`, built once (no host-to-device copy per call)."""
+    key = (name, like.dtype, like.device)
+    if key not in _constants:
+        table = {"series": _SERIES, "asin": _ASIN, "hat": _HAT, "vee": [list(r) for r in zip(*_HAT)],
+                 "eye": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "bottom": [[0, 0, 0, 1]]}[name]
+        t = torch.tensor(table, dtype=like.dtype, device=like.device)
+        _constants[key] = 0.5 * t if name == "vee" else t
+    return _constants[key]
+
+
+def _horner(x: torch.Tensor, coeffs: torch.Tensor) -> torch.Tensor:
+    """x [..., 1], coeffs [K, M] -> [..., M]: sum_k coeffs[k] x^k for M series at once."""
+    out = coeffs[-1].expand(*x.shape[:-1], coeffs.shape[1])
+    for k in range(coeffs.shape[0] - 2, -1, -1):
+        out = torch.addcmul(coeffs[k], out, x)
     return out
 
 
-# Taylor coefficients in theta^2 (k = 0..6), each function even in theta:
-_A = [(-1) ** k / math.factorial(2 * k + 1) for k in range(7)]  # sin(t)/t
-_B = [(-1) ** k / math.factorial(2 * k + 2) for k in range(7)]  # (1 - cos t)/t^2
-_C = [(-1) ** k / math.factorial(2 * k + 3) for k in range(7)]  # (t - sin t)/t^3
-_E = [(-1) ** (k + 1) * 2 * k / math.factorial(2 * k + 2) for k in range(1, 8)]  # (2B - A)/t^2
-# arcsin(s)/s in s^2 (theta/sin(theta) for theta < pi/2), 9 terms: error < 1e-17 for s^2 < 0.01
-_ASIN = [math.factorial(2 * k) / (4**k * math.factorial(k) ** 2 * (2 * k + 1)) for k in range(9)]
-
-
-def _coefficients(theta2: torch.Tensor, need: str) -> dict[str, torch.Tensor]:
-    """A, B, C, D of the Rodrigues-type formulas for theta^2 [...], stable and differentiable at 0.
+def _coefficients(theta2: torch.Tensor) -> torch.Tensor:
+    """theta^2 [...] -> [..., 4] = (A, B, C, D), stable and differentiable at 0.
 
     A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3, D = (1 - A / (2B)) / t^2.
     """
     small = theta2 < _SMALL_THETA2
     # The closed-form branch must not see theta = 0, or torch.where back-propagates 0 * nan = nan.
-    t2 = torch.where(small, torch.ones_like(theta2), theta2)
+    t2 = torch.where(small, 1.0, theta2)
     t = t2.sqrt()
-    half_sinc = torch.sin(0.5 * t) / (0.5 * t)
-    out = {}
-    A_closed = torch.sin(t) / t
-    B_closed = 0.5 * half_sinc * half_sinc  # = (1 - cos t)/t^2 without the cancelling difference
-    if "A" in need:
-        out["A"] = torch.where(small, _series(theta2, _A), A_closed)
-    if "B" in need:
-        out["B"] = torch.where(small, _series(theta2, _B), B_closed)
-    if "C" in need:
-        out["C"] = torch.where(small, _series(theta2, _C), (t - torch.sin(t)) / (t2 * t))
-    if "D" in need:
-        B = torch.where(small, _series(theta2, _B), B_closed)
-        D_closed = (1.0 - A_closed / (2.0 * B_closed)) / t2
-        out["D"] = torch.where(small, _series(theta2, _E) / (2.0 * B), D_closed)
-    return out
+    sin = t.sin()
+    half_sinc = (0.5 * t).sin() / (0.5 * t)
+    A = sin / t
+    B = 0.5 * half_sinc * half_sinc  # = (1 - cos t)/t^2 without the cancelling difference
+    C = (t - sin) / (t2 * t)
+    D = (1.0 - A / (2.0 * B)) / t2
+    closed = torch.stack([A, B, C, D], -1)
+    return torch.where(small[..., None], _horner(theta2[..., None], _const("series", theta2)), closed)
 
 
 def hat(omega: torch.Tensor) -> torch.Tensor:
     """[..., 3] -> [..., 3, 3] skew-symmetric matrix with hat(a) b = a x b."""
-    x, y, z = omega.unbind(-1)
-    zero = torch.zeros_like(x)
-    return torch.stack([
-        torch.stack([zero, -z, y], -1),
-        torch.stack([z, zero, -x], -1),
-        torch.stack([-y, x, zero], -1),
-    ], -2)
+    return (omega @ _const("hat", omega)).unflatten(-1, (3, 3))
 
 
 def vee(W: torch.Tensor) -> torch.Tensor:
     """[..., 3, 3] -> [..., 3]; the inverse of hat on skew matrices (reads the antisymmetric part)."""
-    return 0.5 * torch.stack([
-        W[..., 2, 1] - W[..., 1, 2],
-        W[..., 0, 2] - W[..., 2, 0],
-        W[..., 1, 0] - W[..., 0, 1],
-    ], -1)
+    return W.flatten(-2) @ _const("vee", W)
 
 
-def _eye(like: torch.Tensor, n: int = 3) -> torch.Tensor:
-    return torch.eye(n, dtype=like.dtype, device=like.device)
+def _rodrigues(omega: torch.Tensor, cols: list[list[int]]) -> torch.Tensor:
+    """I + c0 W + c1 W^2 for each (c0, c1) = _coefficients[cols[r]]; omega [..., 3] -> [..., R, 3, 3]."""
+    c = _coefficients((omega * omega).sum(-1))  # [..., 4]
+    W = hat(omega)
+    basis = torch.stack([W, W @ W], -3)  # [..., 2, 3, 3]
+    coef = c[..., cols]  # [..., R, 2]
+    return (coef[..., None, None] * basis[..., None, :, :, :]).sum(-3) + _const("eye", omega)
 
 
 def so3_exp(omega: torch.Tensor) -> torch.Tensor:
-    """[..., 3] axis-angle -> [..., 3, 3] rotation (Rodrigues)."""
-    c = _coefficients((omega * omega).sum(-1), "AB")
-    W = hat(omega)
-    return _eye(omega) + c["A"][..., None, None] * W + c["B"][..., None, None] * (W @ W)
+    """[..., 3] axis-angle -> [..., 3, 3] rotation (Rodrigues: I + A W + B W^2)."""
+    return _rodrigues(omega, [[0, 1]])[..., 0, :, :]
 
 
 def so3_left_jacobian(omega: torch.Tensor) -> torch.Tensor:
     """[..., 3] -> [..., 3, 3] left Jacobian J = I + B W + C W^2 (the V of the SE(3) exponential)."""
-    c = _coefficients((omega * omega).sum(-1), "BC")
-    W = hat(omega)
-    return _eye(omega) + c["B"][..., None, None] * W + c["C"][..., None, None] * (W @ W)
+    return _rodrigues(omega, [[1, 2]])[..., 0, :, :]
 
 
 def so3_left_jacobian_inv(omega: torch.Tensor) -> torch.Tensor:
     """[..., 3] -> [..., 3, 3] inverse left Jacobian I - W / 2 + D W^2 (valid for |omega| < 2 pi)."""
-    c = _coefficients((omega * omega).sum(-1), "D")
+    D = _coefficients((omega * omega).sum(-1))[..., 3]
     W = hat(omega)
-    return _eye(omega) - 0.5 * W + c["D"][..., None, None] * (W @ W)
+    return _const("eye", omega) - 0.5 * W + D[..., None, None] * (W @ W)
 
 
 def so3_log(R: torch.Tensor) -> torch.Tensor:
@@ -121,46 +119,36 @@ def so3_log(R: torch.Tensor) -> torch.Tensor:
     v = vee(R)  # = sin(theta) n
     cos = 0.5 * (R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0)  # not clamped: atan2 needs no clamp
     sin2 = (v * v).sum(-1)
+    small = (sin2 < _SMALL_SIN2) & (cos > 0)
+    near_pi = cos < _NEAR_PI_COS
 
     # Small angle: omega = (theta / sin theta) v with theta/sin theta = arcsin(s)/s as a series in s^2.
-    small = (sin2 < _SMALL_SIN2) & (cos > 0)
-    omega_small = _series(sin2, _ASIN)[..., None] * v
-
-    # Regular: theta = atan2(sin, cos), omega = (theta / sin) v.
-    sin = torch.where(small, torch.ones_like(sin2), sin2).sqrt()
-    safe_sin = torch.where(sin > 0, sin, torch.ones_like(sin))
-    omega_reg = (torch.atan2(sin, cos) / safe_sin)[..., None] * v
+    # Regular: theta = atan2(sin, cos), omega = (theta / sin) v (sin >= 0.1 there; kept away from 0
+    # elsewhere so the unused branch has no nan gradients).
+    sin = torch.where(small | near_pi, 1.0, sin2).sqrt()
+    factor = torch.where(small, _horner(sin2[..., None], _const("asin", R))[..., 0], torch.atan2(sin, cos) / sin)
+    omega = factor[..., None] * v
 
     # Near pi: (R + R^T)/2 - cos I = (1 - cos) n n^T; take the column with the largest diagonal entry,
     # normalise it, orient it along v (sin theta >= 0), then theta = atan2(n . v, cos).
-    S = 0.5 * (R + R.transpose(-1, -2)) - cos[..., None, None] * _eye(R)
+    S = 0.5 * (R + R.transpose(-1, -2)) - cos[..., None, None] * _const("eye", R)
     j = S.diagonal(dim1=-2, dim2=-1).argmax(-1)  # [...]
     col = torch.take_along_dim(S, j[..., None, None].expand(*j.shape, 3, 1), dim=-1)[..., 0]
-    near_pi = cos < _NEAR_PI_COS
     # |col| >= (1 - cos) / sqrt(3) > 0.8 in this branch; elsewhere keep sqrt away from 0 (nan gradients)
-    col_norm2 = (col * col).sum(-1)
-    n = col / torch.where(near_pi, col_norm2, torch.ones_like(col_norm2)).sqrt()[..., None]
-    sign = torch.where((n * v).sum(-1) < 0, -torch.ones_like(cos), torch.ones_like(cos))
-    n = n * sign[..., None]
-    omega_pi = torch.atan2((n * v).sum(-1), cos)[..., None] * n
-
-    return torch.where(small[..., None], omega_small, torch.where(near_pi[..., None], omega_pi, omega_reg))
+    col_norm2 = torch.where(near_pi, (col * col).sum(-1), 1.0)
+    n = col * col_norm2.rsqrt()[..., None]
+    dot = (n * v).sum(-1)
+    sign = torch.where(dot < 0, -1.0, 1.0)
+    omega_pi = (sign * torch.atan2(sign * dot, cos))[..., None] * n
+    return torch.where(near_pi[..., None], omega_pi, omega)
 
 
 def se3_exp(xi: torch.Tensor) -> torch.Tensor:
     """[..., 6] twist (rho, omega) -> [..., 4, 4] rigid transform."""
-    rho, omega = xi[..., :3], xi[..., 3:]
-    c = _coefficients((omega * omega).sum(-1), "ABC")
-    W = hat(omega)
-    W2 = W @ W
-    eye = _eye(xi)
-    R = eye + c["A"][..., None, None] * W + c["B"][..., None, None] * W2
-    V = eye + c["B"][..., None, None] * W + c["C"][..., None, None] * W2
-    t = (V @ rho[..., None])[..., 0]
-    top = torch.cat([R, t[..., None]], -1)  # [..., 3, 4]
-    bottom = torch.zeros_like(top[..., :1, :])
-    bottom[..., 0, 3] = 1.0
-    return torch.cat([top, bottom], -2)
+    RV = _rodrigues(xi[..., 3:], [[0, 1], [1, 2]])  # R = I + A W + B W^2, V = I + B W + C W^2
+    t = RV[..., 1, :, :] @ xi[..., :3, None]
+    top = torch.cat([RV[..., 0, :, :], t], -1)  # [..., 3, 4]
+    return torch.cat([top, _const("bottom", xi).expand(*top.shape[:-2], 1, 4)], -2)
 
 
 def se3_log(T: torch.Tensor) -> torch.Tensor:

@@ -229,3 +229,37 @@ def test_production_gradients_match_oracle(rng, device):
         scale = a.abs().max().item()
         assert scale > 0
         assert (a - b.double()).abs().max() < 1e-3 * scale
+
+
+def test_sh_colours_backgrounds_and_depth(rng, device, raster):
+    """Options pass through: SH colours (view-dependent per sub-frame), a shared background, RGB+ED."""
+    rasterize, dtype, tol = raster
+    g, K = scene(rng, dtype=dtype, device=device)
+    g["colors"] = (0.3 * torch.randn(g["means"].shape[0], 4, 3, generator=rng)).to(dtype=dtype, device=device)
+    T0, T1 = exposure_poses(rng, dtype=dtype, device=device)
+    bg = torch.tensor([0.2, 0.5, 0.9], dtype=dtype, device=device)
+    n = 3
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+                              sh_degree=1, backgrounds=bg, render_mode="RGB+ED", rasterizer=rasterize)
+    assert out.image.shape == (H, W, 4)
+    sub = sharp(g, K, out.viewmats, rasterize, sh_degree=1, backgrounds=bg[None], render_mode="RGB+ED")
+    assert torch.allclose(out.subframes, sub, atol=tol * 10)  # ED divides by alpha
+    assert torch.allclose(out.image, sub.mean(0), atol=tol * 10)
+    assert (out.subframes[0, ..., :3] - out.subframes[-1, ..., :3]).abs().max() > 0.01
+
+
+def test_poses_on_host_gaussians_on_device(rng, device):
+    """The geodesic may be computed on the CPU for Gaussians on a GPU; gradients come back to the host."""
+    if device.type != "cuda":
+        pytest.skip("needs MOTIONGS_TEST_DEVICE=cuda:N")
+    g, K = scene(rng, dtype=torch.float32, device=device)
+    T0, T1 = exposure_poses(rng, dtype=torch.float32)
+    xi = torch.zeros(6, requires_grad=True)
+    out = blur.render_blurred(**g, viewmat_start=lie.apply_delta(T0, xi), viewmat_end=T1, K=K.cpu(), width=W,
+                              height=H, n_samples=5)
+    ref = blur.render_blurred(**g, viewmat_start=T0.to(device), viewmat_end=T1.to(device), K=K, width=W,
+                              height=H, n_samples=5)
+    assert out.image.device == g["means"].device
+    assert torch.allclose(out.image, ref.image, atol=1e-5)
+    out.image.sum().backward()
+    assert xi.grad is not None and xi.grad.abs().max() > 0
