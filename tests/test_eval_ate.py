@@ -34,7 +34,8 @@ def _similarity(traj: Trajectory, s: float, R: np.ndarray, t: np.ndarray) -> Tra
 def test_sim3_of_gt_gives_zero_ate_and_recovers_scale(rng):
     g = _np_rng(rng)
     gt = _random_trajectory(g, 40)
-    s, R, t = float(g.uniform(0.2, 5.0)), _random_rotation(g), g.normal(size=3)
+    s = float(g.uniform(2.0, 5.0) ** g.choice([-1.0, 1.0]))  # away from 1, so SE(3) must fail below
+    R, t = _random_rotation(g), g.normal(size=3)
     # est = gt seen through the inverse similarity, so aligning est onto gt must find (s, R, t)
     est = _similarity(gt, 1.0 / s, R.T, -(R.T @ t) / s)
     res = ate(est, gt, alignment="sim3")
