@@ -39,6 +39,8 @@ class MeshRenderer:
         self.light_power = wp.array(scene.light_power.astype(np.float32), dtype=wp.float32, device=dev)
         self.ambient = float(scene.ambient)
         self.max_dist = float(np.linalg.norm(scene.room_hi - scene.room_lo)) * 2.0
+        # the BVH is built on Warp's stream; renders run on torch's: finish the build first
+        wp.synchronize_device(dev)
 
     def render(self, c2w, *, with_uv: bool = False):
         """c2w [C, 4, 4] (numpy or torch, float64 ok) -> rgb [C, H, W, 3] float32 (times ``scale``),
