@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from motiongs.events import EventStream, event_frames, event_loss
+from motiongs.events import EventStream, event_frames, event_loss, exposure_frames
 from motiongs.events.loss import luminance
 from motiongs.slam.config import EventConfig
 
@@ -101,6 +101,14 @@ def test_stream_and_dict_inputs_agree(device, rng):
     b = event_loss(frames.to(device), times.to(device), cols, 0.0, t1 - t0, THETA, cfg)
     torch.testing.assert_close(a, b)
     assert a.item() < 1e-4
+    # frames computed once per exposure give the same loss, for consistent and shifted renders
+    frames_once = exposure_frames(stream, times.to(device), t0, t1, H, W, device)
+    for f in (frames, torch.roll(frames, 1, dims=1)):
+        f = f.to(device)
+        torch.testing.assert_close(event_loss(f, times.to(device), None, t0, t1, THETA, cfg, frames=frames_once),
+                                   event_loss(f, times.to(device), stream, t0, t1, THETA, cfg))
+    with pytest.raises(ValueError):
+        event_loss(frames[:3].to(device), times[:3].to(device), None, t0, t1, THETA, cfg, frames=frames_once)
 
 
 def sine_scene(shift, h=24, w=32, n_fine=400, times=None, travel=6.0):

@@ -2,9 +2,9 @@
 the event alignment loss L_LI (eq. 12)."""
 
 from motiongs.events.associate import EventGrid, MotionStats, associate
-from motiongs.events.loss import event_frames, event_loss
+from motiongs.events.loss import event_frames, event_loss, exposure_frames
 from motiongs.events.modulation import blur_covariance_addend, shape_loss, spatial_prior
 from motiongs.events.stream import EventStream
 
 __all__ = ["EventGrid", "EventStream", "MotionStats", "associate", "blur_covariance_addend", "event_frames",
-           "event_loss", "shape_loss", "spatial_prior"]
+           "event_loss", "exposure_frames", "shape_loss", "spatial_prior"]

@@ -157,7 +157,11 @@ def associate(events, means2d: torch.Tensor, covars2d: torch.Tensor, t0: float, 
 
     ``events``: an EventStream (t0, t1 in its absolute seconds) or a dict from ``EventStream.to_torch``
     (t0, t1 in that dict's time base; pass only the window's events for speed). ``tau`` defaults to
-    ``cfg.tau``. Runs on the device of ``means2d``."""
+    ``cfg.tau``. Runs on the device of ``means2d``.
+
+    Project the Gaussians with the exposure-START pose: then an edge's events spread ahead of it and
+    nu ~ half its travel; projected at mid-exposure they spread symmetrically and v ~ 0
+    (docs/method.md, "What v means physically")."""
     # means2d [N, 2], covars2d [N, 2, 2], valid [N] bool
     grid = EventGrid(events, t0, t1, cfg=cfg, width=width, height=height, device=means2d.device)
     return grid.query(means2d, covars2d, cfg.tau if tau is None else tau, eps=cfg.eps, valid=valid)

@@ -66,12 +66,33 @@ def charbonnier(r: torch.Tensor, eps: float) -> torch.Tensor:
     return torch.sqrt(r * r + eps * eps) - eps
 
 
+def exposure_frames(events, times: torch.Tensor, t_start: float, t_end: float, height: int, width: int,
+                    device: torch.device | str | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """Event frames of one exposure for sub-frame ``times`` [n] normalised to it (0 = t_start, 1 = t_end).
+    ``events``: an EventStream (t_start, t_end in its absolute seconds; sliced, re-based and copied to
+    ``device``) or a dict from ``EventStream.to_torch`` (t_start, t_end in that dict's time base).
+    The frames depend only on the events and the times: compute them once per exposure and pass them
+    to ``event_loss(..., frames=)`` in every optimisation step."""
+    # times [n] -> sums [n - 1, H, W], counts [n - 1, H, W]
+    if isinstance(events, EventStream):
+        cols = events.slice(t_start, t_end).to_torch(device if device is not None else "cpu", t_ref=t_start)
+        base, span = 0.0, float(t_end) - float(t_start)
+    else:
+        cols, base, span = events, float(t_start), float(t_end) - float(t_start)
+        if device is not None:
+            cols = {k: v.to(device) for k, v in cols.items()}
+    # absolute times in float64 first, so the float32 bin edges are the nearest to the true ones
+    abs_times = (base + times.detach().to(torch.float64) * span).to(torch.float32)
+    return event_frames(cols, abs_times, height, width)
+
+
 def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: float, t_end: float,
-               theta: float, cfg: EventConfig) -> torch.Tensor:
+               theta: float, cfg: EventConfig, *, frames: tuple[torch.Tensor, torch.Tensor] | None = None
+               ) -> torch.Tensor:
     """L_LI of one exposure. ``subframes`` [n, H, W, 3] linear RGB (or [n, H, W, 1] luminance) are the
     sharp renders at ``times`` [n], NORMALISED to the exposure: 0 = t_start, 1 = t_end (as in eq. 2).
-    ``events``: an EventStream (t_start, t_end in its absolute seconds) or a dict from
-    ``EventStream.to_torch`` (t_start, t_end in that dict's time base). Differentiable w.r.t. subframes."""
+    ``events`` as in ``exposure_frames``; or pass ``frames`` from it (then ``events`` is not read).
+    Differentiable w.r.t. subframes."""
     # subframes [n, H, W, C], times [n]
     n, h, w = subframes.shape[:3]
     if times.shape != (n,):
@@ -80,14 +101,11 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
         raise ValueError(f"contrast threshold must be > 0, got {theta}")
     if n < 2:
         return subframes.sum() * 0.0
-    if isinstance(events, EventStream):
-        cols = events.slice(t_start, t_end).to_torch(subframes.device, t_ref=t_start)
-        base, span = 0.0, float(t_end) - float(t_start)
-    else:
-        cols, base, span = events, float(t_start), float(t_end) - float(t_start)
-    # absolute times in float64 first, so the float32 bin edges are the nearest to the true ones
-    abs_times = (base + times.detach().to(torch.float64) * span).to(torch.float32)
-    sums, counts = event_frames(cols, abs_times, h, w)
+    if frames is None:
+        frames = exposure_frames(events, times, t_start, t_end, h, w, subframes.device)
+    sums, counts = frames
+    if sums.shape != (n - 1, h, w) or counts.shape != sums.shape:
+        raise ValueError(f"event frames {tuple(sums.shape)} do not fit {n} sub-frames of {h}x{w}")
     sums, counts = sums.to(subframes), counts.to(subframes)
 
     log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
