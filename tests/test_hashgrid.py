@@ -1,6 +1,7 @@
 """The event hash grid against a brute-force float64 oracle: identical event sets, equal statistics."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -191,3 +192,27 @@ def test_bad_config_and_window(device):
         associate(ev, means, covs, 0.0, 1.0, cfg=dataclasses.replace(EventConfig(), grid_levels=0))
     with pytest.raises(ValueError):
         associate(ev, means, covs, 1.0, 0.0, cfg=EventConfig())
+
+
+ECD = Path(__file__).resolve().parents[2] / "shared" / "data" / "ecd_shapes_first0.79s_events" / "events.txt"
+
+
+@pytest.mark.skipif(not ECD.is_file(), reason="real ECD recording not present")
+def test_real_events_match_brute_force(device, rng):
+    """Real DAVIS240C events (clustered on edges, repeated timestamps), windows of 30 ms."""
+    cfg = EventConfig()
+    t, x, y, p = np.loadtxt(ECD, unpack=True)
+    for t0 in (0.1, 0.5):
+        sel = (t >= t0 - 0.01) & (t <= t0 + 0.04)
+        ev = {"x": torch.from_numpy(x[sel]).int(), "y": torch.from_numpy(y[sel]).int(),
+              "t": torch.from_numpy(t[sel] - t0).float(), "p": torch.from_numpy(p[sel] * 2 - 1).float()}
+        n = 400
+        means = torch.rand(n, 2, generator=rng) * torch.tensor([240.0, 180.0])
+        s = torch.empty(n, 2).uniform_(0.5, 8.0, generator=rng)
+        covs = torch.diag_embed(s * s)
+        covs[:, 0, 1] = covs[:, 1, 0] = 0.5 * s[:, 0] * s[:, 1] * (torch.rand(n, generator=rng) * 2 - 1)
+        ev = drop_borderline(ev, means, covs, cfg.tau)
+        stats = associate(to(ev, device), means.to(device), covs.to(device), 0.0, 0.03, cfg=cfg, width=240, height=180)
+        mask, _, v_ref = oracle(ev, means, covs, 0.0, 0.03, cfg.tau, cfg.eps)
+        assert mask.sum() > 500
+        check(stats, mask, v_ref)
