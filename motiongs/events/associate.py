@@ -127,6 +127,10 @@ class EventGrid:
                              f"{tuple(covars2d.shape)}")
         if means2d.device != self.device or covars2d.device != self.device:
             raise ValueError(f"Gaussians on {means2d.device} but events on {self.device}")
+        if not 0.0 <= tau < float("inf"):
+            raise ValueError(f"tau must be a finite number >= 0, got {tau}")
+        if valid is not None and valid.shape != (n,):
+            raise ValueError(f"expected valid [{n}], got {tuple(valid.shape)}")
         q0 = self.t0 if t0 is None else float(t0)
         q1 = self.t1 if t1 is None else float(t1)
         mu = means2d.detach().to(torch.float32).contiguous()
