@@ -10,6 +10,7 @@ camera:
   exposure_s: 0.04
   min_subframes: 32
   max_subframe_motion_px: 1.0
+  supersample: 2  # 2x2 rays per pixel: edges cover pixels smoothly, like a real pixel's area
   bit_depth: 16
 events:
   threshold_pos: 0.2
