@@ -109,6 +109,14 @@ def test_interpolated_association_equals_nearest_on_a_shared_clock(tiny):
     assert not (run / "metrics.json").exists()  # write=False
 
 
+def test_missing_lpips_weights_skip_lpips_with_a_note(tiny, monkeypatch, tmp_path):
+    seq, run = tiny
+    monkeypatch.setattr(L, "WEIGHTS", tmp_path / "absent.npz")
+    m = evaluate_run(run, seq)
+    assert m["lpips"] is None and m["psnr"] is not None
+    assert any("LPIPS skipped" in msg and "convert_lpips" in msg for msg in m["messages"])
+
+
 def test_partial_runs_and_missing_pieces(tiny):
     seq, run = tiny
     # a run that stopped after 8 frames: eval frames only among them, ATE over the tracked ones

@@ -32,9 +32,10 @@ class LPIPSUnavailable(MotionGSError):
     """The LPIPS weight file is missing or unreadable."""
 
 
-def load_weights(path: Path = WEIGHTS, device: torch.device | str = "cpu",
+def load_weights(path: Path | None = None, device: torch.device | str = "cpu",
                  dtype: torch.dtype = torch.float32) -> dict[str, torch.Tensor]:
-    """The LPIPS arrays as tensors on device (cached per path, device and dtype)."""
+    """The LPIPS arrays (default: WEIGHTS) as tensors on device, cached per path, device and dtype."""
+    path = WEIGHTS if path is None else path
     key = (str(path), str(device), dtype)
     if key not in _cache:
         if not Path(path).is_file():
@@ -54,8 +55,8 @@ def load_weights(path: Path = WEIGHTS, device: torch.device | str = "cpu",
     return _cache[key]
 
 
-def available(path: Path = WEIGHTS) -> bool:
-    return Path(path).is_file()
+def available(path: Path | None = None) -> bool:
+    return Path(WEIGHTS if path is None else path).is_file()
 
 
 def alexnet_features(x: torch.Tensor, w: dict[str, torch.Tensor]) -> list[torch.Tensor]:
@@ -69,7 +70,7 @@ def alexnet_features(x: torch.Tensor, w: dict[str, torch.Tensor]) -> list[torch.
     return feats
 
 
-def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path = WEIGHTS) -> torch.Tensor:
+def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path | None = None) -> torch.Tensor:
     """LPIPS-Alex distance of each image pair. img, gt: [B, H, W, 3] or [H, W, 3] in [0, 1]. Returns [B].
 
     Runs in float64 for float64 input (exact on any card: no TF32 convolutions), else in float32.
@@ -97,6 +98,6 @@ def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path = WEIGHTS
     return total
 
 
-def lpips(img: torch.Tensor, gt: torch.Tensor, weights: Path = WEIGHTS) -> float:
+def lpips(img: torch.Tensor, gt: torch.Tensor, weights: Path | None = None) -> float:
     """Mean over the batch of per-image LPIPS-Alex."""
     return float(lpips_per_image(img, gt, weights).mean())
