@@ -3,6 +3,7 @@ office_hard at 320x240), on a chosen device. Prints one JSON line per run (for d
 
     python tools/bench_sim.py --demo --device cpu
     python tools/bench_sim.py --config office_hard --frames 200 --device cuda
+    python tools/bench_sim.py --config office_hard --frames 200 --device cuda --set camera.supersample=1
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from motiongs import warp_bridge
 from motiongs.sim.demo import demo_params
 from motiongs.sim.generate import generate
 from motiongs.sim.params import load_params
+from motiongs.slam.config import parse_override
 
 
 def _card(device: torch.device) -> str:
@@ -73,6 +75,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--size", default="320x240")
     ap.add_argument("--device", default="auto")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, as motiongs simulate")
     ap.add_argument("--keep", type=Path, help="write the sequences here instead of a temporary folder")
     args = ap.parse_args()
     device = warp_bridge.resolve_device(args.device)
@@ -82,8 +85,14 @@ def main() -> None:
     if args.config or not args.demo:
         name = args.config or "office_hard"
         w, h = (int(v) for v in args.size.lower().split("x"))
-        runs.append((load_params(f"benchmark/{name}.yaml",
-                                 {"frames": args.frames, "camera": {"width": w, "height": h}}), name))
+        overrides: dict = {"frames": args.frames, "camera": {"width": w, "height": h}}
+        for text in args.set:
+            keys, value = parse_override(text)
+            d = overrides
+            for k in keys[:-1]:
+                d = d.setdefault(k, {})
+            d[keys[-1]] = value
+        runs.append((load_params(f"benchmark/{name}.yaml", overrides), name))
     for params, label in runs:
         print(json.dumps(bench(params, device, label, args.keep)), flush=True)
 
