@@ -92,7 +92,8 @@ class EventSimulator:
         spacing = C * (t1 - t0) / dL  # time between successive crossings at the pixel
         # time of crossing k: the level r + pol k C reached along the linear segment L0 -> L
         frac = ((ref[pix] + pol * C)[rows] - L0[pix][rows]).abs() / dL[rows]
-        t_ev = t0 + frac * (t1 - t0) + (k - 1) * spacing[rows]
+        # clamped: rounding must not push an event out of its step (the stream's order depends on it)
+        t_ev = (t0 + frac * (t1 - t0) + (k - 1) * spacing[rows]).clamp_(t0, t1)
 
         r = self.params.refractory_s
         if r > 0:
