@@ -135,7 +135,8 @@ def ate(est: Trajectory, gt: Trajectory, alignment: str = "sim3", association: s
         raise ValueError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
     p_est, p_gt = paired_positions(est, gt, association, max_dt)
     if len(p_est) == 0:
-        raise AlignmentError(f"no estimated pose has a ground-truth pose within {max_dt} s")
+        where = f"within {max_dt} s" if association == "nearest" else "inside the ground truth's time span"
+        raise AlignmentError(f"no estimated pose has a ground-truth pose {where}")
     if alignment == "none":
         s, R, t = 1.0, np.eye(3), np.zeros(3)
     else:
