@@ -16,17 +16,11 @@ import warp as wp
 
 
 @wp.func
-def texel(texels: wp.array(dtype=wp.vec3), level_offset: wp.array(dtype=wp.int32), tex: int, level: int,
-          size: int, row: int, col: int):
-    r = row & (size - 1)  # wrap addressing; size is a power of two (also right for negatives)
-    c = col & (size - 1)
-    return texels[level_offset[level] + (tex * size + r) * size + c]
-
-
-@wp.func
 def bilinear(texels: wp.array(dtype=wp.vec3), level_offset: wp.array(dtype=wp.int32), tex: int, level: int,
              size0: int, uv: wp.vec2):
     size = wp.max(size0 >> level, 1)
+    mask = size - 1  # wrap addressing; size is a power of two (also right for negative indices)
+    base = level_offset[level] + tex * size * size
     # texel centres sit at (i + 0.5) / size
     x = uv[0] * float(size) - 0.5
     y = uv[1] * float(size) - 0.5
@@ -34,13 +28,13 @@ def bilinear(texels: wp.array(dtype=wp.vec3), level_offset: wp.array(dtype=wp.in
     y0 = wp.floor(y)
     fx = x - x0
     fy = y - y0
-    c0 = int(x0)
-    r0 = int(y0)
-    a = texel(texels, level_offset, tex, level, size, r0, c0)
-    b = texel(texels, level_offset, tex, level, size, r0, c0 + 1)
-    c = texel(texels, level_offset, tex, level, size, r0 + 1, c0)
-    d = texel(texels, level_offset, tex, level, size, r0 + 1, c0 + 1)
-    return (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy
+    c0 = int(x0) & mask
+    c1 = (int(x0) + 1) & mask
+    r0 = (int(y0) & mask) * size
+    r1 = ((int(y0) + 1) & mask) * size
+    top = texels[base + r0 + c0] * (1.0 - fx) + texels[base + r0 + c1] * fx
+    bottom = texels[base + r1 + c0] * (1.0 - fx) + texels[base + r1 + c1] * fx
+    return top * (1.0 - fy) + bottom * fy
 
 
 @wp.func
