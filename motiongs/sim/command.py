@@ -21,7 +21,7 @@ SUITE = "benchmark/suite.yaml"
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="write synthetic blurred frames + events + ground truth",
-                              description=__doc__.splitlines()[0])
+                              description="Write synthetic blur + event sequences (one, or the benchmark suite).")
     p.add_argument("out", nargs="?", help="sequence folder (with --suite: the parent of one folder per sequence)")
     p.add_argument("--scene", help="scene name (see --list-scenes)")
     p.add_argument("--seed", type=int, help="seed of scene, trajectory and sensor noise")
@@ -30,7 +30,7 @@ def register(subparsers) -> None:
     p.add_argument("--exposure", type=float, help="exposure time in milliseconds")
     p.add_argument("--fps", type=float, help="frame rate")
     p.add_argument("--difficulty", choices=("easy", "hard"), help="knob preset (configs/benchmark/<d>.yaml)")
-    p.add_argument("--config", help="a YAML of SimParams (e.g. configs/benchmark/office_hard.yaml)")
+    p.add_argument("--config", help="a YAML of SimParams: a file, or a shipped one such as benchmark/office_hard.yaml")
     p.add_argument("--noise", action=argparse.BooleanOptionalAction, default=None,
                    help="Poisson-Gaussian sensor noise on the frames")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
