@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from motiongs.errors import ConfigError
 from motiongs.sim.params import TrajectoryParams
 from motiongs.sim.scenes import Scene
 
@@ -100,6 +101,8 @@ class CameraPath:
         step = None
         # a B-spline is shorter than its control polygon: add points until its arc length suffices
         while len(pts) < 4 or self._arc_length(np.array(pts)) < length + 2 * p.waypoint_spacing:
+            if len(pts) > 20 * (4 + length / p.waypoint_spacing):  # the walk cannot get anywhere
+                raise ConfigError(f"trajectory: no path of {length:.1f} m fits the free space of this room")
             for tries in range(100):
                 d = rng.normal(size=3)
                 d[2] *= 0.3  # mostly horizontal, like a person walking
