@@ -58,6 +58,9 @@ class CameraPath:
         z_hi = min(p.height_range[1], float(scene.room_hi[2]) - 0.4)
         self.free_lo = np.array([*(scene.room_lo[:2] + margin), p.height_range[0]])
         self.free_hi = np.array([*(scene.room_hi[:2] - margin), max(z_hi, p.height_range[0] + 0.05)])
+        if np.any(self.free_hi[:2] <= self.free_lo[:2]):
+            size = " x ".join(f"{v:.1f}" for v in scene.room_hi[:2])
+            raise ConfigError(f"trajectory.wall_margin {p.wall_margin} m leaves no free space in a {size} m room")
         # furniture reaching camera height is kept 0.35 m away from the path
         self.tall = [(lo - 0.35, hi + 0.35) for lo, hi in scene.obstacles if hi[2] > p.height_range[0] - 0.3]
         self.room_lo, self.room_hi = scene.room_lo, scene.room_hi
