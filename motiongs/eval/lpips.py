@@ -73,7 +73,8 @@ def alexnet_features(x: torch.Tensor, w: dict[str, torch.Tensor]) -> list[torch.
 def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path | None = None) -> torch.Tensor:
     """LPIPS-Alex distance of each image pair. img, gt: [B, H, W, 3] or [H, W, 3] in [0, 1]. Returns [B].
 
-    Runs in float64 for float64 input (exact on any card: no TF32 convolutions), else in float32.
+    Runs in float64 for float64 input, else in float32 with TF32 convolutions off (cuDNN's default
+    TF32 would make the score depend on the card by ~1e-2).
     Images smaller than 31 x 31 pixels leave AlexNet's deepest layers empty and are refused.
     """
     if img.shape != gt.shape:
@@ -89,12 +90,17 @@ def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path | None = 
     shift = torch.tensor(SHIFT, device=img.device, dtype=dtype).view(1, 3, 1, 1)
     scale = torch.tensor(SCALE, device=img.device, dtype=dtype).view(1, 3, 1, 1)
     prep = lambda z: ((2.0 * z.to(dtype).permute(0, 3, 1, 2) - 1.0) - shift) / scale  # [B, 3, H, W]
-    fa, fb = alexnet_features(prep(img), w), alexnet_features(prep(gt), w)
-    total = torch.zeros(img.shape[0], device=img.device, dtype=dtype)
-    for j, (a, b) in enumerate(zip(fa, fb)):
-        a = a / (a.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)
-        b = b / (b.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)
-        total = total + F.conv2d((a - b) ** 2, w[f"lin{j}.weight"]).mean(dim=(1, 2, 3))
+    tf32 = torch.backends.cudnn.allow_tf32
+    torch.backends.cudnn.allow_tf32 = False
+    try:
+        fa, fb = alexnet_features(prep(img), w), alexnet_features(prep(gt), w)
+        total = torch.zeros(img.shape[0], device=img.device, dtype=dtype)
+        for j, (a, b) in enumerate(zip(fa, fb)):
+            a = a / (a.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)
+            b = b / (b.pow(2).sum(1, keepdim=True).sqrt() + NORM_EPS)
+            total = total + F.conv2d((a - b) ** 2, w[f"lin{j}.weight"]).mean(dim=(1, 2, 3))
+    finally:
+        torch.backends.cudnn.allow_tf32 = tf32
     return total
 
 
