@@ -4,8 +4,11 @@ sequence against a saved map)."""
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
+
+import torch
 
 from motiongs import warp_bridge
 from motiongs.data.sequence import read_sequence
@@ -28,9 +31,14 @@ def _config(path: str | None, overrides: list[str], device_arg: str | None, defa
 
 def _device(cfg: Config):
     try:
-        return warp_bridge.resolve_device(cfg.system.device)
+        device = warp_bridge.resolve_device(cfg.system.device)
     except RuntimeError as e:
         raise ConfigError(f"--device {cfg.system.device}: {e}") from None
+    if device.type == "cpu" and "OMP_NUM_THREADS" not in os.environ:
+        # the tensors of one frame are small: on CPU, torch's intra-op threads cost more than they give
+        # (measured 17 s vs 23 s for the same run on the 2-core dev machine)
+        torch.set_num_threads(1)
+    return device
 
 
 def _fresh_dir(base: Path) -> Path:
