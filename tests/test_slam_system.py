@@ -1,0 +1,44 @@
+"""The SLAM system's checkpoints: a run resumed from its checkpoint continues at the saved frame with
+the saved map and poses. And the concurrent front-end/back-end mode runs a sequence to the end."""
+
+import torch
+
+from motiongs.data.sequence import read_sequence
+from motiongs.sim.demo import demo_sequence
+from motiongs.slam.config import load_config
+from motiongs.slam.system import CHECKPOINT, SLAM
+
+TINY = ["tracking.iters=6", "mapping.init_iters=15", "mapping.iters=3", "mapping.final_refine_iters=2",
+        "blur.n0=3", "system.sequential=true", "system.max_frames=6", "system.checkpoint_every=3"]
+
+
+def test_resume_continues_from_checkpoint(tmp_path, device):
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    cfg = load_config("a2", TINY)
+    first = SLAM(seq, cfg, device)
+    first.run(checkpoint_dir=tmp_path)
+    saved = torch.load(tmp_path / CHECKPOINT, weights_only=False)
+    assert saved["next_frame"] == 3
+
+    second = SLAM(seq, cfg, device)
+    stepped = []
+    step = second._step
+    second._step = lambda i, backend: (stepped.append(i), step(i, backend))
+    state = second.run(checkpoint_dir=tmp_path, resume=True)
+    assert stepped == [3, 4, 5]
+    assert sorted(state.records) == list(range(6))
+    for i in range(3):
+        if i not in saved["keyframes"]:  # non-keyframe poses are final once tracked
+            torch.testing.assert_close(state.records[i].viewmat_start.cpu(), saved["records"][i]["viewmat_start"])
+    assert state.keyframes[: len(saved["keyframes"])] == saved["keyframes"]
+    assert len(second.mapper.gmap) > 0 and len(second.mapper.keyframes) == len(state.keyframes)
+
+
+def test_concurrent_mode_runs_to_the_end(tmp_path, device):
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    cfg = load_config("a1", TINY + ["system.sequential=false", "system.checkpoint_every=0"])
+    slam = SLAM(seq, cfg, device)
+    state = slam.run()
+    assert sorted(state.records) == list(range(6))
+    assert len(slam.mapper.keyframes) == len(state.keyframes) >= 1
+    assert all(torch.isfinite(r.viewmat_start).all() for r in state.records.values())
