@@ -63,8 +63,11 @@ class BlurredRender:
 
 
 def subframe_viewmats(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
-    """Poses along the geodesic (eq. 2). viewmat_start, viewmat_end [4, 4]; times [n] -> [n, 4, 4]."""
-    return lie.interpolate(viewmat_start, viewmat_end, times.to(viewmat_start.dtype))
+    """Poses along the geodesic (eq. 2). viewmat_start, viewmat_end [4, 4]; times [n] -> [n, 4, 4].
+
+    `lie.geodesic`: the values of `lie.interpolate`, computed on the host (see its docstring for the
+    gradients, exact for rigid pose parameterisations such as `lie.apply_delta`)."""
+    return lie.geodesic(viewmat_start, viewmat_end, times.to(viewmat_start.dtype))
 
 
 def _per_subframe(x: torch.Tensor | None, n: int, name: str, shapes: tuple) -> torch.Tensor | None:
@@ -110,8 +113,8 @@ def render_blurred(
         raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
     n = int(n_samples)
     times = sample_times(n, dtype=viewmat_start.dtype, device=viewmat_start.device)
-    # The poses may live on the CPU while the Gaussians are on a GPU: the geodesic is a few hundred tiny
-    # ops, cheaper on the host, and one copy moves the n poses (autograd carries gradients back).
+    # The poses may live on the CPU while the Gaussians are on a GPU (the pose math runs on the host
+    # anyway); one copy moves the n poses and autograd carries their gradients back.
     viewmats = subframe_viewmats(viewmat_start, viewmat_end, times).to(means.device)  # [n, 4, 4]
     n_gauss = means.shape[0]
     covars2d_add = _per_subframe(covars2d_add, n, "covars2d_add", (n_gauss, 2, 2))

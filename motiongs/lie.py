@@ -16,7 +16,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
+
+from motiongs.data.tum import matrix_to_quat_wxyz
 
 # Below this squared angle the closed forms are replaced by their Taylor series. With 7 terms the
 # truncation error at theta = 0.5 is < 3e-16 relative, and above it the closed forms (written without
@@ -178,12 +181,200 @@ def interpolate(T0: torch.Tensor, T1: torch.Tensor, t: torch.Tensor | float) -> 
     return T0 @ se3_exp(t[..., None] * delta)
 
 
+
+
+
+
+# ---------------------------------------------------------------------------------------------------
+# Host fast path for the few poses of the SLAM optimisers: float64 numpy, a few dozen array operations
+# instead of several hundred tiny torch ops (each one a dispatch, and a kernel launch on a GPU).
+#   Exp(t X) = sum_j t^j X^j / j!  (X the 4x4 twist matrix; powers computed once for all t)
+#   J_l(xi) = sum_j ad_xi^j / (j+1)!  (SE(3) left Jacobian: Exp(xi + d) = Exp(J_l(xi) d) Exp(xi))
+# Backward works with left-perturbation gradients: for out = Exp(eps) out0, dL/deps = h(v_out, out0).
+
+
+def _series_terms(theta: float) -> int:
+    """Terms of sum_j X^j / j! for 1e-18 when the powers of X grow like j theta^(j-1) (theta the angle)."""
+    theta = max(theta, 1e-3)
+    j, term = 1, 1.0
+    while j < 60 and term * j > 1e-18:
+        j += 1
+        term *= theta / j
+    return j + 1
+
+
+def _np_hat(w: np.ndarray) -> np.ndarray:  # [..., 3] -> [..., 3, 3]
+    W = np.zeros(w.shape[:-1] + (3, 3))
+    W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return W
+
+
+def _np_twist(xi: np.ndarray) -> np.ndarray:  # [..., 6] -> [..., 4, 4] element of se(3)
+    X = np.zeros(xi.shape[:-1] + (4, 4))
+    X[..., :3, :3] = _np_hat(xi[..., 3:])
+    X[..., :3, 3] = xi[..., :3]
+    return X
+
+
+def _np_ad(xi: np.ndarray) -> np.ndarray:  # [..., 6] -> [..., 6, 6] ad_xi = [[W, hat(rho)], [0, W]]
+    ad = np.zeros(xi.shape[:-1] + (6, 6))
+    ad[..., :3, :3] = ad[..., 3:, 3:] = _np_hat(xi[..., 3:])
+    ad[..., :3, 3:] = _np_hat(xi[..., :3])
+    return ad
+
+
+def _np_powers(X: np.ndarray, m: int) -> np.ndarray:  # [..., d, d] -> [m, ..., d, d] = I, X, X^2, ...
+    out = [np.broadcast_to(np.eye(X.shape[-1]), X.shape)]
+    for _ in range(m - 1):
+        out.append(out[-1] @ X)
+    return np.stack(out)
+
+
+def _inv_factorials(m: int, offset: int = 0) -> np.ndarray:  # [m] float64 1 / (j + offset)!
+    return np.array([1.0 / math.factorial(j + offset) for j in range(m)])
+
+
+def _np_unit_coef(m: int) -> np.ndarray:  # [m] 1 / (j+1)!, the series of the left Jacobians
+    return _inv_factorials(m, 1)
+
+
+def _np_left_jacobian(xi: np.ndarray, m: int) -> np.ndarray:  # [..., 6] -> [..., 6, 6]
+    return np.einsum("j,j...ab->...ab", _np_unit_coef(m), _np_powers(_np_ad(xi), m))
+
+
+def _np_inverse(T: np.ndarray) -> np.ndarray:  # [..., 4, 4] rigid -> inverse
+    Ti = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    Ti[..., :3, :3] = Rt
+    Ti[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    Ti[..., 3, 3] = 1.0
+    return Ti
+
+
+def _np_adjoint(T: np.ndarray) -> np.ndarray:  # [4, 4] -> [6, 6], Exp(Ad_T xi) = T Exp(xi) T^-1
+    R = T[:3, :3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = Ad[3:, 3:] = R
+    Ad[:3, 3:] = _np_hat(T[:3, 3]) @ R
+    return Ad
+
+
+def _np_log(T: np.ndarray) -> np.ndarray:
+    """[4, 4] rigid -> [6] twist. Angle from the (Shepperd) quaternion: theta = 2 atan2(|v|, w), w >= 0,
+    well conditioned from 0 to pi; rho solves J(omega) rho = t with J the SO(3) left Jacobian."""
+    q = matrix_to_quat_wxyz(T[:3, :3])
+    s = float(np.linalg.norm(q[1:]))
+    omega = (2.0 * math.atan2(s, q[0]) / s) * q[1:] if s > 0 else np.zeros(3)
+    m = _series_terms(float(np.linalg.norm(omega)))
+    J = np.einsum("j,jab->ab", _np_unit_coef(m), _np_powers(_np_hat(omega), m))
+    return np.concatenate([np.linalg.solve(J, T[:3, 3]), omega])
+
+
+def _np_h(v_out: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Left-perturbation gradient [..., 6] of a loss with matrix gradient v_out [..., 4, 4] at out."""
+    M = v_out @ np.swapaxes(out, -1, -2)
+    rot = np.stack([M[..., 2, 1] - M[..., 1, 2], M[..., 0, 2] - M[..., 2, 0], M[..., 1, 0] - M[..., 0, 1]], -1)
+    return np.concatenate([M[..., :3, 3], rot], -1)
+
+
+def _np_tangent_matrix_grad(g: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """A matrix gradient [4, 4] at T whose left-perturbation gradient is g [6]: [[hat(g_w)/2, g_r], [0, 0]] T^-T."""
+    G = np.zeros((4, 4))
+    G[:3, :3] = 0.5 * _np_hat(g[3:])
+    G[:3, 3] = g[:3]
+    return G @ _np_inverse(T).T
+
+
+def _host(x: torch.Tensor) -> np.ndarray:
+    return x.detach().cpu().double().numpy()
+
+
+def _back(x: np.ndarray, like: torch.Tensor) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(x)).to(dtype=like.dtype, device=like.device)
+
+
+def _sum_to(x: np.ndarray, shape: tuple) -> np.ndarray:
+    """Undo numpy broadcasting: sum x down to `shape`."""
+    lead = x.ndim - len(shape)
+    x = x.sum(axis=tuple(range(lead))) if lead else x
+    return x.sum(axis=tuple(i for i, n in enumerate(shape) if n == 1 and x.shape[i] != 1), keepdims=True)
+
+
+class _ApplyDelta(torch.autograd.Function):
+    """Exp(xi) T with exact gradients: v_T = Exp(xi)^T v_out, v_xi = J_l(xi)^T h(v_out, out)."""
+
+    @staticmethod
+    def forward(ctx, T, xi):
+        T_, xi_ = _host(T), _host(xi)
+        m = _series_terms(float(np.linalg.norm(xi_[..., 3:], axis=-1).max(initial=0.0)))
+        E = np.einsum("j,j...ab->...ab", _inv_factorials(m), _np_powers(_np_twist(xi_), m))
+        out = E @ T_
+        ctx.saved = (T_.shape, xi_, E, out, m)
+        return _back(out, T)
+
+    @staticmethod
+    def backward(ctx, v_out):
+        T_shape, xi_, E, out, m = ctx.saved
+        v = _host(v_out)
+        v_T = _sum_to(np.swapaxes(E, -1, -2) @ v, T_shape)
+        h = _sum_to(_np_h(v, out), xi_.shape)
+        v_xi = np.einsum("...ab,...a->...b", _np_left_jacobian(xi_, m), h)
+        return _back(v_T.reshape(T_shape), v_out), _back(v_xi.reshape(xi_.shape), v_out)
+
+
 def apply_delta(T: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
     """Left perturbation Exp(xi) T of T [..., 4, 4] by xi [..., 6] = (rho, omega), translation first.
 
     For a world-to-camera viewmat the delta acts in the camera frame. Optimisers keep a zero-initialised
     [6] or [B, 6] leaf tensor xi and fold it into T (``T = apply_delta(T, xi).detach()``, then
-    ``xi.zero_()``) whenever they like; at xi = 0 the Jacobian is finite and equals the usual
-    se(3) generators.
+    ``xi.zero_()``) whenever they like. Computed on the host in float64 with exact gradients to T and
+    xi (at xi = 0 they are the se(3) generators); equals ``se3_exp(xi) @ T``.
     """
-    return se3_exp(xi) @ T
+    return _ApplyDelta.apply(T, xi)
+
+
+class _Geodesic(torch.autograd.Function):
+    """T0 [4, 4], T1 [4, 4], t [n] -> T0 Exp(t_k xi) [n, 4, 4] with xi = Log(T0^-1 T1).
+
+    Backward in left perturbations T <- Exp(eps) T: with h_k the gradient at T(t_k), u_k = Ad_T0^T h_k,
+        g_T1 = Ad_T0^-T J_l(xi)^-T sum_k t_k J_l(t_k xi)^T u_k,      g_T0 = sum_k h_k - g_T1,
+    returned as matrix gradients that give exactly these on the manifold (`_np_tangent_matrix_grad`).
+    """
+
+    @staticmethod
+    def forward(ctx, T0, T1, t):
+        A, B, ts = _host(T0), _host(T1), _host(t)
+        xi = _np_log(_np_inverse(A) @ B)
+        m = _series_terms(float(np.linalg.norm(xi[3:])))
+        powers_t = ts[:, None] ** np.arange(m)  # [n, m]
+        out = A @ np.einsum("nj,jab->nab", powers_t * _inv_factorials(m), _np_powers(_np_twist(xi), m))
+        ctx.saved = (A, B, xi, ts, out, powers_t * _np_unit_coef(m), m)
+        return _back(out, T0)
+
+    @staticmethod
+    def backward(ctx, v_out):
+        A, B, xi, ts, out, jl_coef, m = ctx.saved
+        h = _np_h(_host(v_out), out)  # [n, 6]
+        Ad = _np_adjoint(A)
+        P = _np_powers(_np_ad(xi), m)  # [m, 6, 6]
+        Jl_t = np.einsum("nj,jab->nab", jl_coef, P)  # J_l(t_k xi)
+        s = (ts[:, None] * np.einsum("nab,na->nb", Jl_t, h @ Ad)).sum(0)
+        Jl = np.einsum("j,jab->ab", _np_unit_coef(m), P)
+        g1 = np.linalg.solve(Jl.T, s) @ np.linalg.inv(Ad)  # Ad^-T y, as a row vector
+        g0 = h.sum(0) - g1
+        return _back(_np_tangent_matrix_grad(g0, A), v_out), _back(_np_tangent_matrix_grad(g1, B), v_out), None
+
+
+def geodesic(T0: torch.Tensor, T1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """`interpolate` for one exposure, T0, T1 [4, 4] and t [n] -> [n, 4, 4], computed on the host.
+
+    Same values as `interpolate` (to float64 rounding) at a fraction of its cost. The gradients are
+    exact for rigid perturbations of T0 and T1 (any parameterisation that keeps them in SE(3), e.g.
+    `apply_delta`); off the manifold they are the tangent-space projection. No gradient flows to t.
+    Inputs on a GPU are copied to the host and the result back (two small copies).
+    """
+    if T0.shape != (4, 4) or T1.shape != (4, 4) or t.dim() != 1:
+        raise ValueError(f"geodesic: need T0, T1 [4, 4] and t [n], got {list(T0.shape)}, {list(T1.shape)}, "
+                         f"{list(t.shape)}")
+    return _Geodesic.apply(T0, T1, t)

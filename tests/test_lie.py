@@ -189,3 +189,52 @@ def test_adam_recovers_pose(rng):
         opt.step()
     err = lie.se3_log(lie.se3_inverse(T_true) @ lie.apply_delta(T_init, xi.detach())).norm()
     assert err < 1e-3 < lie.se3_log(lie.se3_inverse(T_true) @ T_init).norm()
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+@pytest.mark.parametrize("angle", [0.0, 1e-8, 0.05, 1.0, 3.0])
+def test_geodesic_fast_path_matches_interpolate(rng, device, dtype, angle):
+    """The host fast path gives interpolate's poses and, through rigid deltas, its gradients."""
+    T0 = random_poses(rng, 1)[0]
+    T1 = lie.se3_exp(random_twists(rng, 1, angle)[0]) @ T0 if angle > 0 else T0.clone()
+    T0, T1 = T0.to(dtype=dtype, device=device), T1.to(dtype=dtype, device=device)
+    t = torch.rand(7, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
+    weights = torch.randn(7, 4, 4, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
+    xi1_init = (1e-3 * torch.randn(6, generator=rng, dtype=torch.float64)).to(dtype=dtype, device=device)
+    grads = []
+    for fast in (False, True):
+        xi0 = torch.zeros(6, dtype=dtype, device=device, requires_grad=True)
+        xi1 = xi1_init.clone().requires_grad_()
+        if fast:
+            out = lie.geodesic(lie.apply_delta(T0, xi0), lie.apply_delta(T1, xi1), t)
+        else:
+            out = lie.interpolate(lie.se3_exp(xi0) @ T0, lie.se3_exp(xi1) @ T1, t)
+        assert out.dtype == dtype and out.device == T0.device
+        grads.append((out.detach(), *torch.autograd.grad((weights * out).sum(), (xi0, xi1))))
+    tol = TOL[dtype] * (100 if angle >= 3.0 else 10)  # the torch path's own rounding grows near pi
+    for a, b in zip(*grads):
+        assert (a - b).abs().max() < tol * max(1.0, a.abs().max().item())
+
+
+def test_geodesic_gradcheck_through_deltas(rng):
+    T0, T1 = random_poses(rng, 2, angle=3.0)
+    t = torch.tensor([0.0, 0.4, 1.0], dtype=torch.float64)
+    xi0 = torch.zeros(6, dtype=torch.float64, requires_grad=True)
+    xi1 = (0.1 * torch.randn(6, generator=rng, dtype=torch.float64)).requires_grad_()
+    f = lambda a, b: lie.geodesic(lie.apply_delta(T0, a), lie.apply_delta(T1, b), t)
+    assert torch.autograd.gradcheck(f, (xi0, xi1), eps=1e-7, atol=1e-6)
+
+
+@pytest.mark.parametrize("shapes", [((4, 4), (6,)), ((3, 4, 4), (3, 6)), ((4, 4), (3, 6)), ((3, 4, 4), (6,))])
+def test_apply_delta_gradcheck(rng, shapes):
+    """apply_delta's exact gradients to T (any 4x4, it is linear in T) and to xi, with broadcasting."""
+    t_shape, x_shape = shapes
+    T = random_poses(rng, 3)[: (t_shape[0] if len(t_shape) == 3 else 1)].reshape(t_shape).requires_grad_()
+    xi = torch.randn(x_shape, generator=rng, dtype=torch.float64).requires_grad_()
+    assert torch.autograd.gradcheck(lie.apply_delta, (T, xi), eps=1e-7, atol=1e-6)
+    assert torch.allclose(lie.apply_delta(T, xi), lie.se3_exp(xi) @ T, atol=1e-12)
+
+
+def test_geodesic_bad_shapes():
+    with pytest.raises(ValueError, match="geodesic"):
+        lie.geodesic(torch.eye(4).expand(2, 4, 4), torch.eye(4), torch.zeros(3))
