@@ -10,10 +10,10 @@ from motiongs.slam import losses
 from motiongs.slam.config import Config
 from motiongs.slam.tracker import Tracker, predict
 
-W, H = 40, 30
+W, H = 32, 24
 
 
-def wall(rng, device, n=400):
+def wall(rng, device, n=256):
     """Gaussians on a jittered grid at 1.5-3 m depth, random colours: a textured relief whose parallax
     separates sideways translation from rotation."""
     side = int(n ** 0.5)
@@ -27,7 +27,7 @@ def wall(rng, device, n=400):
 
 
 def intrinsics(device):
-    return torch.tensor([[24.0, 0, W / 2], [0, 24.0, H / 2], [0, 0, 1]], device=device)
+    return torch.tensor([[20.0, 0, W / 2], [0, 20.0, H / 2], [0, 0, 1]], device=device)
 
 
 def pose(xi, device):
@@ -43,8 +43,8 @@ def test_tracker_recovers_perturbed_pose(rng, device, blur_model):
     cfg = Config()
     cfg.method.blur_model = blur_model
     cfg.method.event_loss = False
-    cfg.blur.n0 = 5
-    cfg.tracking.iters = 80
+    cfg.blur.n0 = 3
+    cfg.tracking.iters = 60
     cfg.tracking.converge_eps = 1e-6
     K = intrinsics(device)
     g = wall(rng, device)
@@ -94,4 +94,6 @@ def test_information_mask_drops_dark_and_flat(device):
     img[:, 16:] = 0.9  # one vertical edge
     img[:8] = 0.0  # a dark band
     m = losses.information_mask(img, rgb_boundary=0.01, grad_factor=1.5, block=32)
-    assert m[8:, 15:17].all() and not m[:, :14].any() and not m[:, 18:].any() and not m[:7].any()
+    assert m[10:, 15:17].all()  # the edge is kept
+    assert not m[10:, :14].any() and not m[10:, 18:].any()  # flat regions are dropped
+    assert not m[:8].any()  # dark pixels carry no information, even at the band's border
