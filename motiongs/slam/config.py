@@ -85,6 +85,7 @@ class TrackingConfig:
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
+    grad_min: float = 1e-3  # and never below this gradient (intensity per pixel): flat stays masked out
     constant_velocity: bool = True
     inlier_residual: float = 0.1  # a masked pixel whose |residual| is below this counts as an inlier
     min_inlier_ratio: float = 0.3  # below this the frame is flagged as a tracking failure

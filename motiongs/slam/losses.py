@@ -36,10 +36,12 @@ def image_gradient(image: torch.Tensor) -> torch.Tensor:
     return torch.sqrt(gx * gx + gy * gy)[0, 0]
 
 
-def information_mask(image: torch.Tensor, rgb_boundary: float, grad_factor: float, block: int) -> torch.Tensor:
+def information_mask(image: torch.Tensor, rgb_boundary: float, grad_factor: float, block: int,
+                     min_grad: float = 1e-3) -> torch.Tensor:
     """Pixels that constrain the pose: not dark (RGB sum above rgb_boundary) and with an image gradient
     above grad_factor x the median gradient of their block x block tile (so every image region keeps
-    its strongest edges, MonoGS-style). image [H, W, 3] -> [H, W] bool."""
+    its strongest edges, MonoGS-style) and above min_grad (a flat block's median is ~0, and rounding
+    noise must not pass). image [H, W, 3] -> [H, W] bool."""
     h, w = image.shape[:2]
     grad = image_gradient(image)
     thresh = torch.empty_like(grad)
@@ -47,7 +49,7 @@ def information_mask(image: torch.Tensor, rgb_boundary: float, grad_factor: floa
         for x0 in range(0, w, block):
             tile = grad[y0:y0 + block, x0:x0 + block]
             thresh[y0:y0 + block, x0:x0 + block] = grad_factor * tile.median()
-    return (image.sum(-1) > rgb_boundary) & (grad > thresh)
+    return (image.sum(-1) > rgb_boundary) & (grad > thresh.clamp_min(min_grad))
 
 
 def isotropy_loss(scales: torch.Tensor) -> torch.Tensor:

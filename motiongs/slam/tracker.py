@@ -74,7 +74,8 @@ class Tracker:
         init_start, init_end = init_start.detach(), (init_end if blur_model else init_start).detach()
         ctx = exposure.prepare_exposure(gmap, init_start, init_end, self.K, self.width, self.height, events,
                                         t_start, t_end, cfg)
-        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block).float()
+        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
+                                       tc.grad_min).float()
 
         n_poses = 2 if blur_model else 1
         rho = torch.zeros(n_poses, 3, device=dev, requires_grad=True)  # translation parts
