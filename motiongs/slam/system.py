@@ -131,8 +131,9 @@ class SLAM:
         kf_record = self.state.records[last]
         moved = _distance(exposure.mid_pose(res.viewmat_start, res.viewmat_end),
                           exposure.mid_pose(kf_record.viewmat_start, kf_record.viewmat_end))
-        if not res.failed and is_new_keyframe(res.visible, self._last_kf_visible, moved, res.mean_depth,
-                                              self.cfg.keyframes):
+        # a flagged frame may still become a keyframe: refusing it would freeze the map exactly where it
+        # is too poor to track against (relocalisation is the robustness layer's job)
+        if is_new_keyframe(res.visible, self._last_kf_visible, moved, res.mean_depth, self.cfg.keyframes):
             self.state.records[i].keyframe = True
             self.state.keyframes.append(i)
             self._last_kf_visible = res.visible
