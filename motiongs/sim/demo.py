@@ -60,7 +60,12 @@ def demo_sequence(root: str | Path | None = None, *, frames: int = 40, size: tup
     if (root / "meta.yaml").is_file():  # a concurrent run finished first
         shutil.rmtree(tmp)
         return root
-    if root.is_dir():
-        root.rmdir()  # empty, checked above
-    tmp.rename(root)
+    try:
+        if root.is_dir():
+            root.rmdir()  # empty, checked above
+        tmp.rename(root)
+    except OSError:
+        if not (root / "meta.yaml").is_file():  # not a concurrent run finishing first: a real error
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
     return root
