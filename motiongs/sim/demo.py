@@ -16,7 +16,7 @@ from motiongs.errors import DataError
 from motiongs.sim.generate import generate
 from motiongs.sim.params import SimParams, params_to_dict, validate
 
-DEMO_VERSION = 1  # bump when the generator's output changes
+DEMO_VERSION = 2  # bump when the generator's output changes
 
 
 def cache_dir() -> Path:
