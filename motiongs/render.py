@@ -27,6 +27,9 @@ VARIANTS = ("auto", "simple", "tiled")
 # "simple" (thread per pixel) or "tiled" (block per tile, shared-memory batches, block-reduced
 # backward); "auto" = tiled on CUDA, simple on the CPU. Overridable by MOTIONGS_RASTER_KERNEL.
 _variant = os.environ.get("MOTIONGS_RASTER_KERNEL", "simple")
+# Tile-exact binning (kernels/binning.py): drop box tiles the Gaussian reaches nowhere with
+# alpha >= 1/255. Results are identical either way; False restores gsplat's box intersection.
+TILE_EXACT = True
 
 
 def set_kernel_variant(name: str) -> None:
@@ -116,7 +119,7 @@ def _project_outputs(means2d, covars2d, conics, depths, radii):
             None if radii is None else to_warp(radii, wp.vec2i)]
 
 
-def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
+def _bin(means2d, conics, opacities, radii, depths, tile_size, tiles_x, tiles_y):
     """Sorted tile intersections: (ranges [C * tiles, 2] int32, ids [M] int32 flat Gaussian index)."""
     n_cams, n = depths.shape
     dev = depths.device
@@ -124,8 +127,9 @@ def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
     if n_cams * n == 0:
         return ranges, torch.zeros(1, dtype=torch.int32, device=dev)
     counts = torch.empty(n_cams * n, dtype=torch.int32, device=dev)
-    w_means2d, w_radii = to_warp(means2d, wp.vec2), to_warp(radii, wp.vec2i)
-    wp.launch(binning.count_tiles_kernel, dim=(n_cams, n), inputs=[w_means2d, w_radii, tile_size, tiles_x, tiles_y],
+    exact = int(TILE_EXACT)
+    gauss = [to_warp(means2d, wp.vec2), to_warp(radii, wp.vec2i), to_warp(conics, wp.vec3), to_warp(opacities)]
+    wp.launch(binning.count_tiles_kernel, dim=(n_cams, n), inputs=[*gauss, tile_size, tiles_x, tiles_y, exact],
               outputs=[to_warp(counts)])
     offsets = torch.cumsum(counts, 0, dtype=torch.int32)
     total = int(offsets[-1])  # the one host sync: the sort needs the number of intersections
@@ -136,7 +140,7 @@ def _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y):
     ids = torch.empty(2 * total, dtype=torch.int32, device=dev)
     w_keys, w_ids = to_warp(keys), to_warp(ids)
     wp.launch(binning.write_keys_kernel, dim=(n_cams, n),
-              inputs=[w_means2d, w_radii, to_warp(depths), to_warp(offsets), tile_size, tiles_x, tiles_y],
+              inputs=[*gauss, to_warp(depths), to_warp(offsets), tile_size, tiles_x, tiles_y, exact],
               outputs=[w_keys, w_ids])
     # only the bits in use: 32 depth bits + enough for the largest global tile id
     end_bit = 32 + max(1, (n_cams * tiles_x * tiles_y - 1).bit_length())
@@ -161,7 +165,7 @@ class _Rasterize(torch.autograd.Function):
         n_touched = torch.zeros(n_cams, n, dtype=torch.int32, device=dev)
         variant = kernel_variant(dev, tile_size)
         with warp_bridge.scoped(colors):
-            ranges, ids = _bin(means2d, radii, depths, tile_size, tiles_x, tiles_y)
+            ranges, ids = _bin(means2d, conics.detach(), opacities, radii, depths, tile_size, tiles_x, tiles_y)
             if n_cams * n > 0:
                 fwd, _, vec = rasterize.kernels(x, variant, tile_size)
                 _launch(fwd, variant, n_cams * tiles_x * tiles_y, tile_size,

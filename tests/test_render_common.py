@@ -12,6 +12,10 @@ CALM_MAX_TOL = 1e-4  # max abs error away from threshold pixels
 GRAD_REL_TOL = 1e-3  # done-when: ||diff|| / ||ref|| per gradient
 ALPHA_BAND = 2e-5  # float32 alphas are within ~1e-6 of float64 ones: 20x margin around 1/255
 T_BAND = 1e-4  # relative band around the 1e-4 transmittance stop (float32 T: ~1e-5 relative)
+# Threshold pixels may be at most 3 % of an image (observed <= 0.9 % over 300 random scenes). In
+# saturated stacks every pixel crosses the T stop, so more of them sit near it: observed <= 4.2 % over
+# 300 scenes, bounded at 8 %.
+SATURATED_FLAGGED = 0.08
 ALL_GRADS = ("means", "quats", "scales", "opacities", "colors", "viewmats")
 
 
@@ -83,13 +87,14 @@ def threshold_pixels(meta, opacities, width, height):
     return torch.stack(out) if out else torch.zeros(0, height, width, dtype=torch.bool)
 
 
-def assert_forward_close(got, want, flagged, what="render", depth_channels=0, depth_scale=1.0, ed=False):
+def assert_forward_close(got, want, flagged, what="render", depth_channels=0, depth_scale=1.0, ed=False,
+                         max_flagged=0.03):
     """Done-when forward check. Off threshold pixels: mean abs error <= 1e-6 and max <= 1e-4 on every
     channel. On threshold pixels (few, see `threshold_pixels`): <= 5e-3 on colour/alpha channels, 5e-3
     times the largest depth on D; ED = D / alpha has no bound there (a flipped Gaussian at low alpha
     moves the ratio arbitrarily), only the number of such pixels is bounded."""
     err = (got.double() - want.double()).abs()  # [C, H, W, X]
-    assert flagged.double().mean() <= 0.03, f"{what}: {flagged.double().mean():.1%} threshold pixels"
+    assert flagged.double().mean() <= max_flagged, f"{what}: {flagged.double().mean():.1%} threshold pixels"
     calm = err[~flagged]
     if calm.numel():
         assert calm.mean().item() <= FWD_MEAN_TOL, f"{what}: mean abs error {calm.mean().item():.3g}"
@@ -113,7 +118,7 @@ def assert_grad_close(got, want, what):
         assert diff <= GRAD_REL_TOL * ref, f"{what}: relative error {diff / ref:.3g} (ref norm {ref:.3g})"
 
 
-def compare(rng, scene, width, height, grad_keys, **kw):
+def compare(rng, scene, width, height, grad_keys, max_flagged=0.03, **kw):
     """Render with the Warp path and the float64 reference; compare outputs, meta and gradients.
 
     The loss weights every output (renders, alphas, meta means2d/covars2d/depths) with fresh random
@@ -142,8 +147,8 @@ def compare(rng, scene, width, height, grad_keys, **kw):
     mode = kw.get("render_mode", "RGB")
     depth_channels = 1 if "D" in mode else 0
     zmax = max(m0["depths"].abs().max().item(), 1.0) if m0["depths"].numel() else 1.0
-    assert_forward_close(r1, r0, flagged, "render", depth_channels, zmax, ed="ED" in mode)
-    assert_forward_close(a1, a0, flagged, "alphas")
+    assert_forward_close(r1, r0, flagged, "render", depth_channels, zmax, ed="ED" in mode, max_flagged=max_flagged)
+    assert_forward_close(a1, a0, flagged, "alphas", max_flagged=max_flagged)
     err2d = (m1["means2d"].double() - m0["means2d"]).abs()
     assert err2d.numel() == 0 or err2d.max() <= 1e-4, "means2d"
     valid = m0["radii"].max(-1).values > 0

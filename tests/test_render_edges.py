@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from test_render_common import ALL_GRADS, call, compare, random_scene
+from test_render_common import ALL_GRADS, SATURATED_FLAGGED, call, compare, random_scene
 
 from motiongs import reference, render
 from motiongs.errors import ConfigError
@@ -85,7 +85,7 @@ def test_saturation_stops_before_t_drops_to_1e_4(rng, device):
     scene["means"][:, :2] *= 0.2  # a stack of large, almost opaque layers in front of every pixel
     scene["scales"] *= 8.0
     scene["opacities"] = 0.95 + 0.04 * torch.rand(24, generator=rng, dtype=torch.float64).to(device)
-    renders, alphas, meta = compare(rng, scene, w, h, ALL_GRADS, render_mode="RGB+ED")[0]
+    renders, alphas, meta = compare(rng, scene, w, h, ALL_GRADS, render_mode="RGB+ED", max_flagged=SATURATED_FLAGGED)[0]
     t_final = 1.0 - alphas.double()
     assert (t_final < 1e-3).float().mean() > 0.5  # the saturated branch is exercised
     assert (t_final > 1e-4 - 1e-6).all()  # never blended past the stop

@@ -7,7 +7,7 @@ small tile sizes make the tile lists longer than one shared-memory batch.
 import pytest
 import torch
 import warp as wp
-from test_render_common import ALL_GRADS, call, compare, random_scene
+from test_render_common import ALL_GRADS, SATURATED_FLAGGED, call, compare, random_scene
 
 from motiongs import render
 from motiongs.errors import ConfigError
@@ -52,7 +52,7 @@ def test_tiled_saturation(rng, device, tiled):
     scene["means"][:, :2] *= 0.2
     scene["scales"] *= 8.0
     scene["opacities"] = 0.95 + 0.04 * torch.rand(40, generator=rng, dtype=torch.float64).to(device)
-    _, alphas, _ = compare(rng, scene, w, h, ALL_GRADS, tile_size=4)[0]
+    _, alphas, _ = compare(rng, scene, w, h, ALL_GRADS, tile_size=4, max_flagged=SATURATED_FLAGGED)[0]
     assert (alphas > 1 - 1e-3).float().mean() > 0.5
 
 

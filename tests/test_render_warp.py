@@ -57,3 +57,30 @@ def test_float32_inputs_keep_their_dtype(rng, device):
     renders.sum().backward()
     assert renders.dtype == torch.float32 and renders.device == scene["means"].device
     assert all(scene[k].grad is not None and scene[k].grad.dtype == torch.float32 for k in ALL)
+
+
+def test_tile_exact_binning_changes_nothing_but_the_lists(rng, device, monkeypatch):
+    w, h = 40, 24
+    scene = random_scene(rng, 60, 2, w, h, device)
+    scene["scales"][:, 0] *= 6.0  # elongated Gaussians: their boxes hold many tiles they never reach
+    scene["opacities"][:20] *= 0.05  # faint ones reach alpha >= 1/255 only near their centre
+    results = []
+    for exact in (False, True):
+        monkeypatch.setattr(render, "TILE_EXACT", exact)
+        leaves = {k: v.clone().requires_grad_(k in ALL) for k, v in scene.items()}
+        renders, alphas, meta = call(render.rasterization, leaves, w, h, tile_size=8)
+        (renders.sum() + alphas.sum()).backward()
+        p = reference.prepare(*(leaves[k].detach() for k in ("means", "quats", "scales", "opacities", "colors",
+                                                            "viewmats", "Ks")), w, h)
+        means_c, covars_c = reference.world_to_camera(p.means, p.covars, p.viewmats)
+        m2, _, con, d, r = render._Project.apply(means_c.float().contiguous(), covars_c.float().contiguous(),
+                                                 p.Ks.float().contiguous(), None, w, h, 0.01, 1e10, 0.3)
+        ops = p.opacities.float()[None].expand(2, -1).contiguous()
+        _, ids = render._bin(m2, con, ops, r, d, 8, 5, 3)
+        results.append((renders.detach(), alphas.detach(), {k: leaves[k].grad for k in ALL}, ids.numel()))
+    (r0, a0, g0, n0), (r1, a1, g1, n1) = results
+    assert n1 < n0  # shorter lists
+    torch.testing.assert_close(r1, r0, atol=1e-7, rtol=0)
+    torch.testing.assert_close(a1, a0, atol=1e-7, rtol=0)
+    for k in ALL:
+        torch.testing.assert_close(g1[k], g0[k], atol=1e-6 * g0[k].abs().max().item(), rtol=0)
