@@ -12,11 +12,14 @@ from motiongs.sim.demo import demo_sequence
 from motiongs.sim.params import load_params
 from motiongs.sim.scenes import SCENES
 
-TINY = ["--frames", "2", "--size", "32x24", "--device", "cpu", "--set", "scene.texture_size=16"]
+
+def tiny(device) -> list[str]:
+    return ["--frames", "2", "--size", "32x24", "--device", str(device), "--set", "scene.texture_size=16"]
 
 
-def test_simulate_writes_a_sequence(tmp_path, capsys):
+def test_simulate_writes_a_sequence(tmp_path, capsys, device):
     out = tmp_path / "seq"
+    TINY = tiny(device)
     assert main(["simulate", str(out), "--scene", "studio", "--seed", "5", "--exposure", "30", *TINY]) == 0
     seq = read_sequence(out)
     assert len(seq) == 2 and seq.meta["seed"] == 5 and seq.meta["params"]["scene"]["name"] == "studio"
@@ -69,25 +72,26 @@ def test_suite_rejects_per_sequence_options(tmp_path, capsys):
     assert "--suite" in capsys.readouterr().err
 
 
-def test_demo_sequence_is_cached(tmp_path, monkeypatch):
+def test_demo_sequence_is_cached(tmp_path, monkeypatch, device):
     monkeypatch.setenv("MOTIONGS_CACHE", str(tmp_path / "cache"))
-    root = demo_sequence(frames=3, size=(32, 24))
+    root = demo_sequence(frames=3, size=(32, 24), device=str(device))
     assert root.parent == tmp_path / "cache" and len(read_sequence(root)) == 3
     stamp = (root / "meta.yaml").stat().st_mtime_ns
-    assert demo_sequence(frames=3, size=(32, 24)) == root
+    assert demo_sequence(frames=3, size=(32, 24), device=str(device)) == root
     assert (root / "meta.yaml").stat().st_mtime_ns == stamp  # reused, not regenerated
     assert not list((tmp_path / "cache").glob("*.tmp-*"))
 
 
-def test_suite_writes_every_sequence(tmp_path, capsys):
+def test_suite_writes_every_sequence(tmp_path, capsys, device):
     folder = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
     names = yaml.safe_load((folder / "suite.yaml").read_text())["sequences"]
-    assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", "cpu",
+    assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", str(device),
                  "--set", "scene.texture_size=8", "--set", "camera.min_subframes=4"]) == 0
     for n in names:
         seq = read_sequence(tmp_path / n)
         assert len(seq) == 1 and seq.meta["name"] == n
         assert seq.meta["params"] == {**seq.meta["params"], "seed": load_params(f"benchmark/{n}.yaml").seed}
     # a second run keeps what is there
-    assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", "cpu"]) == 0
+    again = ["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", str(device)]
+    assert main(again) == 0
     assert "kept" in capsys.readouterr().out
