@@ -1,12 +1,20 @@
-# The built-in demo (`motiongs map` with no sequence): the full system (A5) with iteration counts cut
-# so that the ~40-frame 128x96 demo finishes in minutes on a 2-core CPU. On a GPU use motiongs.yaml.
+# The built-in demo (`motiongs map` with no sequence): the full system (A5) cut down to finish the
+# ~40-frame 128x96 demo in a few minutes on a 2-core CPU: tracking and mapping at half resolution
+# (evaluation renders stay full size), 5 sub-frames instead of 9, fewer iterations, a window of 5.
+# On a GPU, or for numbers to compare with the paper, use motiongs.yaml (the default for a SEQ).
 inherit_from: motiongs.yaml
+blur:
+  n0: 5
+  n_min: 3
 tracking:
-  iters: 30
+  iters: 12
+keyframes:
+  window: 5
 mapping:
-  init_iters: 150
-  iters: 8
-  densify_every: 50
-  final_refine_iters: 40
+  init_iters: 60
+  iters: 5
+  densify_every: 30
+  final_refine_iters: 20
 system:
   sequential: true
+  downscale: 2

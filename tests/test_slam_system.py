@@ -42,3 +42,14 @@ def test_concurrent_mode_runs_to_the_end(tmp_path, device):
     assert sorted(state.records) == list(range(6))
     assert len(slam.mapper.keyframes) == len(state.keyframes) >= 1
     assert all(torch.isfinite(r.viewmat_start).all() for r in state.records.values())
+
+
+def test_downscale_scales_images_intrinsics_and_events(tmp_path, device):
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    slam = SLAM(seq, load_config("a5", ["system.downscale=2"]), device)
+    assert (slam.width, slam.height) == (16, 12) and slam.full_size == (32, 24)
+    assert slam.image(2).shape == (12, 16, 3)
+    torch.testing.assert_close(slam.K[:2], slam.K_full[:2] / 2)
+    ev, full = slam.events(2), seq.events.slice(seq.frames[2].t_start, seq.frames[2].t_end)
+    assert len(ev) == len(full) and ev.x.max() < 16 and ev.y.max() < 12
+    assert (ev.x == full.x // 2).all()

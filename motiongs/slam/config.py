@@ -136,6 +136,7 @@ class SystemConfig:
     save_renders: bool = True
     input: str = "blurred"  # "blurred" frames, or "sharp" ground truth (the upper-bound reference row)
     max_frames: int = 0  # 0 = all frames
+    downscale: int = 1  # track and map at 1/downscale of the resolution (evaluation renders stay full size)
     checkpoint_every: int = 10  # frames between checkpoints for --resume (0 = never)
     progress: bool = True  # live display on a terminal
 
@@ -264,6 +265,7 @@ def validate(cfg: Config) -> None:
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
+        (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]

@@ -36,11 +36,13 @@ def trajectory(slam) -> Trajectory:
 
 
 def render_frame(slam, i: int) -> np.ndarray:
-    """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1]."""
+    """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1], at the
+    sequence's full resolution (also when the run worked at a lower one)."""
     rec = slam.state.records[i]
+    w, h = slam.full_size
     with torch.no_grad():
         img, _, _ = exposure.render_sharp(slam.mapper.gmap, exposure.mid_pose(rec.viewmat_start, rec.viewmat_end),
-                                          slam.K, slam.width, slam.height, slam.cfg)
+                                          slam.K_full, w, h, slam.cfg)
     return img[..., :3].clamp(0, 1).cpu().numpy()
 
 
@@ -89,7 +91,7 @@ def side_by_side(path: Path, slam, i: int) -> None:
     sharp = load_sharp_image(slam.seq, frame)
     if sharp is not None:
         panels.append(("ground truth", sharp))
-    scale = max(1, 256 // slam.width)
+    scale = max(1, 256 // slam.full_size[0])
     tiles = []
     for label, img in panels:
         tile = cv2.resize(_display(img), None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)

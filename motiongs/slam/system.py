@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 
@@ -21,6 +22,7 @@ from motiongs import lie
 from motiongs.data.sequence import load_frame_image, load_sharp_image
 from motiongs.data.types import Sequence
 from motiongs.errors import DataError
+from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import Config
@@ -57,8 +59,15 @@ class SLAM:
     def __init__(self, seq: Sequence, cfg: Config, device: torch.device, progress=None):
         self.seq, self.cfg, self.device, self.progress = seq, cfg, device, progress
         c = seq.calib
-        self.width, self.height = c.width, c.height
-        self.K = torch.tensor(c.K, dtype=torch.float32, device=device)  # [3, 3]
+        self.full_size = (c.width, c.height)
+        self.K_full = torch.tensor(c.K, dtype=torch.float32, device=device)  # [3, 3] of the sequence
+        s = cfg.system.downscale
+        self.width, self.height = max(1, c.width // s), max(1, c.height // s)
+        # the working resolution: pixel coordinates scale with the image (pixel centres stay at +0.5)
+        scale = torch.tensor([self.width / c.width, self.height / c.height, 1.0], device=device)
+        self.K = self.K_full * scale[:, None]  # [3, 3]
+        if "contrast_threshold" in seq.meta:  # the sensor's own threshold beats the config's fallback
+            cfg.events.contrast_threshold = float(seq.meta["contrast_threshold"])
         self.gen = torch.Generator().manual_seed(cfg.system.seed)
         self.tracker = Tracker(cfg, self.K, self.width, self.height)
         self.mapper = Mapper(cfg, self.K, self.width, self.height, self.gen)
@@ -71,18 +80,27 @@ class SLAM:
         if self.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
+        self._events = seq.events
+        if self.uses_events and (self.width, self.height) != self.full_size:
+            e = seq.events
+            fx, fy = self.width / c.width, self.height / c.height
+            self._events = EventStream(np.minimum((e.x * fx).astype(np.int32), self.width - 1),
+                                       np.minimum((e.y * fy).astype(np.int32), self.height - 1),
+                                       e.t, e.p, self.width, self.height)
 
     # ------------------------------------------------------------------ inputs
     def image(self, i: int) -> torch.Tensor:  # [H, W, 3]
         f = self.seq.frames[i]
         img = load_sharp_image(self.seq, f) if self.cfg.system.input == "sharp" else load_frame_image(self.seq, f)
+        if img.shape[:2] != (self.height, self.width):
+            img = cv2.resize(img, (self.width, self.height), interpolation=cv2.INTER_AREA)
         return torch.from_numpy(np.ascontiguousarray(img)).float().to(self.device)
 
     def events(self, i: int):
         if not self.uses_events:
             return None
         f = self.seq.frames[i]
-        return self.seq.events.slice(f.t_start, f.t_end)
+        return self._events.slice(f.t_start, f.t_end)
 
     # ------------------------------------------------------------------ the run
     def run(self, checkpoint_dir: Path | None = None, resume: bool = False) -> RunState:
