@@ -4,7 +4,7 @@ import pytest
 import torch
 from test_render_common import call, compare, random_scene
 
-from motiongs import reference, render
+from motiongs import reference, render, warp_bridge
 
 ALL = ("means", "quats", "scales", "opacities", "colors", "viewmats")
 
@@ -76,7 +76,8 @@ def test_tile_exact_binning_changes_nothing_but_the_lists(rng, device, monkeypat
         m2, _, con, d, r = render._Project.apply(means_c.float().contiguous(), covars_c.float().contiguous(),
                                                  p.Ks.float().contiguous(), None, w, h, 0.01, 1e10, 0.3)
         ops = p.opacities.float()[None].expand(2, -1).contiguous()
-        _, ids = render._bin(m2, con, ops, r, d, 8, 5, 3)
+        with warp_bridge.scoped(m2):  # Warp on torch's stream, as inside rasterization()
+            _, ids = render._bin(m2, con, ops, r, d, 8, 5, 3)
         results.append((renders.detach(), alphas.detach(), {k: leaves[k].grad for k in ALL}, ids.numel()))
     (r0, a0, g0, n0), (r1, a1, g1, n1) = results
     assert n1 < n0  # shorter lists
