@@ -88,6 +88,41 @@ def bench(width, height, n, n_cams, device, warmup, repeats):
     return 1e3 * statistics.median(fwd), 1e3 * statistics.median(bwd), peak, visible
 
 
+def stages(width, height, n, n_cams, device, repeats):
+    """Forward broken into stages (synchronised after each): torch prep (covariances, SH/colours,
+    world -> camera), Warp projection, binning (count, sync, keys, sort, ranges) and blending."""
+    from motiongs import reference
+
+    s = random_scene(n, n_cams, width, height, device)
+    args = [s[k] for k in ("means", "quats", "scales", "opacities", "colors", "viewmats", "Ks")]
+    times = {k: [] for k in ("prep", "project", "bin", "blend")}
+    tiles_x, tiles_y = -(-width // 16), -(-height // 16)
+    for _ in range(repeats + 1):
+        _sync(device)
+        t0 = time.perf_counter()
+        prep = reference.prepare(*args, width, height)
+        means_c, covars_c = reference.world_to_camera(prep.means, prep.covars, prep.viewmats)
+        opac = prep.opacities[None].expand(n_cams, -1).contiguous()
+        _sync(device)
+        t1 = time.perf_counter()
+        m2, _, con, d, radii = render._Project.apply(means_c.contiguous(), covars_c.contiguous(),
+                                                     prep.Ks.contiguous(), None, width, height, 0.01, 1e10, 0.3)
+        _sync(device)
+        t2 = time.perf_counter()
+        with warp_bridge.scoped(m2):
+            _, ids = render._bin(m2, con, opac, radii, d, 16, tiles_x, tiles_y)
+        _sync(device)
+        t3 = time.perf_counter()
+        render._Rasterize.apply(m2, con, prep.colors.contiguous(), opac, d, radii, width, height, 16)
+        _sync(device)
+        t4 = time.perf_counter()
+        # the blending Function bins again inside: its own binning time is subtracted
+        for key, dt in zip(times, (t1 - t0, t2 - t1, t3 - t2, (t4 - t3) - (t3 - t2))):
+            times[key].append(dt)
+    med = {k: 1e3 * statistics.median(v[1:]) for k, v in times.items()}  # first run: warm-up
+    return med, ids.numel()
+
+
 def machine(device: torch.device) -> str:
     if device.type == "cuda":
         return torch.cuda.get_device_name(device)
@@ -128,6 +163,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--kernel", default="simple", choices=["simple", "tiled", "both"],
                     help="blending kernels (render.set_kernel_variant); both = side by side")
+    ap.add_argument("--stages", action="store_true", help="also break the forward into stages")
     ap.add_argument("--append", action="store_true", help="append the table to docs/benchmarks.md")
     args = ap.parse_args()
     device = warp_bridge.resolve_device(args.device)
@@ -145,6 +181,16 @@ def main() -> None:
             render.set_kernel_variant(variant)
             rows.append(((variant, w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
     text = table(rows, device, args.cameras)
+    if args.stages:
+        text += "\nForward stages (ms, medians; kernels: " + ", ".join(variants) + " as last set):\n\n"
+        text += "| image | Gaussians | intersections | torch prep | projection | binning + sort | blending |\n"
+        text += "|---|---|---|---|---|---|---|\n"
+        for item in sizes.split(","):
+            res, n = item.split(":")
+            w, h = (int(v) for v in res.lower().split("x"))
+            med, count = stages(w, h, int(n), args.cameras, device, repeats)
+            text += (f"| {w}x{h} | {int(n):,} | {count:,} | {med['prep']:.2f} | {med['project']:.2f} | "
+                     f"{med['bin']:.2f} | {med['blend']:.2f} |\n")
     print(text)
     if args.append:
         append_to_docs(text)
