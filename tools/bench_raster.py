@@ -182,7 +182,7 @@ def main() -> None:
             rows.append(((variant, w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
     text = table(rows, device, args.cameras)
     if args.stages:
-        text += "\nForward stages (ms, medians; kernels: " + ", ".join(variants) + " as last set):\n\n"
+        text += f"\nForward stages (ms, medians; {variants[-1]} blending kernels):\n\n"
         text += "| image | Gaussians | intersections | torch prep | projection | binning + sort | blending |\n"
         text += "|---|---|---|---|---|---|---|\n"
         for item in sizes.split(","):
