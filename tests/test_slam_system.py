@@ -51,5 +51,6 @@ def test_downscale_scales_images_intrinsics_and_events(tmp_path, device):
     assert slam.image(2).shape == (12, 16, 3)
     torch.testing.assert_close(slam.K[:2], slam.K_full[:2] / 2)
     ev, full = slam.events(2), seq.events.slice(seq.frames[2].t_start, seq.frames[2].t_end)
-    assert len(ev) == len(full) and ev.x.max() < 16 and ev.y.max() < 12
-    assert (ev.x == full.x // 2).all()
+    one_per_block = (full.x % 2 == 0) & (full.y % 2 == 0)  # the events of one source pixel per 2x2 block
+    assert len(ev) == int(one_per_block.sum()) > 0 and ev.x.max() < 16 and ev.y.max() < 12
+    assert (ev.x == full.x[one_per_block] // 2).all() and (ev.t == full.t[one_per_block]).all()

@@ -81,12 +81,14 @@ class SLAM:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
         self._events = seq.events
-        if self.uses_events and (self.width, self.height) != self.full_size:
+        if self.uses_events and s > 1:
+            # L_LI compares a pixel's event count with its log-intensity change; a downscaled pixel's
+            # change is about the mean of its s x s sources, so keep the events of one source pixel per
+            # block (summing all of them would count s^2 times too many)
             e = seq.events
-            fx, fy = self.width / c.width, self.height / c.height
-            self._events = EventStream(np.minimum((e.x * fx).astype(np.int32), self.width - 1),
-                                       np.minimum((e.y * fy).astype(np.int32), self.height - 1),
-                                       e.t, e.p, self.width, self.height)
+            keep = (e.x % s == 0) & (e.y % s == 0) & (e.x // s < self.width) & (e.y // s < self.height)
+            self._events = EventStream((e.x[keep] // s).astype(np.int32), (e.y[keep] // s).astype(np.int32),
+                                       e.t[keep], e.p[keep], self.width, self.height)
 
     # ------------------------------------------------------------------ inputs
     def image(self, i: int) -> torch.Tensor:  # [H, W, 3]
