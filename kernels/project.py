@@ -76,3 +76,70 @@ def project_kernel(
     conics[c, i] = wp.where(valid, conic, wp.vec3(0.0))
     depths[c, i] = wp.where(valid, z, 0.0)
     radii[c, i] = wp.where(valid, wp.vec2i(int(rx), int(ry)), wp.vec2i(0, 0))
+
+
+# ---------------------------------------------------------------------------------------------------
+# Per-Gaussian preprocessing, loop-free (generated adjoints): 3D covariance and SH colour.
+
+SH_C0 = wp.constant(0.28209479177387814)
+SH_C1 = wp.constant(0.4886025119029199)
+SH_C2 = wp.constant(wp.types.vector(length=5, dtype=wp.float32)(
+    1.0925484305920792, -1.0925484305920792, 0.31539156525252005, -1.0925484305920792, 0.5462742152960396))
+SH_C3 = wp.constant(wp.types.vector(length=7, dtype=wp.float32)(
+    -0.5900435899266435, 2.890611442640554, -0.4570457994644658, 0.3731763325901154, -0.4570457994644658,
+    1.445305721320277, -0.5900435899266435))
+
+
+@wp.kernel
+def covar_from_quat_scale_kernel(
+    quats: wp.array(dtype=wp.vec4),  # [N] wxyz, not necessarily normalised
+    scales: wp.array(dtype=wp.vec3),  # [N]
+    covars: wp.array(dtype=wp.mat33),  # [N] out, R S S^T R^T
+):
+    i = wp.tid()
+    q = wp.normalize(quats[i])
+    w = q[0]
+    x = q[1]
+    y = q[2]
+    z = q[3]
+    rot = wp.mat33(
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )
+    m = rot * wp.diag(scales[i])
+    covars[i] = m * wp.transpose(m)
+
+
+@wp.kernel
+def sh_colors_kernel(
+    dirs: wp.array2d(dtype=wp.vec3),  # [C, N] view directions (mean - camera centre), not normalised
+    coeffs: wp.array2d(dtype=wp.vec3),  # [N, K] SH coefficients per colour channel
+    degree: int,
+    colors: wp.array2d(dtype=wp.vec3),  # [C, N] out, clamp_min(SH(dir) + 0.5, 0)
+):
+    c, i = wp.tid()
+    d = dirs[c, i]
+    n = wp.length(d)
+    u = d / wp.max(n, 1e-12)
+    x = u[0]
+    y = u[1]
+    z = u[2]
+    rgb = SH_C0 * coeffs[i, 0]
+    if degree >= 1:
+        rgb = rgb - SH_C1 * y * coeffs[i, 1] + SH_C1 * z * coeffs[i, 2] - SH_C1 * x * coeffs[i, 3]
+    if degree >= 2:
+        xx = x * x
+        yy = y * y
+        zz = z * z
+        rgb = (rgb + SH_C2[0] * x * y * coeffs[i, 4] + SH_C2[1] * y * z * coeffs[i, 5]
+               + SH_C2[2] * (2.0 * zz - xx - yy) * coeffs[i, 6] + SH_C2[3] * x * z * coeffs[i, 7]
+               + SH_C2[4] * (xx - yy) * coeffs[i, 8])
+        if degree >= 3:
+            rgb = (rgb + SH_C3[0] * y * (3.0 * xx - yy) * coeffs[i, 9] + SH_C3[1] * x * y * z * coeffs[i, 10]
+                   + SH_C3[2] * y * (4.0 * zz - xx - yy) * coeffs[i, 11]
+                   + SH_C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy) * coeffs[i, 12]
+                   + SH_C3[4] * x * (4.0 * zz - xx - yy) * coeffs[i, 13] + SH_C3[5] * z * (xx - yy) * coeffs[i, 14]
+                   + SH_C3[6] * x * (xx - 3.0 * yy) * coeffs[i, 15])
+    rgb = rgb + wp.vec3(0.5)
+    colors[c, i] = wp.vec3(wp.max(rgb[0], 0.0), wp.max(rgb[1], 0.0), wp.max(rgb[2], 0.0))

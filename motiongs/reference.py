@@ -72,8 +72,10 @@ def _check(cond: bool, what: str, t: torch.Tensor | None = None) -> None:
 def prepare(
     means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
     sh_degree=None, backgrounds=None, render_mode="RGB", covars=None, covars2d_add=None, tile_size=16,
+    covariance=quat_scale_to_covar, sh_colors=colors_from_sh,
 ) -> Prepared:
-    """Validate shapes and options, build 3D covariances and per-camera colours."""
+    """Validate shapes and options, build 3D covariances and per-camera colours (through `covariance`
+    and `sh_colors`, which the Warp path replaces by its kernels; same signatures as the defaults)."""
     if render_mode not in RENDER_MODES:
         raise ConfigError(f"render_mode must be one of {', '.join(RENDER_MODES)}, got {render_mode!r}")
     if not (isinstance(tile_size, int) and tile_size > 0):
@@ -90,7 +92,7 @@ def prepare(
         _check(quats is not None and scales is not None, "quats and scales are required when covars is None")
         _check(quats.shape == (n, 4), f"quats must be [N, 4] wxyz, got {tuple(quats.shape)}")
         _check(scales.shape == (n, 3), f"scales must be [N, 3], got {tuple(scales.shape)}")
-        covars3d = quat_scale_to_covar(quats, scales)
+        covars3d = covariance(quats, scales)
     else:
         _check(covars.shape == (n, 3, 3), f"covars must be [N, 3, 3], got {tuple(covars.shape)}")
         covars3d = covars
@@ -107,7 +109,7 @@ def prepare(
                 and colors.shape[1] >= num_sh_bases(sh_degree),
                 f"SH colors must be [N, K >= {num_sh_bases(sh_degree)}, 3], got {tuple(colors.shape)}",
             )
-            cols = colors_from_sh(sh_degree, means, colors, viewmats)
+            cols = sh_colors(sh_degree, means, colors, viewmats)
         elif colors.dim() == 2:
             _check(colors.shape[0] == n, f"colors must be [N, D] or [C, N, D], got {tuple(colors.shape)}")
             cols = colors[None].expand(c, -1, -1)

@@ -58,6 +58,75 @@ def _zeros_like_or(t: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
     return torch.zeros_like(like) if t is None else t.contiguous()
 
 
+class _CovarFromQuatScale(torch.autograd.Function):
+    """quats [N, 4] wxyz, scales [N, 3] -> covars [N, 3, 3] (pose independent: once for all C)."""
+
+    @staticmethod
+    def forward(ctx, quats, scales):
+        covars = torch.zeros(quats.shape[0], 3, 3, dtype=_F32, device=quats.device)
+        ctx.save_for_backward(quats, scales)
+        if quats.shape[0]:
+            with warp_bridge.scoped(quats):
+                wp.launch(project.covar_from_quat_scale_kernel, dim=quats.shape[0],
+                          inputs=[to_warp(quats, wp.vec4), to_warp(scales, wp.vec3)],
+                          outputs=[to_warp(covars, wp.mat33)])
+        return covars
+
+    @staticmethod
+    def backward(ctx, v_covars):
+        quats, scales = ctx.saved_tensors
+        v_quats, v_scales = torch.zeros_like(quats), torch.zeros_like(scales)
+        if quats.shape[0]:
+            with warp_bridge.scoped(quats):
+                wp.launch(project.covar_from_quat_scale_kernel, dim=quats.shape[0],
+                          inputs=[to_warp(quats, wp.vec4), to_warp(scales, wp.vec3)],
+                          outputs=[to_warp(torch.empty_like(v_covars), wp.mat33)],
+                          adj_inputs=[to_warp(v_quats, wp.vec4), to_warp(v_scales, wp.vec3)],
+                          adj_outputs=[to_warp(v_covars.contiguous(), wp.mat33)], adjoint=True)
+        return v_quats, v_scales
+
+
+class _ShColors(torch.autograd.Function):
+    """dirs [C, N, 3], coeffs [N, K, 3] -> colors [C, N, 3] = clamp_min(SH(dir) + 0.5, 0)."""
+
+    @staticmethod
+    def forward(ctx, dirs, coeffs, degree):
+        colors = torch.zeros_like(dirs)
+        ctx.degree = degree
+        ctx.save_for_backward(dirs, coeffs)
+        if dirs.numel():
+            with warp_bridge.scoped(dirs):
+                wp.launch(project.sh_colors_kernel, dim=dirs.shape[:2],
+                          inputs=[to_warp(dirs, wp.vec3), to_warp(coeffs, wp.vec3), degree],
+                          outputs=[to_warp(colors, wp.vec3)])
+        return colors
+
+    @staticmethod
+    def backward(ctx, v_colors):
+        dirs, coeffs = ctx.saved_tensors
+        v_dirs, v_coeffs = torch.zeros_like(dirs), torch.zeros_like(coeffs)
+        if dirs.numel():
+            with warp_bridge.scoped(dirs):
+                wp.launch(project.sh_colors_kernel, dim=dirs.shape[:2],
+                          inputs=[to_warp(dirs, wp.vec3), to_warp(coeffs, wp.vec3), ctx.degree],
+                          outputs=[to_warp(torch.empty_like(dirs), wp.vec3)],
+                          adj_inputs=[to_warp(v_dirs, wp.vec3), to_warp(v_coeffs, wp.vec3), 0],
+                          adj_outputs=[to_warp(v_colors.contiguous(), wp.vec3)], adjoint=True)
+        return v_dirs, v_coeffs, None
+
+
+def _covariance(quats, scales):
+    return _CovarFromQuatScale.apply(quats.to(_F32).contiguous(), scales.to(_F32).contiguous())
+
+
+def _sh_colors(degree, means, coeffs, viewmats):
+    """As `sh.colors_from_sh`; the per-(camera, Gaussian) work runs in Warp, the view directions (whose
+    gradient reaches the camera centres, i.e. the pose) in torch."""
+    campos = -torch.einsum("cji,cj->ci", viewmats[:, :3, :3], viewmats[:, :3, 3])  # [C, 3]
+    dirs = means[None, :, :] - campos[:, None, :]  # [C, N, 3]
+    return _ShColors.apply(dirs.to(_F32).contiguous(), coeffs.to(_F32).contiguous(), degree)
+
+
 class _Project(torch.autograd.Function):
     """means_c [C, N, 3], covars_c [C, N, 3, 3], Ks [C, 3, 3], covars2d_add [C, N, 2, 2] or None
     -> means2d [C, N, 2], covars2d [C, N, 2, 2], conics [C, N, 3], depths [C, N], radii [C, N, 2]."""
@@ -230,9 +299,9 @@ def rasterization(
     prep = reference.prepare(
         means, quats, scales, opacities, colors, viewmats, Ks, width, height, sh_degree=sh_degree,
         backgrounds=backgrounds, render_mode=render_mode, covars=covars, covars2d_add=covars2d_add,
-        tile_size=tile_size,
+        tile_size=tile_size, covariance=_covariance, sh_colors=_sh_colors,
     )
-    means_c, covars_c = reference.world_to_camera(prep.means, prep.covars, prep.viewmats)
+    means_c, covars_c = reference.world_to_camera(prep.means.to(_F32), prep.covars.to(_F32), prep.viewmats.to(_F32))
     add = None if prep.covars2d_add is None else prep.covars2d_add.to(_F32).contiguous()
     means2d, covars2d, conics, depths, radii = _Project.apply(
         means_c.to(_F32).contiguous(), covars_c.to(_F32).contiguous(), prep.Ks.to(_F32).contiguous(), add,

@@ -2,9 +2,10 @@
 
 import pytest
 import torch
-from test_render_common import call, compare, random_scene
+from test_render_common import assert_grad_close, call, compare, random_scene, small_poses
 
 from motiongs import reference, render, warp_bridge
+from motiongs.sh import colors_from_sh
 
 ALL = ("means", "quats", "scales", "opacities", "colors", "viewmats")
 
@@ -85,3 +86,30 @@ def test_tile_exact_binning_changes_nothing_but_the_lists(rng, device, monkeypat
     torch.testing.assert_close(a1, a0, atol=1e-7, rtol=0)
     for k in ALL:
         torch.testing.assert_close(g1[k], g0[k], atol=1e-6 * g0[k].abs().max().item(), rtol=0)
+
+
+@pytest.mark.parametrize("degree", [0, 1, 2, 3])
+def test_preprocessing_kernels_match_torch(rng, device, degree):
+    """Warp covariance and SH kernels (and their generated adjoints) against the float64 torch versions."""
+    n, c = 50, 3
+    quats = torch.randn(n, 4, generator=rng, dtype=torch.float64).to(device).requires_grad_()
+    scales = torch.rand(n, 3, generator=rng, dtype=torch.float64).to(device).requires_grad_()
+    means = torch.randn(n, 3, generator=rng, dtype=torch.float64).to(device).requires_grad_()
+    coeffs = torch.randn(n, 16, 3, generator=rng, dtype=torch.float64).to(device).requires_grad_()
+    viewmats = small_poses(rng, c).to(device).requires_grad_()
+    w_cov = torch.randn(n, 3, 3, generator=rng, dtype=torch.float64).to(device)
+    w_col = torch.randn(c, n, 3, generator=rng, dtype=torch.float64).to(device)
+    outs = []
+    for cov_fn, sh_fn in ((render._covariance, render._sh_colors), (reference.quat_scale_to_covar, colors_from_sh)):
+        cov = cov_fn(quats, scales)
+        col = sh_fn(degree, means, coeffs, viewmats)
+        loss = (cov.double() * w_cov).sum() + (col.double() * w_col).sum()
+        leaves = [quats, scales, means, coeffs, viewmats]
+        grads = torch.autograd.grad(loss, leaves, allow_unused=True)  # degree 0 ignores the direction
+        grads = [torch.zeros_like(x) if g is None else g for g, x in zip(grads, leaves)]
+        outs.append((cov.double(), col.double(), grads))
+    (cov1, col1, g1), (cov0, col0, g0) = outs
+    torch.testing.assert_close(cov1, cov0, atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(col1, col0, atol=1e-6, rtol=1e-5)
+    for name, a, b in zip(("quats", "scales", "means", "coeffs", "viewmats"), g1, g0):
+        assert_grad_close(a, b, name)
