@@ -91,15 +91,22 @@ def render_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end:
                                covars2d_add=ctx.covars2d_add, **raster_kwargs(cfg))
 
 
-def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config) -> dict[str, torch.Tensor]:
-    """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled."""
+def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
+                image: torch.Tensor) -> dict[str, torch.Tensor]:
+    """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled.
+
+    image [H, W, 3]: the observation. Where the map does not cover a pixel the render is background
+    (black), whose log intensity is -log(eps): an edge of the map sliding over it would predict dozens
+    of events. So the sub-frames are completed with the (constant, detached) observation where their
+    opacity is missing; uncovered pixels then predict no change and pass no gradient."""
     terms: dict[str, torch.Tensor] = {}
     if ctx.events is None:
         return terms
     from motiongs.events import loss as event_loss_mod
 
     theta = cfg.events.contrast_threshold
-    terms["event"] = event_loss_mod.event_loss(result.subframes, result.times, ctx.events, ctx.t_start, ctx.t_end,
+    completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
+    terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
                                                theta, cfg.events)
     if ctx.prior is not None:
         from motiongs.events import modulation

@@ -234,7 +234,7 @@ class Mapper:
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
         total = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, kf.ctx, cfg)
+        terms = exposure.event_terms(result, kf.ctx, cfg, kf.image)
         if "event" in terms:
             total = total + cfg.loss.lambda_evt * terms["event"]
         if "shape" in terms:

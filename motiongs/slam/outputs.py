@@ -110,7 +110,8 @@ def plot_trajectory(path: Path, est: Trajectory, gt: Trajectory, size: int = 600
     except MotionGSError:
         return  # too few poses to align: no plot
     aligned = apply_alignment(est, result).positions
-    ref = gt.positions
+    inside = (gt.t >= est.t[0] - 1e-6) & (gt.t <= est.t[-1] + 1e-6)  # the span the run covers
+    ref = gt.positions[inside] if inside.sum() >= 2 else gt.positions
     axes = np.argsort(-np.ptp(ref, axis=0))[:2]
     both = np.concatenate([ref[:, axes], aligned[:, axes]])
     lo, hi = both.min(0), both.max(0)

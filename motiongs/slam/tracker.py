@@ -124,7 +124,7 @@ class Tracker:
         # lower the loss by looking away from the map
         weight = mask * result.alpha[..., 0].detach()
         total = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, ctx, cfg)
+        terms = exposure.event_terms(result, ctx, cfg, image)
         if "event" in terms:
             total = total + cfg.loss.lambda_evt * terms["event"]
         residual = (pred - image).abs().mean(-1)  # [H, W]
