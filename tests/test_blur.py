@@ -170,10 +170,43 @@ def test_converges_to_dense_exposure_integral(rng, device, raster):
 
 # -- gradients -------------------------------------------------------------------------------------------
 
+def near_discontinuity(g, K, viewmats, margin=1e-4):
+    """True when some pixel of some sub-frame sits within `margin` (relative) of one of the image model's
+    jumps: alpha = 1/255 (skip threshold) or transmittance = 1e-4 (early stop). Finite differences across
+    a jump measure the jump, not the gradient, so such draws are not used for them."""
+    covars = reference.quat_scale_to_covar(g["quats"], g["scales"])
+    means_c, covars_c = reference.world_to_camera(g["means"], covars, viewmats)
+    n = viewmats.shape[0]
+    means2d, _, conics, depths, radii = reference.project(means_c, covars_c, K[None].expand(n, 3, 3), W, H,
+                                                          0.01, 1e10, 0.3)
+    ys, xs = torch.meshgrid(torch.arange(H, dtype=K.dtype) + 0.5, torch.arange(W, dtype=K.dtype) + 0.5,
+                            indexing="ij")
+    d = torch.stack([xs, ys], -1).reshape(1, -1, 1, 2).to(K.device) - means2d[:, None]  # [C, P, N, 2]
+    a, b, c = conics.unbind(-1)
+    half_q = 0.5 * (a[:, None] * d[..., 0] ** 2 + c[:, None] * d[..., 1] ** 2) + b[:, None] * d[..., 0] * d[..., 1]
+    alpha = torch.clamp_max(g["opacities"] * torch.exp(-half_q), reference.ALPHA_MAX)
+    alpha = torch.where((radii > 0).any(-1)[:, None], alpha, 0.0)
+    if ((alpha / reference.ALPHA_MIN - 1).abs() < margin).any():
+        return True
+    order = depths.argsort(dim=-1, stable=True)  # [C, N]
+    used = torch.where(alpha >= reference.ALPHA_MIN, alpha, 0.0).gather(-1, order[:, None].expand_as(alpha))
+    t_after = torch.cumprod(1 - used, -1)
+    return bool(((t_after / reference.T_MIN - 1).abs() < margin).any())
+
+
+def fd_safe_draw(rng, n_gauss, n_samples, device):
+    """A scene and exposure whose sub-frames keep clear of the image model's jumps (see above)."""
+    for _ in range(50):
+        g, K = scene(rng, n=n_gauss, device=device)
+        T0, T1 = exposure_poses(rng, device=device)
+        if not near_discontinuity(g, K, lie.interpolate(T0, T1, blur.sample_times(n_samples, device=device))):
+            return g, K, T0, T1
+    raise AssertionError("no draw clear of the alpha / transmittance thresholds in 50 tries")
+
+
 def test_gradients_to_both_exposure_poses(rng, device):
     """Through the 6-vector deltas of both poses, against central finite differences in float64."""
-    g, K = scene(rng, n=8, device=device)
-    T0, T1 = exposure_poses(rng, device=device)
+    g, K, T0, T1 = fd_safe_draw(rng, 8, 4, device)
     weights = torch.rand(H, W, 3, generator=rng, dtype=torch.float64).to(device)
 
     def loss(xi0, xi1):
@@ -198,8 +231,7 @@ def test_gradients_to_both_exposure_poses(rng, device):
 
 
 def test_gradients_to_gaussians(rng, device):
-    g, K = scene(rng, n=5, device=device)
-    T0, T1 = exposure_poses(rng, device=device)
+    g, K, T0, T1 = fd_safe_draw(rng, 5, 3, device)
 
     def image(means, opacities, colors):
         return blur.render_blurred(means, g["quats"], g["scales"], opacities, colors, T0, T1, K, W, H, 3,
@@ -211,8 +243,7 @@ def test_gradients_to_gaussians(rng, device):
 
 def test_production_gradients_match_oracle(rng, device):
     """`render.rasterization` (float32 kernels) gives the oracle's gradients to both poses and the Gaussians."""
-    g64, K64 = scene(rng, n=10, device=device)
-    T0, T1 = exposure_poses(rng, device=device)
+    g64, K64, T0, T1 = fd_safe_draw(rng, 10, 5, device)  # float32 and float64 agree on every threshold
     weights = torch.rand(H, W, 3, generator=rng, dtype=torch.float64).to(device)
     grads = {}
     for name, dtype in [("reference", torch.float64), ("render", torch.float32)]:
