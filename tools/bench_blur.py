@@ -90,6 +90,23 @@ def make_run(path, g, K, T0, T1, n, width, height, device, backward: bool):
     return run
 
 
+def bench_pose_math(device, n: int, repeats: int, warmup: int) -> tuple[float, float]:
+    """Both exposure poses from zero deltas, then the n geodesic poses, forward+backward: the pure-torch
+    autograd path (`lie.interpolate`, `se3_exp`) on `device` vs the host float64 path blur uses."""
+    T0, T1 = exposure(device)
+    t = blur.sample_times(n, dtype=T0.dtype, device=device)
+    xi0 = torch.zeros(6, device=device, requires_grad=True)
+    xi1 = torch.zeros(6, device=device, requires_grad=True)
+
+    def torch_path():
+        lie.interpolate(lie.se3_exp(xi0) @ T0, lie.se3_exp(xi1) @ T1, t).sum().backward()
+
+    def host_path():
+        lie.geodesic(lie.apply_delta(T0, xi0), lie.apply_delta(T1, xi1), t).sum().backward()
+
+    return timed_pair(torch_path, host_path, device, repeats, warmup)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu", help="cpu | cuda | cuda:N")
@@ -131,6 +148,11 @@ def main(argv=None) -> None:
                 device, args.repeats, args.warmup,
             )
             print(f"| {n} | {label} | {one:.2f} | {many:.2f} | {one / many:.2f} |", flush=True)
+    print("\n| N | pose math, forward+backward | torch autograd on device (ms) | host float64 path (ms) |")
+    print("|---|---|---|---|")
+    for n in args.samples:
+        a, b = bench_pose_math(device, n, args.repeats, args.warmup)
+        print(f"| {n} | 2 deltas + geodesic | {a:.2f} | {b:.2f} |", flush=True)
 
 
 if __name__ == "__main__":
