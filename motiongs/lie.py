@@ -329,8 +329,11 @@ def apply_delta(T: torch.Tensor, xi: torch.Tensor) -> torch.Tensor:
     For a world-to-camera viewmat the delta acts in the camera frame. Optimisers keep a zero-initialised
     [6] or [B, 6] leaf tensor xi and fold it into T (``T = apply_delta(T, xi).detach()``, then
     ``xi.zero_()``) whenever they like. Computed on the host in float64 with exact gradients to T and
-    xi (at xi = 0 they are the se(3) generators); equals ``se3_exp(xi) @ T``.
+    xi (at xi = 0 they are the se(3) generators); equals ``se3_exp(xi) @ T``, which it falls back to for
+    rotations beyond pi (where the power series would need too many terms; no optimiser step gets there).
     """
+    if bool((xi[..., 3:].detach().norm(dim=-1) > math.pi).any()):
+        return se3_exp(xi) @ T
     return _ApplyDelta.apply(T, xi)
 
 

@@ -238,3 +238,13 @@ def test_apply_delta_gradcheck(rng, shapes):
 def test_geodesic_bad_shapes():
     with pytest.raises(ValueError, match="geodesic"):
         lie.geodesic(torch.eye(4).expand(2, 4, 4), torch.eye(4), torch.zeros(3))
+
+
+def test_apply_delta_large_rotation(rng):
+    """Deltas beyond pi (no optimiser step gets there) still give Exp(xi) T, through the torch path."""
+    T = random_poses(rng, 2)
+    xi = random_twists(rng, 2, 10.0).requires_grad_()
+    out = lie.apply_delta(T, xi)
+    assert torch.allclose(out, torch.linalg.matrix_exp(twist_matrix(xi.detach())) @ T, atol=1e-11)
+    out.sum().backward()
+    assert torch.isfinite(xi.grad).all()
