@@ -20,7 +20,6 @@ import warp as wp
 from motiongs import reference, warp_bridge
 from motiongs.errors import ConfigError
 from motiongs.kernels import binning, project, rasterize
-from motiongs.warp_bridge import to_warp
 
 _F32 = torch.float32
 VARIANTS = ("auto", "simple", "tiled")
@@ -52,6 +51,25 @@ def kernel_variant(device: torch.device, tile_size: int) -> str:
         if device.type == "cpu" and not wp.config.enable_cpu_blocks:
             raise ConfigError("tiled rasterizer kernels on the CPU need wp.config.enable_cpu_blocks = True")
     return name
+
+
+_SCALAR_TYPES = {torch.float32: wp.float32, torch.int32: wp.int32, torch.int64: wp.int64}
+_devices: dict[torch.device, wp.Device] = {}
+
+
+def to_warp(t: torch.Tensor, dtype=None) -> wp.array:
+    """Zero-copy Warp view of a contiguous tensor, like `warp_bridge.to_warp` but about twice as cheap
+    (no stride or grad handling); the rasterizer converts ~70 tensors per forward + backward."""
+    if t.numel() == 0 or not t.is_contiguous():
+        return warp_bridge.to_warp(t, dtype)
+    dtype = dtype or _SCALAR_TYPES[t.dtype]
+    inner = 2 if wp.types.type_is_matrix(dtype) else (1 if wp.types.type_is_vector(dtype) else 0)
+    dev = _devices.get(t.device)
+    if dev is None:
+        dev = _devices[t.device] = wp.device_from_torch(t.device)
+    arr = wp.array(ptr=t.data_ptr(), dtype=dtype, shape=tuple(t.shape[: t.dim() - inner]), device=dev, copy=False)
+    arr._torch_owner = t  # keep the storage alive as long as the view
+    return arr
 
 
 def _zeros_like_or(t: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor:
