@@ -1,8 +1,13 @@
-"""SO(3) / SE(3) exponential and logarithm, geodesic interpolation and a 6-vector pose delta (torch).
+"""SO(3) / SE(3) exponential and logarithm, geodesic interpolation and a 6-vector pose delta.
 
-Batched over any leading dimensions, differentiable, float32 and float64. Near zero rotation every
-coefficient switches to its Taylor series (no 0/0, finite gradients at exactly zero); near pi the
-logarithm reads the axis from the symmetric part of R, where the antisymmetric part vanishes.
+The torch functions (`se3_exp`, `se3_log`, `interpolate`, ...) are batched over any leading
+dimensions, differentiable by autograd, float32 and float64, on any device. `apply_delta` and
+`geodesic` (what the optimisers and `motiongs.blur` use) compute the same values on the host in float64
+numpy with hand-written backward passes: far fewer operations for the few poses of SLAM.
+
+In the torch functions every coefficient switches to its Taylor series near zero rotation (no 0/0,
+finite gradients at exactly zero); near pi the logarithm reads the axis from the symmetric part of R,
+where the antisymmetric part vanishes.
 
 Twist order: ``xi = (rho, omega)`` -- translation part first, then rotation (axis times angle), so
 ``se3_exp(xi)`` = [[Exp(omega), J(omega) rho], [0, 1]] with J the left Jacobian of SO(3).
