@@ -166,6 +166,7 @@ def main() -> None:
     ap.add_argument("--stages", action="store_true", help="also break the forward into stages")
     ap.add_argument("--append", action="store_true", help="append the table to docs/benchmarks.md")
     args = ap.parse_args()
+    wp.config.log_level = wp.LOG_WARNING  # no module-load chatter in the printed table (Warp >= 1.19)
     device = warp_bridge.resolve_device(args.device)
     sizes = args.sizes or DEFAULT_SIZES[device.type]
     warmup = args.warmup if args.warmup is not None else (3 if device.type == "cuda" else 1)
