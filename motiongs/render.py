@@ -1,10 +1,12 @@
 """The rasterizer's torch API: `rasterization(...)` with the contract of DESIGN section 3.
 
 Pipeline (float32 on the device of the inputs; grads come back in the inputs' dtype):
-  torch    3D covariances from quats/scales, once for all C cameras; SH colours per camera;
-           world -> camera (so v_viewmats is a plain torch reduction, no atomics on 16 floats)
+  Warp     3D covariances from quats/scales, once for all C cameras (`_CovarFromQuatScale`);
+           SH colours per camera (`_ShColors`); both with generated adjoints
+  torch    view directions and world -> camera, so v_viewmats is a plain torch reduction (no
+           atomics of N Gaussians on 16 floats)
   Warp     projection (`_Project`, generated adjoint) -> binning + blending (`_Rasterize`,
-           hand-written backward)
+           hand-written backward; "simple" or "tiled" kernels, `set_kernel_variant`)
   torch    backgrounds, ED = D / alpha (shared with the reference, `motiongs.reference.finish`)
 The only host synchronisation is reading the number of tile intersections before the sort.
 """
