@@ -3,11 +3,12 @@
 Two layouts behind the same arguments, both generated per channel count X (length-X vector type):
 - "simple": one thread per pixel (tile-major launch) walks its tile's depth-sorted list, reading
   Gaussians from global memory. Any device; the reference layout.
-- "tiled": one block per tile (block_dim = tile_size^2, `wp.launch_tiled`). Batches of block_dim
-  Gaussians are gathered cooperatively into shared memory; the block stops when all its pixels are
-  saturated; the backward sums each Gaussian's gradient over the block's pixels (`wp.tile_sum`) and
-  issues one atomic per Gaussian and tile instead of one per pixel. On the CPU this needs
-  ``wp.config.enable_cpu_blocks = True`` (otherwise block code silently runs with one lane).
+- "tiled": one block per tile (block_dim = tile_size^2, `wp.launch_tiled`; or per band of a tile, see
+  `kernels`). Batches of block_dim Gaussians are gathered cooperatively into shared memory; the block
+  stops when all its pixels are saturated; the backward sums each Gaussian's gradient over the
+  block's pixels (`wp.tile_sum`) and issues one atomic per Gaussian and block instead of one per
+  pixel. On the CPU this needs ``wp.config.enable_cpu_blocks = True`` (otherwise block code silently
+  runs with one lane).
 The forward keeps what the backward needs: the final transmittance and the end of the blended prefix
 per pixel. The backward is written by hand (wp.Tape is wrong for run-time-length loops with carried
 state): it walks the same list in reverse, recovering T_i = T_{i+1} / (1 - alpha_i).
@@ -59,12 +60,17 @@ def tile_pixel(tile: int, lane: int, tile_size: int, tiles_x: int, tiles_y: int)
     return tile // (tiles_x * tiles_y), px, py
 
 
-def kernels(channels: int, variant: str = "simple", tile_size: int = 16) -> tuple:
+def kernels(channels: int, variant: str = "simple", tile_size: int = 16, block: int = 0) -> tuple:
     """(forward kernel, backward kernel, colour vector type) for `channels` colour channels.
-    "tiled" kernels are specialised to the block size tile_size^2 and launched with `wp.launch_tiled`."""
-    key = (channels, variant, tile_size if variant == "tiled" else 0)
+
+    "tiled" kernels are specialised to tile_size and to `block` lanes (a divisor of tile_size^2, default
+    tile_size^2: one block per tile; smaller blocks split a tile into row bands that walk the same list,
+    e.g. 32 = one GPU warp, whose reductions need no block-wide barrier). Launch them with
+    `wp.launch_tiled(dim=[tiles * tile_size^2 // block], block_dim=block)`."""
+    block = block or tile_size * tile_size
+    key = (channels, variant, tile_size if variant == "tiled" else 0, block if variant == "tiled" else 0)
     if key not in _kernels:
-        _kernels[key] = _make_simple(channels) if variant == "simple" else _make_tiled(channels, tile_size)
+        _kernels[key] = _make_simple(channels) if variant == "simple" else _make_tiled(channels, tile_size, block)
     return _kernels[key]
 
 
@@ -179,12 +185,14 @@ def _make_simple(channels: int):
     return rasterize_forward, rasterize_backward, vec
 
 
-def _make_tiled(channels: int, tile_size: int):
+def _make_tiled(channels: int, tile_size: int, block: int):
+    if (tile_size * tile_size) % block:
+        raise ValueError(f"block ({block}) must divide tile_size^2 ({tile_size * tile_size})")
     vec = wp.types.vector(length=channels, dtype=wp.float32)
     # one Gaussian's gradient from one pixel, packed for a single block reduction:
     # [v_color (X), v_conic (3), v_mean (2), v_opacity, 1 if the pixel blended it]
     packed = wp.types.vector(length=channels + 7, dtype=wp.float32)
-    block = tile_size * tile_size
+    bands = tile_size * tile_size // block  # blocks per tile
     n_ch = channels
 
     @wp.kernel(module="unique", enable_backward=False)
@@ -204,8 +212,9 @@ def _make_tiled(channels: int, tile_size: int):
         last: wp.array3d(dtype=wp.int32),  # [C, H, W] out
         n_touched: wp.array(dtype=wp.int32),  # [C * N] out, zero-initialised
     ):
-        tile, lane = wp.tid()
-        c, px, py = tile_pixel(tile, lane, tile_size, tiles_x, tiles_y)
+        blk, lane = wp.tid()
+        tile = blk // bands
+        c, px, py = tile_pixel(tile, (blk - tile * bands) * block + lane, tile_size, tiles_x, tiles_y)
         inside = px < renders.shape[2] and py < renders.shape[1]
         pix = wp.vec2(float(px) + 0.5, float(py) + 0.5)
         T = wp.float32(1.0)
@@ -270,8 +279,9 @@ def _make_tiled(channels: int, tile_size: int):
         v_opacities: wp.array(dtype=float),  # [C * N] out, accumulated
         v_colors: wp.array(dtype=vec),  # [C * N] out, accumulated
     ):
-        tile, lane = wp.tid()
-        c, px, py = tile_pixel(tile, lane, tile_size, tiles_x, tiles_y)
+        blk, lane = wp.tid()
+        tile = blk // bands
+        c, px, py = tile_pixel(tile, (blk - tile * bands) * block + lane, tile_size, tiles_x, tiles_y)
         inside = px < last.shape[2] and py < last.shape[1]
         pix = wp.vec2(float(px) + 0.5, float(py) + 0.5)
         start = ranges[tile, 0]

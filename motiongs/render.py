@@ -28,17 +28,30 @@ VARIANTS = ("auto", "simple", "tiled")
 # "simple" (thread per pixel) or "tiled" (block per tile, shared-memory batches, block-reduced
 # backward); "auto" = tiled on CUDA, simple on the CPU. Overridable by MOTIONGS_RASTER_KERNEL.
 _variant = os.environ.get("MOTIONGS_RASTER_KERNEL", "simple")
+# Lanes per block of the tiled kernels: 0 = tile_size^2 (one block per tile); a divisor such as 32
+# (one GPU warp per band of a tile) trades more list loads for barrier-free reductions.
+_block = int(os.environ.get("MOTIONGS_RASTER_BLOCK", "0"))
 # Tile-exact binning (kernels/binning.py): drop box tiles the Gaussian reaches nowhere with
 # alpha >= 1/255. Results are identical either way; False restores gsplat's box intersection.
 TILE_EXACT = True
 
 
-def set_kernel_variant(name: str) -> None:
-    """Choose the blending kernels: "simple", "tiled" or "auto" (see `kernel_variant`)."""
-    global _variant
+def set_kernel_variant(name: str, block: int = 0) -> None:
+    """Choose the blending kernels: "simple", "tiled" or "auto" (see `kernel_variant`), and for the
+    tiled ones the lanes per block (0: tile_size^2, i.e. one block per tile)."""
+    global _variant, _block
     if name not in VARIANTS:
         raise ConfigError(f"rasterizer kernel must be one of {', '.join(VARIANTS)}, got {name!r}")
-    _variant = name
+    if not (isinstance(block, int) and block >= 0):
+        raise ConfigError(f"rasterizer block must be a non-negative integer, got {block!r}")
+    _variant, _block = name, block
+
+
+def _block_lanes(tile_size: int) -> int:
+    lanes = _block or tile_size * tile_size
+    if (tile_size * tile_size) % lanes:
+        raise ConfigError(f"rasterizer block ({lanes}) must divide tile_size^2 ({tile_size * tile_size})")
+    return lanes
 
 
 def kernel_variant(device: torch.device, tile_size: int) -> str:
@@ -253,16 +266,17 @@ class _Rasterize(torch.autograd.Function):
         last = torch.zeros(n_cams, height, width, dtype=torch.int32, device=dev)
         n_touched = torch.zeros(n_cams, n, dtype=torch.int32, device=dev)
         variant = kernel_variant(dev, tile_size)
+        block = _block_lanes(tile_size) if variant == "tiled" else 0
         with warp_bridge.scoped(colors):
             ranges, ids = _bin(means2d, conics.detach(), opacities, radii, depths, tile_size, tiles_x, tiles_y)
             if n_cams * n > 0:
-                fwd, _, vec = rasterize.kernels(x, variant, tile_size)
-                _launch(fwd, variant, n_cams * tiles_x * tiles_y, tile_size,
+                fwd, _, vec = rasterize.kernels(x, variant, tile_size, block)
+                _launch(fwd, variant, n_cams * tiles_x * tiles_y, tile_size, block,
                         inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
                                 tile_size, tiles_x, tiles_y],
                         outputs=[to_warp(renders, vec), to_warp(alphas.view(n_cams, height, width)),
                                  to_warp(t_final), to_warp(last), to_warp(n_touched.view(-1))])
-        ctx.geometry = (width, height, tile_size, tiles_x, tiles_y, variant)
+        ctx.geometry = (width, height, tile_size, tiles_x, tiles_y, variant, block)
         ctx.save_for_backward(means2d, conics, colors, opacities, ranges, ids, t_final, last)
         ctx.mark_non_differentiable(n_touched)
         return renders, alphas, n_touched
@@ -270,7 +284,7 @@ class _Rasterize(torch.autograd.Function):
     @staticmethod
     def backward(ctx, v_renders, v_alphas, _v_touched):
         means2d, conics, colors, opacities, ranges, ids, t_final, last = ctx.saved_tensors
-        width, height, tile_size, tiles_x, tiles_y, variant = ctx.geometry
+        width, height, tile_size, tiles_x, tiles_y, variant, block = ctx.geometry
         n_cams, n, x = colors.shape
         v_means2d, v_conics = torch.zeros_like(means2d), torch.zeros_like(conics)
         v_colors, v_opacities = torch.zeros_like(colors), torch.zeros_like(opacities)
@@ -278,9 +292,9 @@ class _Rasterize(torch.autograd.Function):
             v_renders = _zeros_like_or(v_renders, torch.empty(n_cams, height, width, x, dtype=_F32,
                                                               device=colors.device))
             v_alphas = _zeros_like_or(v_alphas, t_final[..., None])
-            _, bwd, vec = rasterize.kernels(x, variant, tile_size)
+            _, bwd, vec = rasterize.kernels(x, variant, tile_size, block)
             with warp_bridge.scoped(colors):
-                _launch(bwd, variant, n_cams * tiles_x * tiles_y, tile_size,
+                _launch(bwd, variant, n_cams * tiles_x * tiles_y, tile_size, block,
                         inputs=[to_warp(ranges), to_warp(ids), *_flat(means2d, conics, opacities, colors, vec),
                                 tile_size, tiles_x, tiles_y, to_warp(t_final), to_warp(last),
                                 to_warp(v_renders, vec), to_warp(v_alphas.reshape(n_cams, height, width))],
@@ -288,9 +302,10 @@ class _Rasterize(torch.autograd.Function):
         return v_means2d, v_conics, v_colors, v_opacities, None, None, None, None, None
 
 
-def _launch(kernel, variant, n_tiles, tile_size, inputs, outputs):
-    if variant == "tiled":  # one block per tile, one lane per pixel
-        wp.launch_tiled(kernel, dim=[n_tiles], inputs=inputs, outputs=outputs, block_dim=tile_size * tile_size)
+def _launch(kernel, variant, n_tiles, tile_size, block, inputs, outputs):
+    if variant == "tiled":  # tile_size^2 / block blocks per tile, one lane per pixel
+        wp.launch_tiled(kernel, dim=[n_tiles * (tile_size * tile_size // block)], inputs=inputs, outputs=outputs,
+                        block_dim=block)
     else:  # one thread per pixel of every (padded) tile
         wp.launch(kernel, dim=n_tiles * tile_size * tile_size, inputs=inputs, outputs=outputs)
 

@@ -9,8 +9,8 @@ from motiongs.kernels import binning, project, rasterize
 @pytest.mark.parametrize("channels", [1, 4])
 def test_kernels_compile_for_sm90(tmp_path, channels):
     modules = [project, binning]
-    for variant in ("simple", "tiled"):
-        fwd, bwd, _ = rasterize.kernels(channels, variant, 16)
+    for variant, block in (("simple", 0), ("tiled", 0), ("tiled", 32)):
+        fwd, bwd, _ = rasterize.kernels(channels, variant, 16, block)
         modules += [fwd.module, bwd.module]
     for module in modules:
         files = wp.compile_aot_module(module, arch=90, module_dir=tmp_path, use_ptx=True)

@@ -15,16 +15,18 @@ from motiongs.errors import ConfigError
 
 @pytest.fixture
 def tiled():
-    old_blocks, old_variant = wp.config.enable_cpu_blocks, render._variant
+    old_blocks, old_variant, old_block = wp.config.enable_cpu_blocks, render._variant, render._block
     wp.config.enable_cpu_blocks = True
     render.set_kernel_variant("tiled")
     yield
     wp.config.enable_cpu_blocks = old_blocks
-    render.set_kernel_variant(old_variant)
+    render.set_kernel_variant(old_variant, old_block)
 
 
-@pytest.mark.parametrize("tile_size,render_mode", [(4, "RGB"), (8, "RGB+ED"), (16, "RGB")])
-def test_tiled_matches_reference(rng, device, tiled, tile_size, render_mode):
+@pytest.mark.parametrize("tile_size,block,render_mode", [(4, 0, "RGB"), (8, 0, "RGB+ED"), (16, 0, "RGB"),
+                                                         (8, 16, "RGB+D"), (16, 32, "RGB")])
+def test_tiled_matches_reference(rng, device, tiled, tile_size, block, render_mode):
+    render.set_kernel_variant("tiled", block)  # block 16 / 32: a tile split into 4 / 8 bands
     w, h = 33, 17
     scene = random_scene(rng, 60, 2, w, h, device)
     scene["covars2d_add"] = 0.5 * torch.rand(2, 60, 1, 1, generator=rng, dtype=torch.float64).to(device) * torch.eye(
@@ -70,16 +72,18 @@ def test_tiled_small_and_empty(rng, device, tiled, size):
 def test_kernel_variant_choice(rng, device):
     with pytest.raises(ConfigError, match="kernel"):
         render.set_kernel_variant("fast")
-    old_blocks, old_variant = wp.config.enable_cpu_blocks, render._variant
+    old_blocks, old_variant, old_block = wp.config.enable_cpu_blocks, render._variant, render._block
     try:
         render.set_kernel_variant("auto")
         assert render.kernel_variant(torch.device("cpu"), 16) == "simple"
         assert render.kernel_variant(torch.device("cuda", 0), 16) == "tiled"
         assert render.kernel_variant(torch.device("cuda", 0), 64) == "simple"  # 4096 lanes: too many
-        render.set_kernel_variant("tiled")
+        render.set_kernel_variant("tiled", 48)
+        with pytest.raises(ConfigError, match="block"):
+            render._block_lanes(16)  # 48 does not divide 256
         wp.config.enable_cpu_blocks = False
         with pytest.raises(ConfigError, match="enable_cpu_blocks"):
             render.kernel_variant(torch.device("cpu"), 16)
     finally:
         wp.config.enable_cpu_blocks = old_blocks
-        render.set_kernel_variant(old_variant)
+        render.set_kernel_variant(old_variant, old_block)

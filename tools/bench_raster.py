@@ -4,6 +4,7 @@
     python tools/bench_raster.py --device cuda                     # 640x480 / 1200x680, 100k / 500k / 1M
     python tools/bench_raster.py --device cuda --sizes 1200x680:500000 --cameras 9 --append
     python tools/bench_raster.py --device cuda --kernel both     # simple vs tiled blending kernels
+    python tools/bench_raster.py --device cuda --kernel tiled --block 32   # tiled, one warp per band
 
 Times are medians over --repeats runs after --warmup runs (CUDA: synchronised wall clock around each
 phase). Peak memory is torch's peak allocation during forward + backward (CUDA only; Warp's sort
@@ -163,6 +164,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--kernel", default="simple", choices=["simple", "tiled", "both"],
                     help="blending kernels (render.set_kernel_variant); both = side by side")
+    ap.add_argument("--block", type=int, default=0,
+                    help="lanes per block of the tiled kernels (0: tile_size^2; e.g. 32 = one warp per tile band)")
     ap.add_argument("--stages", action="store_true", help="also break the forward into stages")
     ap.add_argument("--append", action="store_true", help="append the table to docs/benchmarks.md")
     args = ap.parse_args()
@@ -179,8 +182,9 @@ def main() -> None:
         res, n = item.split(":")
         w, h = (int(v) for v in res.lower().split("x"))
         for variant in variants:
-            render.set_kernel_variant(variant)
-            rows.append(((variant, w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
+            render.set_kernel_variant(variant, args.block)
+            label = f"{variant} (block {args.block})" if variant == "tiled" and args.block else variant
+            rows.append(((label, w, h, int(n)), bench(w, h, int(n), args.cameras, device, warmup, repeats)))
     text = table(rows, device, args.cameras)
     if args.stages:
         text += f"\nForward stages (ms, medians; {variants[-1]} blending kernels):\n\n"
