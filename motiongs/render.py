@@ -48,7 +48,7 @@ def set_kernel_variant(name: str, block: int = 0) -> None:
 
 
 def _block_lanes(tile_size: int) -> int:
-    lanes = _block or tile_size * tile_size
+    lanes = min(_block, tile_size * tile_size) if _block else tile_size * tile_size  # never above one tile
     if (tile_size * tile_size) % lanes:
         raise ConfigError(f"rasterizer block ({lanes}) must divide tile_size^2 ({tile_size * tile_size})")
     return lanes
