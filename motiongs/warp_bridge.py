@@ -18,7 +18,7 @@ def init() -> None:
     """Initialise Warp once, quietly."""
     global _initialised
     if not _initialised:
-        wp.config.quiet = True
+        wp.config.log_level = wp.LOG_WARNING  # no banner or module-load chatter on stdout
         wp.init()
         _initialised = True
 
