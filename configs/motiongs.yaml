@@ -25,11 +25,11 @@ tracking:
   lr_trans: 0.001
   lr_exposure: 0.01
   converge_eps: 1.0e-4
-keyframes:
-  overlap: 0.9
-  translation: 0.08
-  min_translation: 0.05
-  window: 8
+keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and our suite)
+  overlap: 0.95
+  translation: 0.04
+  min_translation: 0.02
+  window: 10
 mapping:
   init_iters: 1050
   iters: 10

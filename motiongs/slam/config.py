@@ -93,10 +93,11 @@ class TrackingConfig:
 
 @dataclass
 class KeyframeConfig:
-    overlap: float = 0.9  # tau_overlap: IoU of visible Gaussians with the last keyframe
-    translation: float = 0.08  # tau_trans, as a fraction of the mean depth
-    min_translation: float = 0.05
-    window: int = 8
+    # MonoGS' Replica values (the paper evaluates on EventReplica; TUM would be 0.9 / 0.08 / 0.05 / 8)
+    overlap: float = 0.95  # tau_overlap: IoU of visible Gaussians with the last keyframe
+    translation: float = 0.04  # tau_trans, as a fraction of the mean depth
+    min_translation: float = 0.02
+    window: int = 10
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
     protect_newest: int = 2  # the newest keyframes are never evicted
 
@@ -105,6 +106,7 @@ class KeyframeConfig:
 class MappingConfig:
     init_iters: int = 1050
     iters: int = 10  # per new keyframe
+    iters_per_frame: int = 0  # BA iterations after every other frame too (MonoGS' back-end never idles)
     lr_means: float = 1.6e-3  # times the scene extent (MonoGS)
     lr_colors: float = 2.5e-3
     lr_opacity: float = 0.05

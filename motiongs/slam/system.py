@@ -164,6 +164,11 @@ class SLAM:
                 self.mapper.optimise(self.cfg.mapping.iters)
             else:
                 backend.submit(job)
+        elif self.cfg.mapping.iters_per_frame > 0:
+            if backend is None:
+                self.mapper.optimise(self.cfg.mapping.iters_per_frame)
+            else:
+                backend.submit(None, self.cfg.mapping.iters_per_frame)
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
@@ -251,9 +256,10 @@ class Backend(threading.Thread):
         self.jobs: queue.Queue = queue.Queue()
         self.error: BaseException | None = None
 
-    def submit(self, job) -> None:
+    def submit(self, job, iters: int | None = None) -> None:
+        """Queue a keyframe (then ``self.iters`` BA iterations), or with job None just ``iters`` of them."""
         self._check()
-        self.jobs.put(job)
+        self.jobs.put((job, self.iters if iters is None else iters))
 
     def drain(self) -> None:
         self.jobs.join()
@@ -274,9 +280,11 @@ class Backend(threading.Thread):
             try:
                 if job is None:
                     return
+                keyframe, iters = job
                 if self.error is None:
-                    self.mapper.add_keyframe(*job)
-                    self.mapper.optimise(self.iters)
+                    if keyframe is not None:
+                        self.mapper.add_keyframe(*keyframe)
+                    self.mapper.optimise(iters)
             except BaseException as e:  # handed to the front-end, which re-raises it
                 self.error = e
             finally:
