@@ -15,7 +15,10 @@ from motiongs.sim.demo import demo_sequence
 
 TINY = ["--set", "tracking.iters=12", "--set", "mapping.init_iters=40", "--set", "mapping.iters=4",
         "--set", "mapping.final_refine_iters=5", "--set", "mapping.densify_every=20", "--set", "blur.n0=5",
-        "--set", "system.sequential=true", "--set", "system.progress=false"]
+        "--set", "system.sequential=true", "--set", "system.progress=false",
+        # TUM-style keyframe thresholds: fewer keyframes, so that frame 5 stays an evaluation frame
+        "--set", "keyframes.translation=0.08", "--set", "keyframes.overlap=0.9",
+        "--set", "keyframes.min_translation=0.05"]
 
 
 @pytest.fixture(scope="module")

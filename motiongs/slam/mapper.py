@@ -128,8 +128,8 @@ class Mapper:
         noise of the opaque depths' spread (MonoGS' monocular rule). depth, alpha [H, W]; pix [n]."""
         d, a = depth.reshape(-1), alpha.reshape(-1)
         solid = a > 0.95
-        if bool(solid.any()):
-            med, std = d[solid].median(), d[solid].std().nan_to_num(0.0)
+        if int(solid.sum()) > 1:
+            med, std = d[solid].median(), d[solid].std()
         else:
             med, std = torch.tensor(self.cfg.mapping.init_depth_mean), torch.tensor(self.cfg.mapping.init_depth_std)
         noise = torch.randn(len(pix), generator=self.gen).to(self.device)
