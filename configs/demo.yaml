@@ -8,7 +8,10 @@ blur:
   n_min: 3
 tracking:
   iters: 12
-keyframes:
+keyframes:        # MonoGS' TUM thresholds: fewer keyframes (8 vs 16 here, 96 s vs 209 s on the CPU)
+  overlap: 0.9
+  translation: 0.08
+  min_translation: 0.05
   window: 5
 mapping:
   init_iters: 60
