@@ -52,8 +52,9 @@ def done(run: Path) -> bool:
 
 def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
     config, extra = VARIANTS[variant]
+    # sequential front-end/back-end: deterministic, so that rows differ by their method switches only
     cmd = [sys.executable, "-m", "motiongs.cli", "map", str(seq), "--out", str(run), "--config", config,
-           "--device", args.device, "--resume", "--set", "system.progress=false"]
+           "--device", args.device, "--resume", "--set", "system.progress=false", "--set", "system.sequential=true"]
     for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []):
         cmd += ["--set", kv]
     run.mkdir(parents=True, exist_ok=True)
@@ -108,7 +109,8 @@ def report(names: list[str], args, status: dict) -> str:
              f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
              "brackets); PSNR/SSIM/LPIPS of the final map at the estimated poses on every 5th non-keyframe "
-             "frame against the sharp ground truth. `fail` = frames flagged by the tracking-quality test.",
+             "frame against the sharp ground truth. `fail` = frames flagged by the tracking-quality test. "
+             "Runs are sequential (deterministic), one seed.",
              ""]
     if args.set or args.max_frames:
         lines += [f"Overrides for every run: `{' '.join(args.set)}`"
