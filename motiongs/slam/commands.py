@@ -1,5 +1,8 @@
-"""`motiongs map` (full SLAM on a sequence, or the built-in demo) and `motiongs track` (localise a
-sequence against a saved map)."""
+"""`motiongs map` runs SLAM on a sequence (or the built-in demo); `motiongs track` localises against a map.
+
+A run folder holds config.yaml (resolved), trajectory.txt, keyframes.txt, map.ply, renders/,
+metrics.json, trajectory.png and side_by_side.png (DESIGN section 6).
+"""
 
 from __future__ import annotations
 
