@@ -97,3 +97,44 @@ def test_information_mask_drops_dark_and_flat(device):
     assert m[10:, 15:17].all()  # the edge is kept
     assert not m[10:, :14].any() and not m[10:, 18:].any()  # flat regions are dropped
     assert not m[:8].any()  # dark pixels carry no information, even at the band's border
+
+
+def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device):
+    """A blurred image is the same whichever way the camera moved during the exposure; the events are
+    not. From a start with no intra-exposure motion (T_start = T_end = the mid pose), the tracker with
+    L_LI must split the poses the right way round: T_start towards the true start, T_end towards the end."""
+    import numpy as np
+
+    from motiongs.events.stream import EventStream
+    from motiongs.sim.esim import EventSimulator, log_luminance
+    from motiongs.sim.params import EventParams
+
+    cfg = Config()
+    cfg.method.spatial_modulation = cfg.method.temporal_modulation = False  # A2: blur model + L_LI
+    cfg.blur.n0 = 5
+    cfg.tracking.iters = 60
+    cfg.tracking.converge_eps = 1e-7
+    K = intrinsics(device)
+    g = wall(rng, device)
+    T0 = pose([0.0] * 6, device)
+    T1 = pose([0.08, 0.0, 0.0, 0.0, 0.0, 0.0], device)
+    t_start, t_end = 0.0, 0.01
+    with torch.no_grad():  # dense sub-frames: the blurred target and an ESIM event stream
+        sub = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, 33).subframes[..., :3]
+    params = EventParams(threshold_sigma=0.0, refractory_s=0.0)
+    esim = EventSimulator(params, W, H, "cpu", np.random.default_rng(0))
+    times = np.linspace(t_start, t_end, 33)
+    esim.reset(log_luminance(sub[0].cpu(), params.log_eps), times[0])
+    cols = [esim.step(log_luminance(s.cpu(), params.log_eps), t) for s, t in zip(sub[1:], times[1:])]
+    pix, t_ev, p = (torch.cat(c).numpy() for c in zip(*cols))
+    order = np.argsort(t_ev, kind="stable")
+    events = EventStream.from_arrays(pix[order] % W, pix[order] // W, t_ev[order], p[order], W, H)
+    assert len(events) > 100
+    mid = lie.interpolate(T0, T1, 0.5)
+    res = Tracker(cfg, K, W, H).track(g, sub.mean(0), mid, mid, events, t_start, t_end)
+    d = lambda a, b: position_error(a, b)
+    assert d(res.viewmat_start, T0) < d(res.viewmat_start, T1), "T_start moved towards the end"
+    assert d(res.viewmat_end, T1) < d(res.viewmat_end, T0), "T_end moved towards the start"
+    # and the intra-exposure motion is recovered to a fair part of its 8 cm
+    span = d(res.viewmat_start, res.viewmat_end)
+    assert 0.03 < span < 0.13, span
