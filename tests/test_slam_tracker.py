@@ -44,7 +44,8 @@ def test_tracker_recovers_perturbed_pose(rng, device, blur_model):
     cfg.method.blur_model = blur_model
     cfg.method.event_loss = False
     cfg.blur.n0 = 3
-    cfg.tracking.iters = 60
+    # the default budget (100, as MonoGS): at 60 iterations the slowest of 32 seeded draws had only
+    # reached 0.30 of its initial error, too close to the bound below for a test drawn fresh each run
     cfg.tracking.converge_eps = 1e-6
     K = intrinsics(device)
     g = wall(rng, device)
