@@ -31,6 +31,7 @@ class ExposureContext:
     prior: torch.Tensor | None = None  # [N, 2, 2] event-aligned prior covariance (spatial modulation)
     covars2d_add: torch.Tensor | None = None  # [N, 2, 2] blur addend for the renderer (spatial modulation)
     visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
+    frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
 
 
 def raster_kwargs(cfg: Config) -> dict:
@@ -64,8 +65,13 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     from motiongs.events import associate, modulation
 
     with torch.no_grad():
-        _, _, meta = render_sharp(gmap, mid_pose(viewmat_start, viewmat_end), K, width, height, cfg)
-        means2d, covars2d = meta["means2d"][0], meta["covars2d"][0]  # [N, 2], [N, 2, 2]
+        # Project at the exposure START: the events of an edge lie along its path from there, so eq. 4's
+        # displacement measures the motion (about half the travel). At mid-exposure they spread evenly
+        # around the Gaussian and v ~ 0 (docs/method.md, "Events"; tests/test_event_modulation.py).
+        _, _, meta = render_sharp(gmap, viewmat_start, K, width, height, cfg)
+        means2d = meta["means2d"][0]  # [N, 2]
+        eye = torch.eye(2, dtype=meta["covars2d"].dtype, device=meta["covars2d"].device)
+        covars2d = meta["covars2d"][0] + cfg.render.eps2d * eye  # [N, 2, 2], the footprint as rendered
         visible = meta["n_touched"][0] > 0
         stats = associate(events, means2d, covars2d, t_start, t_end, cfg.events.tau, cfg=cfg.events, valid=visible)
     ctx.stats, ctx.visible = stats, visible
@@ -106,8 +112,12 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
 
     theta = cfg.events.contrast_threshold
     completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
+    n, h, w = completed.shape[:3]
+    if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
+        ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
+                                                    completed.device)
     terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
-                                               theta, cfg.events)
+                                               theta, cfg.events, frames=ctx.frames)
     if ctx.prior is not None:
         from motiongs.events import modulation
 
