@@ -1,6 +1,7 @@
 """The evaluation protocol on a tiny sequence and run folder, and `motiongs eval` end to end."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -216,3 +217,13 @@ def test_final_map_fps_renders_the_saved_map(tiny, rng, device):
     GaussianMap.empty("cpu").save_ply(run / "map.ply")
     with pytest.raises(DataError, match="no Gaussians"):
         final_map_fps(run, read_sequence(seq, load_events=False), device, warmup=0, iters=1)
+
+
+def test_small_images_skip_lpips_with_a_message(rng):
+    from motiongs.eval.protocol import score_images
+
+    img = torch.rand(20, 24, 3, generator=rng, dtype=torch.float64).numpy()
+    messages: list[str] = []
+    out = score_images([(0, Path("frame.png"), img, img)], torch.device("cpu"), True, messages)
+    assert out["lpips"] is None and out["psnr"] > 100 and out["ssim"] == pytest.approx(1.0)
+    assert any("LPIPS skipped" in m and "31" in m for m in messages)

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import DEVICE
 from plyfile import PlyData
 
 from motiongs.cli import main
@@ -23,7 +24,8 @@ TINY = ["--set", "tracking.iters=12", "--set", "mapping.init_iters=40", "--set",
 
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
-    return demo_sequence(tmp_path_factory.mktemp("seq") / "tiny", frames=8, size=(48, 36))  # LPIPS needs >= 31 px
+    # LPIPS needs >= 31 px; generated on the test device (the GPU machine has no Warp CPU compiler)
+    return demo_sequence(tmp_path_factory.mktemp("seq") / "tiny", frames=8, size=(48, 36), device=DEVICE)
 
 
 def spread_cm(seq):

@@ -13,7 +13,7 @@ TINY = ["tracking.iters=6", "mapping.init_iters=15", "mapping.iters=3", "mapping
 
 
 def test_resume_continues_from_checkpoint(tmp_path, device):
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     cfg = load_config("a2", TINY)
     first = SLAM(seq, cfg, device)
     first.run(checkpoint_dir=tmp_path)
@@ -35,7 +35,7 @@ def test_resume_continues_from_checkpoint(tmp_path, device):
 
 
 def test_concurrent_mode_runs_to_the_end(tmp_path, device):
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     cfg = load_config("a1", TINY + ["system.sequential=false", "system.checkpoint_every=0"])
     slam = SLAM(seq, cfg, device)
     state = slam.run()
@@ -45,7 +45,7 @@ def test_concurrent_mode_runs_to_the_end(tmp_path, device):
 
 
 def test_downscale_scales_images_intrinsics_and_events(tmp_path, device):
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24)))
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     slam = SLAM(seq, load_config("a5", ["system.downscale=2"]), device)
     assert (slam.width, slam.height) == (16, 12) and slam.full_size == (32, 24)
     assert slam.image(2).shape == (12, 16, 3)

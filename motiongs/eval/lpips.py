@@ -24,6 +24,7 @@ SCALE = (0.458, 0.448, 0.450)
 # torchvision AlexNet features: (index, stride, padding, max-pool before it) of the five convolutions
 CONVS = ((0, 4, 2, False), (3, 1, 2, True), (6, 1, 1, True), (8, 1, 1, False), (10, 1, 1, False))
 NORM_EPS = 1e-10
+MIN_SIZE = 31  # px: smaller images leave AlexNet's deepest feature maps empty
 
 _cache: dict = {}
 
@@ -83,8 +84,8 @@ def lpips_per_image(img: torch.Tensor, gt: torch.Tensor, weights: Path | None = 
         img, gt = img[None], gt[None]
     if img.dim() != 4 or img.shape[-1] != 3:
         raise ValueError(f"expected [B, H, W, 3] images, got {tuple(img.shape)}")
-    if min(img.shape[1:3]) < 31:
-        raise ValueError(f"LPIPS needs images of at least 31 x 31 pixels, got {tuple(img.shape[1:3])}")
+    if min(img.shape[1:3]) < MIN_SIZE:
+        raise ValueError(f"LPIPS needs images of at least {MIN_SIZE} x {MIN_SIZE} pixels, got {tuple(img.shape[1:3])}")
     dtype = torch.float64 if img.dtype == torch.float64 else torch.float32
     w = load_weights(weights, img.device, dtype)
     shift = torch.tensor(SHIFT, device=img.device, dtype=dtype).view(1, 3, 1, 1)

@@ -91,6 +91,11 @@ def score_images(pairs, device: torch.device, use_lpips: bool, messages: list[st
     if use_lpips and not lpips_mod.available():
         messages.append(f"LPIPS skipped: {lpips_mod.WEIGHTS} not found (build it with tools/convert_lpips.py)")
         use_lpips = False
+    pairs = list(pairs)
+    small = [p for _, p, image, _ in pairs if min(image.shape[:2]) < lpips_mod.MIN_SIZE]
+    if use_lpips and small:
+        messages.append(f"LPIPS skipped: images smaller than {lpips_mod.MIN_SIZE} px ({small[0]})")
+        use_lpips = False
     per_frame = []
     for i, path, image, gt in pairs:
         if image.shape != gt.shape:
