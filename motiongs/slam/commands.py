@@ -70,7 +70,9 @@ def run_map(args: argparse.Namespace) -> int:
         from motiongs.sim.demo import demo_sequence
 
         print("no sequence given: running the built-in demo (generated once into the cache)")
-        seq_dir = demo_sequence()
+        from motiongs.warp_bridge import resolve_device
+
+        seq_dir = demo_sequence(device=str(resolve_device(args.device or "auto")))
         default_cfg = DEMO_CONFIG
     else:
         seq_dir, default_cfg = Path(args.sequence), "motiongs.yaml"
