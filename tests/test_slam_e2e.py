@@ -24,8 +24,9 @@ TINY = ["--set", "tracking.iters=12", "--set", "mapping.init_iters=40", "--set",
 
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
-    # LPIPS needs >= 31 px; generated on the test device (the GPU machine has no Warp CPU compiler)
-    return demo_sequence(tmp_path_factory.mktemp("seq") / "tiny", frames=8, size=(48, 36), device=DEVICE)
+    # LPIPS needs >= 31 px; 11 frames leave two evaluation candidates (frames 5 and 10), so one is
+    # rarely a keyframe too (an 8-frame sequence left none on the GPU once); generated on the test device
+    return demo_sequence(tmp_path_factory.mktemp("seq") / "tiny", frames=11, size=(48, 36), device=DEVICE)
 
 
 def spread_cm(seq):
