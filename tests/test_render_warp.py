@@ -84,8 +84,13 @@ def test_tile_exact_binning_changes_nothing_but_the_lists(rng, device, monkeypat
     assert n1 < n0  # shorter lists
     torch.testing.assert_close(r1, r0, atol=1e-7, rtol=0)
     torch.testing.assert_close(a1, a0, atol=1e-7, rtol=0)
+    # On the CPU the backward's float32 sums run in one fixed order, so the shorter lists change them by
+    # rounding only. On CUDA the per-Gaussian sums are atomics whose order varies from run to run: on an
+    # H200 the same comparison differed by up to 2.4e-6 of the largest gradient (3 runs), so the bound
+    # there is 2e-5 of it; the agreement with the float64 oracle is checked elsewhere at 1e-3.
+    rel = 1e-6 if device.type == "cpu" else 2e-5
     for k in ALL:
-        torch.testing.assert_close(g1[k], g0[k], atol=1e-6 * g0[k].abs().max().item(), rtol=0)
+        torch.testing.assert_close(g1[k], g0[k], atol=rel * g0[k].abs().max().item(), rtol=0)
 
 
 @pytest.mark.parametrize("degree", [0, 1, 2, 3])
