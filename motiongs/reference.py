@@ -241,6 +241,17 @@ def finish(prep: Prepared, renders: torch.Tensor, alphas: torch.Tensor) -> torch
     return renders
 
 
+
+def make_meta(means2d, covars2d, conics, depths, radii, n_touched, opacities, width: int, height: int,
+              tile_size: int, n_cameras: int) -> dict:
+    """The ``meta`` dict of DESIGN section 3, shared by this reference and the Warp path."""
+    return {
+        "means2d": means2d, "covars2d": covars2d, "conics": conics, "depths": depths, "radii": radii,
+        "n_touched": n_touched, "opacities": opacities, "width": width, "height": height,
+        "tile_size": tile_size, "n_cameras": n_cameras,
+        "tile_width": math.ceil(width / tile_size), "tile_height": math.ceil(height / tile_size),
+    }
+
 def rasterization(
     means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
     near_plane=0.01, far_plane=1e10, eps2d=0.3, sh_degree=None, backgrounds=None, render_mode="RGB",
@@ -261,10 +272,6 @@ def rasterization(
         means2d, conics, prep.opacities, channel_colors(prep, depths), depths, radii, width, height
     )
     renders = finish(prep, renders, alphas)
-    meta = {
-        "means2d": means2d, "covars2d": covars2d, "conics": conics, "depths": depths, "radii": radii,
-        "n_touched": n_touched, "opacities": prep.opacities, "width": width, "height": height,
-        "tile_size": tile_size, "n_cameras": viewmats.shape[0],
-        "tile_width": math.ceil(width / tile_size), "tile_height": math.ceil(height / tile_size),
-    }
+    meta = make_meta(means2d, covars2d, conics, depths, radii, n_touched, prep.opacities, width, height,
+                     tile_size, viewmats.shape[0])
     return renders, alphas, meta

@@ -349,10 +349,6 @@ def rasterization(
         width, height, tile_size,
     )
     renders = reference.finish(prep, renders, alphas)
-    meta = {
-        "means2d": means2d, "covars2d": covars2d, "conics": conics, "depths": depths, "radii": radii,
-        "n_touched": n_touched, "opacities": prep.opacities, "width": width, "height": height,
-        "tile_size": tile_size, "n_cameras": viewmats.shape[0],
-        "tile_width": math.ceil(width / tile_size), "tile_height": math.ceil(height / tile_size),
-    }
+    meta = reference.make_meta(means2d, covars2d, conics, depths, radii, n_touched, prep.opacities, width, height,
+                               tile_size, viewmats.shape[0])
     return renders, alphas, meta
