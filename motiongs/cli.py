@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     "track": "motiongs.slam.commands",
     "simulate": "motiongs.sim.command",
     "eval": "motiongs.eval.command",
+    "inspect": "motiongs.data.command",
 }
 
 
