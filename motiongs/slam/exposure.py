@@ -34,6 +34,22 @@ class ExposureContext:
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
 
 
+class CachedArgs:
+    """A map's render arguments (the activations of its parameters) computed once and reused by every
+    render while the parameters do not change: per frame in tracking (frozen map), per BA iteration in
+    mapping (all keyframes of the iteration share them, so their gradients meet in one graph node).
+    Stands in for the GaussianMap in `render_sharp`, `prepare_exposure` and `render_exposure`."""
+
+    def __init__(self, gmap: GaussianMap):
+        self._args, self._n = gmap.render_args(), len(gmap)
+
+    def render_args(self) -> tuple[torch.Tensor, ...]:
+        return self._args
+
+    def __len__(self) -> int:
+        return self._n
+
+
 def raster_kwargs(cfg: Config) -> dict:
     r = cfg.render
     return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": r.eps2d, "tile_size": r.tile_size}

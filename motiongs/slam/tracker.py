@@ -72,6 +72,8 @@ class Tracker:
         dev = image.device
         blur_model = cfg.method.blur_model
         init_start, init_end = init_start.detach(), (init_end if blur_model else init_start).detach()
+        if not any(p.requires_grad for p in gmap.params.values()):  # the usual case: a detached snapshot
+            gmap = exposure.CachedArgs(gmap)  # activations once per frame
         ctx = exposure.prepare_exposure(gmap, init_start, init_end, self.K, self.width, self.height, events,
                                         t_start, t_end, cfg)
         mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
@@ -94,9 +96,9 @@ class Tracker:
         for _ in range(tc.iters):
             done += 1
             opt.zero_grad(set_to_none=True)
-            total, _, _ = self._loss(gmap, *poses(), ab, image, mask, ctx)
+            total, _, _ = self._loss(gmap, *poses(), ab, image, mask, ctx, residual=False)
             total.backward()
-            before = torch.cat([rho, omega], -1).detach().clone()
+            before = torch.cat([rho, omega], -1).detach()  # cat copies: opt.step() does not touch it
             opt.step()
             if (torch.cat([rho, omega], -1).detach() - before).norm() < tc.converge_eps:
                 converged = True
@@ -116,7 +118,7 @@ class Tracker:
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
                            ratio < tc.min_inlier_ratio, visible, mean_depth, ctx.n_samples)
 
-    def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
+    def _loss(self, gmap, vs, ve, ab, image, mask, ctx, residual: bool = True):
         cfg = self.cfg
         result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], ab)
@@ -127,5 +129,6 @@ class Tracker:
         terms = exposure.event_terms(result, ctx, cfg, image)
         if "event" in terms:
             total = total + cfg.loss.lambda_evt * terms["event"]
-        residual = (pred - image).abs().mean(-1)  # [H, W]
-        return total, result, residual
+        if not residual:  # only the final evaluation reads it
+            return total, result, None
+        return total, result, (pred - image).abs().mean(-1)  # [H, W]
