@@ -36,6 +36,7 @@ class Keyframe:
     omega: torch.Tensor = field(default=None)  # [2, 3] rotation parts, a leaf
     ctx: exposure.ExposureContext | None = None  # event context for the map version ``ctx_version``
     ctx_version: int = -1
+    weight: torch.Tensor | None = None  # [H, W] photometric mask of ``image`` (not dark), built once
 
     def __post_init__(self):
         self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
@@ -69,6 +70,7 @@ class Mapper:
         self.lock = threading.RLock()  # held while the map changes; the tracker snapshots under it
         self.iteration = 0  # BA iterations so far (densify schedule)
         self.version = 0  # bumped whenever the map changes structure (event contexts go stale)
+        self._half = torch.tensor([0.5 * width, 0.5 * height], device=self.device)  # densify normalisation
 
     # ------------------------------------------------------------------ set-up
     def _lrs(self) -> dict[str, float]:
@@ -159,9 +161,9 @@ class Mapper:
         """``iters`` window BA iterations (``refine``: every keyframe, Gaussians only, no densify).
         Returns the last loss."""
         cfg, m = self.cfg, self.cfg.mapping
-        loss_value = 0.0
         if iters <= 0:
-            return loss_value
+            return 0.0
+        last = None
         with self.lock:
             pose_kfs = [] if refine else self._pose_keyframes()
             pose_opt = self._pose_optimizer(pose_kfs)
@@ -171,10 +173,11 @@ class Mapper:
                 self.opt.zero_grad(set_to_none=True)
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
-                total = cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
+                args = exposure.CachedArgs(self.gmap)  # activations once per iteration, shared by all renders
+                total = cfg.loss.lambda_iso * losses.isotropy_loss(args.render_args()[2])  # scales
                 means2d = []
                 for kf in selection:
-                    term, meta = self._keyframe_loss(kf)
+                    term, meta = self._keyframe_loss(kf, args)
                     total = total + term / len(selection)
                     if meta["means2d"].requires_grad:
                         meta["means2d"].retain_grad()
@@ -185,13 +188,13 @@ class Mapper:
                     pose_opt.step()
                 self._accumulate_densify_stats(means2d)
                 self.iteration += 1
-                loss_value = float(total.detach())
+                last = total.detach()  # read once after the loop: no host sync per iteration
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
                     self.densify()
         with self.lock:
             for kf in pose_kfs:
                 kf.fold(cfg.method.blur_model)
-        return loss_value
+        return float(last)
 
     def _pose_keyframes(self) -> list[Keyframe]:
         """The newest pose_window keyframes of the window; keyframe 0's start pose fixes the gauge."""
@@ -219,20 +222,24 @@ class Mapper:
             chosen += [others[int(j)] for j in order]
         return [self.keyframes[i] for i in chosen]
 
-    def _keyframe_loss(self, kf: Keyframe) -> tuple[torch.Tensor, dict]:
+    def _keyframe_loss(self, kf: Keyframe, args: exposure.CachedArgs | None = None) -> tuple[torch.Tensor, dict]:
+        """``args``: the map's render arguments of this BA iteration (computed here when None)."""
         cfg = self.cfg
+        gmap = self.gmap if args is None else args
         vs, ve = kf.viewmats()
         if kf.frame_index == self.keyframes[0].frame_index:
             vs = kf.base[0]  # gauge: the first exposure start stays where it is
         if not cfg.method.blur_model:
             ve = vs
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
-            kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
+            kf.ctx = exposure.prepare_exposure(gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg)
             kf.ctx_version = self.version
-        result = exposure.render_exposure(self.gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
+        result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
-        weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
+        if kf.weight is None:  # the image never changes
+            kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
+        weight = kf.weight
         total = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
         terms = exposure.event_terms(result, kf.ctx, cfg, kf.image)
         if "event" in terms:
@@ -243,7 +250,7 @@ class Mapper:
 
     def _accumulate_densify_stats(self, metas: list[dict]) -> None:
         """Screen-space mean gradients in 3DGS' normalisation (pixels scaled by half the image size)."""
-        half = torch.tensor([0.5 * self.width, 0.5 * self.height], device=self.device)
+        half = self._half
         for meta in metas:
             g = meta["means2d"].grad
             if g is None:
