@@ -36,8 +36,7 @@ class ExposureContext:
 
 class CachedArgs:
     """A map's render arguments (the activations of its parameters) computed once and reused by every
-    render while the parameters do not change: per frame in tracking (frozen map), per BA iteration in
-    mapping (all keyframes of the iteration share them, so their gradients meet in one graph node).
+    render while the parameters do not change (the tracker's frozen map, once per frame).
     Stands in for the GaussianMap in `render_sharp`, `prepare_exposure` and `render_exposure`."""
 
     def __init__(self, gmap: GaussianMap):

@@ -173,11 +173,10 @@ class Mapper:
                 self.opt.zero_grad(set_to_none=True)
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
-                args = exposure.CachedArgs(self.gmap)  # activations once per iteration, shared by all renders
-                total = cfg.loss.lambda_iso * losses.isotropy_loss(args.render_args()[2])  # scales
+                total = cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
                 means2d = []
                 for kf in selection:
-                    term, meta = self._keyframe_loss(kf, args)
+                    term, meta = self._keyframe_loss(kf)
                     total = total + term / len(selection)
                     if meta["means2d"].requires_grad:
                         meta["means2d"].retain_grad()
@@ -222,20 +221,18 @@ class Mapper:
             chosen += [others[int(j)] for j in order]
         return [self.keyframes[i] for i in chosen]
 
-    def _keyframe_loss(self, kf: Keyframe, args: exposure.CachedArgs | None = None) -> tuple[torch.Tensor, dict]:
-        """``args``: the map's render arguments of this BA iteration (computed here when None)."""
+    def _keyframe_loss(self, kf: Keyframe) -> tuple[torch.Tensor, dict]:
         cfg = self.cfg
-        gmap = self.gmap if args is None else args
         vs, ve = kf.viewmats()
         if kf.frame_index == self.keyframes[0].frame_index:
             vs = kf.base[0]  # gauge: the first exposure start stays where it is
         if not cfg.method.blur_model:
             ve = vs
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
-            kf.ctx = exposure.prepare_exposure(gmap, vs.detach(), ve.detach(), self.K, self.width,
+            kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg)
             kf.ctx_version = self.version
-        result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
+        result = exposure.render_exposure(self.gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         if kf.weight is None:  # the image never changes
             kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
