@@ -28,16 +28,28 @@ def test_viewmat_gradient_matches_finite_differences(rng, device, sh_degree, ren
         v = scene["viewmats"].clone().requires_grad_()
         loss(fn, v).backward()
         grads[name] = v.grad
+    def central_difference(xi, step):
+        plus = torch.linalg.matrix_exp(step * hat(xi)) @ scene["viewmats"]
+        minus = torch.linalg.matrix_exp(-step * hat(xi)) @ scene["viewmats"]
+        return (loss(reference.rasterization, plus) - loss(reference.rasterization, minus)) / (2 * step)
+
     xis = torch.randn(6, n_cams, 6, generator=rng, dtype=torch.float64).to(device)
     fd, analytic = [], {k: [] for k in grads}
     with torch.no_grad():
         for xi in xis:
+            # If some Gaussian sits within the step of the alpha >= 1/255 or T > 1e-4 cutoff, the
+            # difference quotient measures that jump, which grows as 1/step (about 1 draw in 25 had one).
+            # So the step shrinks by 4 until two successive quotients agree to round-off; a direction
+            # where none do is left out.
+            quotients = [central_difference(xi, STEP / 4**i) for i in range(4)]
+            agreed = [b for a, b in zip(quotients, quotients[1:]) if (a - b).abs() <= 1e-6 * (b.abs() + 1.0)]
+            if not agreed:
+                continue
             d_view = hat(xi) @ scene["viewmats"]  # d/d eps of exp(eps xi^) V at eps = 0
-            plus = torch.linalg.matrix_exp(STEP * hat(xi)) @ scene["viewmats"]
-            minus = torch.linalg.matrix_exp(-STEP * hat(xi)) @ scene["viewmats"]
-            fd.append((loss(reference.rasterization, plus) - loss(reference.rasterization, minus)) / (2 * STEP))
+            fd.append(agreed[0])
             for k, g in grads.items():
                 analytic[k].append((g * d_view).sum())
+    assert len(fd) >= 3, "too many random directions cross a rasterizer cutoff"
     fd = torch.stack(fd)
     assert fd.norm() > 0
     for k in analytic:
