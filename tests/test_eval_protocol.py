@@ -39,7 +39,8 @@ def tiny(tmp_path, rng):
     g = _np(rng)
     t = 0.1 + 0.05 * np.arange(N)
     c2w = np.tile(np.eye(4), (N, 1, 1))
-    c2w[:, :3, 3] = np.cumsum(g.normal(scale=0.05, size=(N, 3)), 0)
+    # 20 cm steps: with 5 cm ones the 4 mm noise below biased Umeyama's scale past 5 % in ~7 % of draws
+    c2w[:, :3, 3] = np.cumsum(g.normal(scale=0.2, size=(N, 3)), 0)
     c2w[:, :3, :3] = quat_wxyz_to_matrix(g.normal(size=(N, 4)))
     gt = Trajectory(t=t, c2w=c2w)
     seq = tmp_path / "seq"
