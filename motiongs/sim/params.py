@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from motiongs.errors import ConfigError
-from motiongs.slam.config import _apply, _find, _load_chain
+from motiongs.slam.config import apply_mapping, apply_yaml
 
 
 @dataclass
@@ -121,10 +121,9 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
     """Defaults <- YAML chain (``inherit_from``, as the SLAM configs) <- overrides (nested dict)."""
     p = SimParams()
     if path is not None:
-        for file, data in _load_chain(_find(path, None)):
-            _apply(p, data, str(file))
+        apply_yaml(p, path)
     if overrides:
-        _apply(p, overrides, "command line")
+        apply_mapping(p, overrides, "command line")
     return validate(p)
 
 

@@ -241,12 +241,25 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
+def apply_mapping(obj, data: dict, where: str) -> None:
+    """Set the fields of the dataclass ``obj`` from a nested mapping; unknown keys and wrong types are
+    ConfigErrors naming ``where`` and the key."""
+    _apply(obj, data, where)
+
+
+def apply_yaml(obj, path: str | Path) -> None:
+    """Apply a YAML file and its ``inherit_from`` chain (parents first) to the dataclass ``obj``.
+    ``path`` is a file or the name of a config shipped in ``motiongs.configs``. Shared by the SLAM
+    configs and the simulator's parameters, so both read YAML the same way."""
+    for file, data in _load_chain(_find(path, None)):
+        _apply(obj, data, str(file))
+
+
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
     """Defaults <- YAML chain (inherit_from) <- overrides."""
     cfg = Config()
     if path is not None:
-        for p, data in _load_chain(_find(path, None)):
-            _apply(cfg, data, str(p))
+        apply_yaml(cfg, path)
     for text in overrides:
         keys, value = parse_override(text)
         nested: object = value
