@@ -7,17 +7,22 @@ do-nothing baseline, no trajectory), A0..A5 (configs/ablation/), and "sharp inpu
 the ground-truth sharp frames: the upper bound). Every run is a `motiongs map` subprocess with its own
 run folder; a folder whose metrics.json holds an ATE is done and skipped, so the script resumes where
 it stopped. ``--budget-min`` bounds the wall time: no run starts after it, and a running one is
-stopped at it (and reported as such). ``--report-only`` rewrites the tables from what exists.
+stopped at it (and reported as such). ``--jobs N`` runs N at once (one GPU is shared: the SLAM loop is
+bound by per-iteration overhead, not by the card), sequence by sequence so a stopped suite leaves
+whole sequences. ``--report-only`` rewrites the tables from what exists.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 
@@ -58,10 +63,13 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
     for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []):
         cmd += ["--set", kv]
     run.mkdir(parents=True, exist_ok=True)
+    # parallel runs: one CPU thread each, or torch's per-process thread pools oversubscribe the cores
+    env = {**os.environ, "OMP_NUM_THREADS": "1"} if args.jobs > 1 else None
     started = time.perf_counter()
     with open(run / "suite.log", "w") as log:
         try:
-            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, timeout=max(1.0, deadline - time.time()))
+            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                  timeout=max(1.0, deadline - time.time()))
         except subprocess.TimeoutExpired:
             return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
     if proc.returncode != 0:
@@ -169,6 +177,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every run")
     p.add_argument("--max-frames", type=int, default=0, help="only the first N frames of each sequence")
     p.add_argument("--budget-min", type=float, default=25.0, help="wall-time budget in minutes")
+    p.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
     p.add_argument("--generate", action="store_true", help="simulate missing sequences first")
     p.add_argument("--report-only", action="store_true", help="only rewrite the report from existing runs")
     p.add_argument("--results", type=Path, default=REPO / "docs" / "results.md")
@@ -185,22 +194,32 @@ def main(argv=None) -> int:
         dev = "cpu" if args.device == "auto" else args.device
         subprocess.run([sys.executable, "-m", "motiongs.cli", "simulate", str(args.suite_dir), "--suite",
                         "--device", dev], check=False, timeout=max(1.0, deadline - time.time()))
+    if args.jobs < 1:
+        p.error("--jobs must be at least 1")
+    todo = []  # (sequence name, folder, variant), in sequence order
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
         blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
-        for v in args.variants:
-            run = args.out / name / v
-            if args.report_only or done(run):
-                continue
-            if time.time() >= deadline:
-                status[(name, v)] = "not started: time budget spent"
-                continue
-            status[(name, v)] = run_one(seq, run, v, args, deadline)
-            print(f"{name} {v}: {status[(name, v)]}", flush=True)
+        todo += [(name, seq, v) for v in args.variants if not (args.report_only or done(args.out / name / v))]
+    lock = threading.Lock()
+
+    def work(item) -> None:
+        name, seq, v = item
+        if time.time() >= deadline:
+            result = "not started: time budget spent"
+        else:
+            result = run_one(seq, args.out / name / v, v, args, deadline)
+        with lock:
+            status[(name, v)] = result
+            print(f"{name} {v}: {result}", flush=True)
+            args.results.parent.mkdir(parents=True, exist_ok=True)
             args.results.write_text(report(names, args, status))  # partial tables survive an interruption
+
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        list(pool.map(work, todo))
     args.results.parent.mkdir(parents=True, exist_ok=True)
     args.results.write_text(report(names, args, status))
     print(f"wrote {args.results}")

@@ -116,14 +116,22 @@ class MappingConfig:
     init_depth_mean: float = 2.0
     init_depth_std: float = 0.3
     init_opacity: float = 0.5
-    sample_stride: int = 16  # 1 / fraction of pixels back-projected per keyframe (MonoGS: 64 at 640x480;
-    # our sequences are 5-25x smaller, so a denser seeding keeps the Gaussian count per view comparable)
+    # 1 / fraction of pixels back-projected per keyframe (MonoGS: 64 at 640x480, with a back-end that
+    # never idles). A keyframe gets ~10 BA iterations here, so new content must be seeded densely:
+    # fitting one 160x120 view for 100 iterations gave 26.6 dB from stride 4 against 17.4 dB from
+    # stride 16 plus densification (docs/benchmarks.md, "Map quality")
+    sample_stride: int = 4
     densify_every: int = 100
-    densify_grad: float = 2e-4
+    # 3DGS' 2e-4 assumes ~1000 px images: the screen-space gradient of a mean-over-pixels loss grows as
+    # the image shrinks, and at 64x48 to 160x120 nearly every Gaussian crossed 2e-4 at each densify
+    densify_grad: float = 6e-4
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
     pose_lr_scale: float = 0.5  # window BA pose lr = this x the tracking lr
-    split_scale: float = 0.01  # densify: split above this world scale x scene extent, clone below
+    # densify: split above this world scale x scene extent, clone below. 3DGS' 0.01 is for scene radii
+    # of metres at ~1000 px; at our resolutions a 1-2 px Gaussian at 2 m is already 0.02-0.06 m, so
+    # 0.01 split every hot Gaussian into two smaller ones and opened holes (PSNR fell ~9 dB per densify)
+    split_scale: float = 0.05
     prune_scale: float = 0.3  # prune Gaussians larger than this x scene extent
     max_gaussians: int = 200_000
     final_refine_iters: int = 100
