@@ -16,12 +16,13 @@ SUITE=/tmp/motiongs-suite
 RUNS=/tmp/motiongs-suite-runs
 
 start_mps() {
+  [[ ${MPS:-0} == 1 ]] || { echo "MPS: off"; return; }
   # Many small SLAM processes share one card: MPS lets their kernels run side by side instead of
   # time-slicing whole contexts. Kept only if a CUDA program still works under it.
   command -v nvidia-cuda-mps-control >/dev/null || { echo "MPS: not installed"; return; }
   export CUDA_MPS_PIPE_DIRECTORY=/tmp/mps-pipe CUDA_MPS_LOG_DIRECTORY=/tmp/mps-log
   mkdir -p "$CUDA_MPS_PIPE_DIRECTORY" "$CUDA_MPS_LOG_DIRECTORY"
-  pgrep -x nvidia-cuda-mps-control >/dev/null || { nvidia-cuda-mps-control -d && sleep 1; }
+  pgrep -f nvidia-cuda-mps-control >/dev/null || { nvidia-cuda-mps-control -d && sleep 1; }
   if timeout 60 python3 -c "import torch; x = torch.ones(8, device='cuda'); assert float(x.sum()) == 8"; then
     echo "MPS: on"
   else
