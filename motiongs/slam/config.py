@@ -89,6 +89,7 @@ class TrackingConfig:
     constant_velocity: bool = True
     inlier_residual: float = 0.1  # a masked pixel whose |residual| is below this counts as an inlier
     min_inlier_ratio: float = 0.3  # below this the frame is flagged as a tracking failure
+    visible_alpha: float = 0.5  # a pixel counts as covered by the map above this opacity (inliers, mean depth)
 
 
 @dataclass
@@ -116,6 +117,11 @@ class MappingConfig:
     init_depth_mean: float = 2.0
     init_depth_std: float = 0.3
     init_opacity: float = 0.5
+    init_scale_spacing: float = 0.5  # a seeded Gaussian's std, as a fraction of the spacing between samples
+    opaque_alpha: float = 0.95  # rendered depth is trusted above this opacity (MonoGS)
+    covered_seed_fraction: float = 0.25  # share of the seeds kept where the map is already opaque
+    fill_depth_noise: float = 0.5  # elsewhere: median opaque depth + this x their std x N(0, 1) (MonoGS)
+    min_depth_fraction: float = 0.2  # seeded depths are at least this x the median (or initial) depth
     # 1 / fraction of pixels back-projected per keyframe (MonoGS: 64 at 640x480, with a back-end that
     # never idles). A keyframe gets ~10 BA iterations here, so new content must be seeded densely:
     # fitting one 160x120 view for 100 iterations gave 26.6 dB from stride 4 against 17.4 dB from

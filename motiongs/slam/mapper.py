@@ -91,7 +91,7 @@ class Mapper:
         with self.lock:
             n = max(1, self.width * self.height * 2 // m.sample_stride)
             depth = m.init_depth_mean + m.init_depth_std * torch.randn(n, generator=self.gen)
-            self._insert(image, viewmat, depth.clamp_min(0.2 * m.init_depth_mean).to(self.device), n)
+            self._insert(image, viewmat, depth.clamp_min(m.min_depth_fraction * m.init_depth_mean).to(self.device), n)
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
@@ -110,12 +110,12 @@ class Mapper:
             with torch.no_grad():
                 depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, self.K, self.width, self.height,
                                                             self.cfg, render_mode="ED")
-            # MonoGS samples 1/sample_stride of all pixels; where the map is already opaque we sample
-            # a quarter as densely (densification refines covered regions; fresh content needs seeds)
+            # MonoGS samples 1/sample_stride of all pixels; where the map is already opaque we keep only
+            # covered_seed_fraction of them (densification refines covered regions; new content needs seeds)
             n = max(1, self.width * self.height // m.sample_stride)
             pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
-            covered = alpha[..., 0].reshape(-1)[pix] > 0.95
-            keep = ~covered | (torch.rand(n, generator=self.gen).to(self.device) < 0.25)
+            covered = alpha[..., 0].reshape(-1)[pix] > m.opaque_alpha
+            keep = ~covered | (torch.rand(n, generator=self.gen).to(self.device) < m.covered_seed_fraction)
             pix = pix[keep]
             depth = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
             self._insert(image, mid, depth, n, pix)
@@ -126,16 +126,17 @@ class Mapper:
             self.version += 1
 
     def _depth_at(self, depth: torch.Tensor, alpha: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
-        """Rendered depth where the map is opaque (alpha > 0.95); elsewhere the median opaque depth with
+        """Rendered depth where the map is opaque (alpha > opaque_alpha); elsewhere the median opaque depth with
         noise of the opaque depths' spread (MonoGS' monocular rule). depth, alpha [H, W]; pix [n]."""
         d, a = depth.reshape(-1), alpha.reshape(-1)
-        solid = a > 0.95
+        m = self.cfg.mapping
+        solid = a > m.opaque_alpha
         if int(solid.sum()) > 1:
             med, std = d[solid].median(), d[solid].std()
         else:
-            med, std = torch.tensor(self.cfg.mapping.init_depth_mean), torch.tensor(self.cfg.mapping.init_depth_std)
+            med, std = torch.tensor(m.init_depth_mean), torch.tensor(m.init_depth_std)
         noise = torch.randn(len(pix), generator=self.gen).to(self.device)
-        fill = (med + 0.5 * std * noise).clamp_min(0.2 * float(med))
+        fill = (med + m.fill_depth_noise * std * noise).clamp_min(m.min_depth_fraction * float(med))
         return torch.where(solid[pix], d[pix], fill)
 
     def _insert(self, image: torch.Tensor, viewmat: torch.Tensor, depth: torch.Tensor, n: int,
@@ -151,7 +152,7 @@ class Mapper:
         c2w = lie.se3_inverse(viewmat)
         world = cam @ c2w[:3, :3].T + c2w[:3, 3]
         spacing = (self.width * self.height / n) ** 0.5  # pixels between neighbouring samples
-        scales = 0.5 * spacing * depth / K[0, 0]
+        scales = self.cfg.mapping.init_scale_spacing * spacing * depth / K[0, 0]
         rgb = image.reshape(-1, 3)[pix]
         new = GaussianMap.from_points(world, rgb, scales, self.cfg.mapping.init_opacity)
         self.gmap.append(new, self.opt)

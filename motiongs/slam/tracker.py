@@ -107,12 +107,12 @@ class Tracker:
         with torch.no_grad():
             vs, ve = poses()
             total, result, residual = self._loss(gmap, vs, ve, ab, image, mask, ctx)
-            seen = mask * (result.alpha[..., 0] > 0.5).float()
+            seen = mask * (result.alpha[..., 0] > tc.visible_alpha).float()
             inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
             visible = (result.meta["n_touched"] > 0).any(0)
             depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve), self.K, self.width,
                                                     self.height, cfg, render_mode="ED")
-            solid = alpha[..., 0] > 0.5
+            solid = alpha[..., 0] > tc.visible_alpha
             mean_depth = float(depth[..., 0][solid].mean()) if bool(solid.any()) else 1.0
         ratio = float(inliers)
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
