@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -228,3 +229,25 @@ def test_small_images_skip_lpips_with_a_message(rng):
     out = score_images([(0, Path("frame.png"), img, img)], torch.device("cpu"), True, messages)
     assert out["lpips"] is None and out["psnr"] > 100 and out["ssim"] == pytest.approx(1.0)
     assert any("LPIPS skipped" in m and "31" in m for m in messages)
+
+
+def test_working_resolution_metrics_for_downscaled_runs(tiny):
+    seq, run = tiny
+    m = evaluate_run(run, seq, use_lpips=False, write=False)
+    assert "psnr_working" not in m  # mapped at full size: nothing more to say
+    yaml.safe_dump({"system": {"sequence": str(seq), "downscale": 2}}, (run / "config.yaml").open("w"))
+    m = evaluate_run(run, seq, use_lpips=False, write=False)
+    r = np.clip(load_image(run / "renders" / "frame_000005.png"), 0, 1).astype(np.float64)
+    s = load_image(seq / "sharp" / "frame_00000005.png").astype(np.float64)
+    area = lambda a: cv2.resize(a, (W // 2, H // 2), interpolation=cv2.INTER_AREA)
+    r2, s2 = torch.from_numpy(area(r)), torch.from_numpy(area(s))
+    assert m["working_downscale"] == 2
+    assert m["psnr_working"] == pytest.approx(float(psnr_per_image(r2, s2)[0]), rel=1e-9)
+    assert m["ssim_working"] == pytest.approx(float(ssim_per_image(r2, s2)[0]), rel=1e-9)
+    back = torch.from_numpy(cv2.resize(area(s), (W, H), interpolation=cv2.INTER_LINEAR))
+    assert m["psnr_resolution_ceiling"] == pytest.approx(float(psnr_per_image(back, torch.from_numpy(s))[0]), rel=1e-9)
+    # averaging away per-pixel noise: the render is closer to the truth at half size than at full size
+    assert m["psnr_working"] > m["psnr"]
+    yaml.safe_dump({"system": {"downscale": 0}}, (run / "config.yaml").open("w"))
+    with pytest.raises(DataError, match="downscale"):
+        evaluate_run(run, seq, use_lpips=False, write=False)

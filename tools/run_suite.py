@@ -111,13 +111,22 @@ def metrics_of(run: Path) -> dict | None:
         return None
 
 
+def work(m: dict) -> str:
+    """" [working-resolution PSNR / its ceiling]" for runs mapped at a reduced resolution."""
+    if m.get("psnr_working") is None:
+        return ""
+    return f" [{fmt(m['psnr_working'], '.2f')} / {fmt(m.get('psnr_resolution_ceiling'), '.2f')}]"
+
+
 def report(names: list[str], args, status: dict) -> str:
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
              "brackets); PSNR/SSIM/LPIPS of the final map at the estimated poses on every 5th non-keyframe "
-             "frame against the sharp ground truth. `fail` = frames flagged by the tracking-quality test. "
+             "frame against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
+             "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
+             "`fail` = frames flagged by the tracking-quality test. "
              "Runs are sequential (deterministic), one seed.",
              ""]
     if args.set or args.max_frames:
@@ -141,7 +150,8 @@ def report(names: list[str], args, status: dict) -> str:
             per_variant[v].append(m)
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
-                         f"{fmt(m.get('psnr'), '.2f')} | {fmt(m.get('ssim'), '.3f')} | {fmt(m.get('lpips'), '.3f')} | "
+                         f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('ssim'), '.3f')} | "
+                         f"{fmt(m.get('lpips'), '.3f')} | "
                          f"{m.get('n_tracking_failures', '–')} | {fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
     lines += ["## Average over the sequences that completed", "",

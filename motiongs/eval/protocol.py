@@ -8,6 +8,10 @@
   `range(0, n, 5)` minus the keyframes), averaged per image. PSNR over all pixels (`psnr`) and over
   values with gt > 0 as MonoGS computes it (`psnr_gt_positive`). Images compared as stored (linear),
   renders clipped to [0, 1], all metrics in float64.
+- Working resolution: a run that tracked and mapped at 1/s of the resolution (`system.downscale` in
+  RUN/config.yaml) also gets `psnr_working` / `ssim_working` (render and ground truth both area-averaged
+  to 1/s, as the SLAM input was) and `psnr_resolution_ceiling` (the ground truth taken to 1/s and back,
+  bilinear, against itself): what any map made at 1/s could reach at full size, roughly.
 
 A run folder (written by `motiongs map`): trajectory.txt (TUM, camera-to-world, one pose per frame at
 its timestamp), keyframes.txt (frame indices, one a line), renders/frame_%06d.png (linear PNG).
@@ -22,8 +26,10 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
+import yaml
 
 from motiongs.data.images import load_image
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
@@ -143,6 +149,43 @@ def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, u
     return score_images(pairs, device, use_lpips, messages)
 
 
+def run_downscale(run_dir: Path) -> int:
+    """The run's working-resolution divisor, ``system.downscale`` of RUN/config.yaml (1 when unstated)."""
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        return 1
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise DataError(path, f"not valid YAML ({e})") from None
+    value = (data.get("system") or {}).get("downscale", 1) if isinstance(data, dict) else 1
+    if not (isinstance(value, int) and value >= 1):
+        raise DataError(path, f"system.downscale must be a positive integer, got {value!r}")
+    return value
+
+
+def working_resolution_metrics(run_dir: Path, seq, frames: list[int], s: int) -> dict:
+    """PSNR/SSIM at 1/s of the resolution and the resolution ceiling (module docstring), mean per image."""
+    rows = []
+    for i in frames:
+        render = np.clip(load_image(run_dir / RENDER_NAME.format(i)), 0.0, 1.0).astype(np.float64)
+        gt = np.clip(load_sharp_image(seq, seq.frames[i]), 0.0, 1.0).astype(np.float64)
+        h, w = gt.shape[:2]
+        small = (max(1, w // s), max(1, h // s))
+        r_s, g_s = (cv2.resize(x, small, interpolation=cv2.INTER_AREA) for x in (render, gt))  # as SLAM.image
+        back = cv2.resize(g_s, (w, h), interpolation=cv2.INTER_LINEAR)
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a))
+        rows.append((float(psnr_per_image(t(r_s), t(g_s))[0]), float(ssim_per_image(t(r_s), t(g_s))[0]),
+                     float(psnr_per_image(t(back), t(gt))[0])))
+    mean = np.mean(rows, axis=0) if rows else [None] * 3
+    return {"working_downscale": s, "psnr_working": _float(mean[0]), "ssim_working": _float(mean[1]),
+            "psnr_resolution_ceiling": _float(mean[2])}
+
+
+def _float(v):
+    return None if v is None else float(v)
+
+
 def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[int] = (), *,
                            device: torch.device | str = "cpu", use_lpips: bool = True) -> dict:
     """The "do nothing" reference row: the sequence's (blurred) input frames scored against the sharp
@@ -206,6 +249,10 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
     metrics["eval_frames"] = frames
     img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages)
     metrics.update({k: img.get(k) for k in ("psnr", "psnr_gt_positive", "ssim", "lpips", "n_eval_frames")})
+    downscale = run_downscale(run_dir)
+    scored = [f["frame"] for f in img.get("per_frame", [])]
+    if downscale > 1 and scored:
+        metrics.update(working_resolution_metrics(run_dir, seq, scored, downscale))
     metrics["per_frame"] = img.get("per_frame", [])
     metrics["messages"] = messages
     if write:
