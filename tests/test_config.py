@@ -72,6 +72,7 @@ def test_shipped_defaults_match_dataclasses():
     ("blur.n_min=20", "n_min <= n0"),
     ("keyframes.window=2", "protect_newest"),
     ("system.device=tpu", "system.device"),
+    ("tracking.converge_on=both", "converge_on"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])

@@ -64,6 +64,32 @@ def test_tracker_recovers_perturbed_pose(rng, device, blur_model):
     assert res.visible.sum() > 50 and 1.5 < res.mean_depth < 3.0
 
 
+def test_midpoint_convergence_stops_no_later_and_still_places_the_exposure(rng, device):
+    """converge_on="mid" tests the mean of the two pose updates, never larger than the whole update, so
+    on the same problem it stops at or before "all" (the trajectories agree until then)."""
+    K = intrinsics(device)
+    g = wall(rng, device)
+    T0 = pose([0.0, 0.0, 0.0, 0.0, 0.0, 0.0], device)
+    T1 = pose([0.06, 0.01, 0.0, 0.0, 0.02, 0.0], device)
+    dx = ((torch.rand(6, generator=rng) - 0.5) * torch.tensor([0.06, 0.06, 0.06, 0.03, 0.03, 0.03])).to(device)
+    results = {}
+    for mode in ("all", "mid"):
+        cfg = Config()
+        cfg.method.event_loss = False
+        cfg.blur.n0 = 3
+        cfg.tracking.converge_on = mode
+        with torch.no_grad():
+            target = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, cfg.blur.n0).image
+        results[mode] = Tracker(cfg, K, W, H).track(g, target, lie.apply_delta(T0, dx), lie.apply_delta(T1, dx),
+                                                    None, 0.0, 0.01)
+    assert results["mid"].iters <= results["all"].iters
+    mid_true = lie.interpolate(T0, T1, 0.5)
+    mid_start = lie.interpolate(lie.apply_delta(T0, dx), lie.apply_delta(T1, dx), 0.5)
+    r = results["mid"]
+    err = position_error(lie.interpolate(r.viewmat_start, r.viewmat_end, 0.5), mid_true)
+    assert err < 0.5 * position_error(mid_start, mid_true) + 2e-3
+
+
 def test_tracker_flags_failure_on_unrelated_image(rng, device):
     cfg = Config()
     cfg.method.blur_model = False

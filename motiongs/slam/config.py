@@ -82,6 +82,10 @@ class TrackingConfig:
     lr_trans: float = 0.001
     lr_exposure: float = 0.01
     converge_eps: float = 1e-4  # stop when the pose update norm falls below this
+    # what the test measures: "all" = the whole update of both exposure poses (MonoGS' test, applied to
+    # the 12-vector); "mid" = the mean of the start and end updates, i.e. where the exposure lies, not
+    # how long its motion is (the weakly constrained part, which keeps drifting: docs/results.md)
+    converge_on: str = "all"
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
@@ -289,6 +293,7 @@ def validate(cfg: Config) -> None:
     checks = [
         (cfg.system.input in ("blurred", "sharp"), "system.input must be 'blurred' or 'sharp'"),
         (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
+        (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),

@@ -100,7 +100,8 @@ class Tracker:
             total.backward()
             before = torch.cat([rho, omega], -1).detach()  # cat copies: opt.step() does not touch it
             opt.step()
-            if (torch.cat([rho, omega], -1).detach() - before).norm() < tc.converge_eps:
+            step = torch.cat([rho, omega], -1).detach() - before  # [P, 6]
+            if (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
 
