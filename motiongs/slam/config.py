@@ -140,7 +140,8 @@ class MappingConfig:
     pose_lr_scale: float = 0.5  # window BA pose lr = this x the tracking lr
     # densify: split above this world scale x scene extent, clone below. 3DGS' 0.01 is for scene radii
     # of metres at ~1000 px; at our resolutions a 1-2 px Gaussian at 2 m is already 0.02-0.06 m, so
-    # 0.01 split every hot Gaussian into two smaller ones and opened holes (at 64x48 PSNR fell from 19.5 to 16.2 dB at the first densify)
+    # 0.01 split every hot Gaussian into two smaller ones and opened holes (at 64x48 PSNR fell from
+    # 19.5 to 16.2 dB at the first densify)
     split_scale: float = 0.05
     prune_scale: float = 0.3  # prune Gaussians larger than this x scene extent
     max_gaussians: int = 200_000
