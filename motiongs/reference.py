@@ -241,7 +241,6 @@ def finish(prep: Prepared, renders: torch.Tensor, alphas: torch.Tensor) -> torch
     return renders
 
 
-
 def make_meta(means2d, covars2d, conics, depths, radii, n_touched, opacities, width: int, height: int,
               tile_size: int, n_cameras: int) -> dict:
     """The ``meta`` dict of DESIGN section 3, shared by this reference and the Warp path."""
@@ -251,6 +250,7 @@ def make_meta(means2d, covars2d, conics, depths, radii, n_touched, opacities, wi
         "tile_size": tile_size, "n_cameras": n_cameras,
         "tile_width": math.ceil(width / tile_size), "tile_height": math.ceil(height / tile_size),
     }
+
 
 def rasterization(
     means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,

@@ -14,15 +14,13 @@ from __future__ import annotations
 import argparse
 import time
 
-import cv2
-import numpy as np
 import torch
 
-from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.data.sequence import read_sequence
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
-from motiongs.slam.mapper import Mapper
+from motiongs.slam.system import SLAM
 from motiongs.warp_bridge import resolve_device
 
 
@@ -34,17 +32,12 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     p.add_argument("--device", default="auto")
     args = p.parse_args(argv)
-    device = resolve_device(args.device)
-    seq = read_sequence(args.seq)
-    cfg = load_config("ablation/a0.yaml", args.set)
-    c, s = seq.calib, args.downscale
-    width, height = c.width // s, c.height // s
-    K = torch.tensor(c.K, dtype=torch.float32)
-    K[:2] *= torch.tensor([width / c.width, height / c.height])[:, None]
-    image = cv2.resize(load_sharp_image(seq, seq.frames[0]), (width, height), interpolation=cv2.INTER_AREA)
-    image = torch.from_numpy(np.ascontiguousarray(image)).float().to(device)
-    mapper = Mapper(cfg, K.to(device), width, height, torch.Generator().manual_seed(cfg.system.seed))
-    eye = torch.eye(4, device=device)
+    cfg = load_config("ablation/a0.yaml", [f"system.downscale={args.downscale}", "system.input=sharp", *args.set])
+    # the SLAM system's own working resolution, intrinsics, input image and mapper (seeded as in a run)
+    slam = SLAM(read_sequence(args.seq, load_events=False), cfg, resolve_device(args.device))
+    mapper, width, height = slam.mapper, slam.width, slam.height
+    image = slam.image(0)
+    eye = torch.eye(4, device=image.device)
     mapper.initialise(0, image, None, 0.0, 0.0, eye, iters=0)
     print(f"{args.seq}: {width}x{height}, overrides {args.set or 'none'}")
     print("iters  gaussians  PSNR [dB]  seconds")

@@ -43,6 +43,7 @@ EVAL_EVERY = 5  # MonoGS: every 5th frame, keyframes excluded
 MAX_DT = 0.01  # s, pose association tolerance (evo's default)
 TIME_TOL = 1e-6  # s, a trajectory row belongs to a frame when their timestamps agree this well
 RENDER_NAME = "renders/frame_{:06d}.png"
+WORKING_KEYS = ("working_downscale", "psnr_working", "ssim_working", "psnr_resolution_ceiling")
 
 
 def eval_frame_indices(n_frames: int, keyframe_indices: Sequence[int], every: int = EVAL_EVERY) -> list[int]:
@@ -136,17 +137,21 @@ def _frames_with_gt(seq, frames: list[int], messages: list[str]) -> list[int]:
 
 
 def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, use_lpips: bool,
-                  messages: list[str]) -> dict:
-    """PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images on the given frames."""
+                  messages: list[str], downscale: int = 1) -> dict:
+    """PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images on the given frames,
+    plus the working-resolution metrics when the run mapped at 1/``downscale`` (module docstring)."""
     if not (run_dir / "renders").is_dir():
         messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
         return {}
     with_gt = _frames_with_gt(seq, frames, messages)
     if not with_gt:
         return {}
-    pairs = ((i, run_dir / RENDER_NAME.format(i), load_image(run_dir / RENDER_NAME.format(i)),
-              load_sharp_image(seq, seq.frames[i])) for i in with_gt)
-    return score_images(pairs, device, use_lpips, messages)
+    pairs = [(i, run_dir / RENDER_NAME.format(i), load_image(run_dir / RENDER_NAME.format(i)),
+              load_sharp_image(seq, seq.frames[i])) for i in with_gt]
+    out = score_images(pairs, device, use_lpips, messages)
+    if downscale > 1:
+        out.update(working_resolution_metrics([(image, gt) for _, _, image, gt in pairs], downscale))
+    return out
 
 
 def run_downscale(run_dir: Path) -> int:
@@ -164,26 +169,21 @@ def run_downscale(run_dir: Path) -> int:
     return value
 
 
-def working_resolution_metrics(run_dir: Path, seq, frames: list[int], s: int) -> dict:
-    """PSNR/SSIM at 1/s of the resolution and the resolution ceiling (module docstring), mean per image."""
+def working_resolution_metrics(pairs: list[tuple[np.ndarray, np.ndarray]], s: int) -> dict:
+    """PSNR/SSIM at 1/s of the resolution and the resolution ceiling (module docstring), mean per image,
+    of (render [H, W, 3], ground truth [H, W, 3]) pairs (at least one)."""
     rows = []
-    for i in frames:
-        render = np.clip(load_image(run_dir / RENDER_NAME.format(i)), 0.0, 1.0).astype(np.float64)
-        gt = np.clip(load_sharp_image(seq, seq.frames[i]), 0.0, 1.0).astype(np.float64)
+    t = lambda a: torch.from_numpy(np.ascontiguousarray(a))
+    for render, gt in pairs:
+        render, gt = (np.clip(x, 0.0, 1.0).astype(np.float64) for x in (render, gt))
         h, w = gt.shape[:2]
         small = (max(1, w // s), max(1, h // s))
         r_s, g_s = (cv2.resize(x, small, interpolation=cv2.INTER_AREA) for x in (render, gt))  # as SLAM.image
         back = cv2.resize(g_s, (w, h), interpolation=cv2.INTER_LINEAR)
-        t = lambda a: torch.from_numpy(np.ascontiguousarray(a))
         rows.append((float(psnr_per_image(t(r_s), t(g_s))[0]), float(ssim_per_image(t(r_s), t(g_s))[0]),
                      float(psnr_per_image(t(back), t(gt))[0])))
-    mean = np.mean(rows, axis=0) if rows else [None] * 3
-    return {"working_downscale": s, "psnr_working": _float(mean[0]), "ssim_working": _float(mean[1]),
-            "psnr_resolution_ceiling": _float(mean[2])}
-
-
-def _float(v):
-    return None if v is None else float(v)
+    psnr, ssim, ceiling = (float(v) for v in np.mean(rows, axis=0))
+    return dict(zip(WORKING_KEYS, (s, psnr, ssim, ceiling)))
 
 
 def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[int] = (), *,
@@ -247,12 +247,9 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
 
     frames = eval_frame_indices(n_run, keyframes)
     metrics["eval_frames"] = frames
-    img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages)
+    img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages, run_downscale(run_dir))
     metrics.update({k: img.get(k) for k in ("psnr", "psnr_gt_positive", "ssim", "lpips", "n_eval_frames")})
-    downscale = run_downscale(run_dir)
-    scored = [f["frame"] for f in img.get("per_frame", [])]
-    if downscale > 1 and scored:
-        metrics.update(working_resolution_metrics(run_dir, seq, scored, downscale))
+    metrics.update({k: img[k] for k in WORKING_KEYS if k in img})  # downscaled runs only
     metrics["per_frame"] = img.get("per_frame", [])
     metrics["messages"] = messages
     if write:

@@ -205,7 +205,9 @@ def _coerce(value, tp, where: str):
     return value
 
 
-def _apply(obj, data: dict, where: str):
+def apply_mapping(obj, data: dict, where: str) -> None:
+    """Set the fields of the dataclass ``obj`` from a nested mapping; unknown keys and wrong types are
+    ConfigErrors naming ``where`` and the key."""
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping, got {data!r}")
     hints = typing.get_type_hints(type(obj))
@@ -215,7 +217,7 @@ def _apply(obj, data: dict, where: str):
             raise ConfigError(f"{where}: unknown key '{key}' (known: {', '.join(sorted(names))})")
         tp = hints[key]
         if dataclasses.is_dataclass(tp):
-            _apply(getattr(obj, key), value, f"{where}.{key}")
+            apply_mapping(getattr(obj, key), value, f"{where}.{key}")
         else:
             setattr(obj, key, _coerce(value, tp, f"{where}.{key}"))
 
@@ -260,18 +262,12 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
-def apply_mapping(obj, data: dict, where: str) -> None:
-    """Set the fields of the dataclass ``obj`` from a nested mapping; unknown keys and wrong types are
-    ConfigErrors naming ``where`` and the key."""
-    _apply(obj, data, where)
-
-
 def apply_yaml(obj, path: str | Path) -> None:
     """Apply a YAML file and its ``inherit_from`` chain (parents first) to the dataclass ``obj``.
     ``path`` is a file or the name of a config shipped in ``motiongs.configs``. Shared by the SLAM
     configs and the simulator's parameters, so both read YAML the same way."""
     for file, data in _load_chain(_find(path, None)):
-        _apply(obj, data, str(file))
+        apply_mapping(obj, data, str(file))
 
 
 def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
@@ -284,7 +280,7 @@ def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] 
         nested: object = value
         for k in reversed(keys):
             nested = {k: nested}
-        _apply(cfg, nested, f"--set {text}")
+        apply_mapping(cfg, nested, f"--set {text}")
     validate(cfg)
     return cfg
 
