@@ -94,7 +94,10 @@ def assert_forward_close(got, want, flagged, what="render", depth_channels=0, de
     times the largest depth on D; ED = D / alpha has no bound there (a flipped Gaussian at low alpha
     moves the ratio arbitrarily), only the number of such pixels is bounded."""
     err = (got.double() - want.double()).abs()  # [C, H, W, X]
-    assert flagged.double().mean() <= max_flagged, f"{what}: {flagged.double().mean():.1%} threshold pixels"
+    # a fraction of the image, but at least one pixel: on a 1x1 image (two cameras) one Gaussian whose
+    # alpha sits on the 1/255 cutoff is already 50 % (seed 861); its value is still checked below
+    allowed = max(max_flagged * flagged.numel(), 1.0)
+    assert flagged.sum().item() <= allowed, f"{what}: {flagged.double().mean():.1%} threshold pixels"
     calm = err[~flagged]
     if calm.numel():
         assert calm.mean().item() <= FWD_MEAN_TOL, f"{what}: mean abs error {calm.mean().item():.3g}"
