@@ -109,20 +109,63 @@ def render_blurred(
     if viewmat_start.shape != (4, 4) or viewmat_end.shape != (4, 4):
         raise ValueError(f"render_blurred: viewmats must be [4, 4], got {list(viewmat_start.shape)}, "
                          f"{list(viewmat_end.shape)}")
-    if K.shape != (3, 3):
-        raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
     n = int(n_samples)
     times = sample_times(n, dtype=viewmat_start.dtype, device=viewmat_start.device)
-    # The poses may live on the CPU while the Gaussians are on a GPU (the pose math runs on the host
-    # anyway); one copy moves the n poses and autograd carries their gradients back.
-    viewmats = subframe_viewmats(viewmat_start, viewmat_end, times).to(means.device)  # [n, 4, 4]
-    n_gauss = means.shape[0]
-    covars2d_add = _per_subframe(covars2d_add, n, "covars2d_add", (n_gauss, 2, 2))
     if backgrounds is not None:
         backgrounds = _per_subframe(backgrounds, n, "backgrounds", (backgrounds.shape[-1],))
+    exposure = (subframe_viewmats(viewmat_start, viewmat_end, times), times, covars2d_add)
+    renders, _ = render_exposures(means, quats, scales, opacities, colors, [exposure], K, width, height,
+                                  backgrounds=backgrounds, rasterizer=rasterizer, **raster_kwargs)
+    return renders[0]
+
+
+_PER_CAMERA = ("means2d", "covars2d", "conics", "depths", "radii", "n_touched")  # meta entries [C, ...]
+
+
+def render_exposures(
+    means: torch.Tensor,  # [N, 3]
+    quats: torch.Tensor | None,  # [N, 4] wxyz (None when covars= is given)
+    scales: torch.Tensor | None,  # [N, 3]
+    opacities: torch.Tensor,  # [N]
+    colors: torch.Tensor,  # [N, X] or SH coefficients [N, K, 3] (with sh_degree=)
+    exposures: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]],
+    K: torch.Tensor,  # [3, 3] shared by all exposures
+    width: int,
+    height: int,
+    *,
+    backgrounds: torch.Tensor | None = None,  # [C, X] for all C sub-frames together, or None
+    rasterizer=None,
+    **raster_kwargs,
+) -> tuple[list[BlurredRender], dict]:
+    """The sub-frames of several exposures in ONE rasterizer call (the window BA renders all its
+    keyframes at once: one launch sequence and one host sync instead of one per keyframe).
+
+    ``exposures``: per exposure (viewmats [n_k, 4, 4], times [n_k], covars2d_add [N, 2, 2] shared by
+    its sub-frames, [n_k, N, 2, 2], or None). The poses may live on the host while the Gaussians are
+    on a GPU: they are concatenated there and copied over once, and autograd brings their gradients
+    back the same way. Returns one BlurredRender per exposure (its meta sliced to its sub-frames)
+    and the rasterizer's meta for all C = sum n_k cameras (the mapper reads the means2d gradients
+    from it)."""
+    if K.shape != (3, 3):
+        raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
+    counts = [int(v.shape[0]) for v, _, _ in exposures]
+    n_cams, n_gauss = sum(counts), means.shape[0]
+    # non_blocking: a host-to-device copy from pageable memory is staged at once and waits for nothing
+    viewmats = torch.cat([v for v, _, _ in exposures]).to(means.device, non_blocking=True)  # [C, 4, 4]
+    adds = [_per_subframe(a, n, "covars2d_add", (n_gauss, 2, 2)) for (_, _, a), n in zip(exposures, counts)]
+    covars2d_add = None
+    if any(a is not None for a in adds):
+        covars2d_add = torch.cat([a if a is not None else means.new_zeros(n, n_gauss, 2, 2)
+                                  for a, n in zip(adds, counts)])  # [C, N, 2, 2]
     rasterize = render.rasterization if rasterizer is None else rasterizer
     subframes, alphas, meta = rasterize(
-        means, quats, scales, opacities, colors, viewmats, K.to(means.device)[None].expand(n, 3, 3), width, height,
-        covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
+        means, quats, scales, opacities, colors, viewmats, K.to(means.device)[None].expand(n_cams, 3, 3), width,
+        height, covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
     )
-    return BlurredRender(subframes.mean(0), subframes, alphas, meta, times, viewmats)
+    renders, a = [], 0
+    for (_, times, _), n in zip(exposures, counts):
+        part = {**meta, "n_cameras": n, **{k: meta[k][a:a + n] for k in _PER_CAMERA}}
+        renders.append(BlurredRender(subframes[a:a + n].mean(0), subframes[a:a + n], alphas[a:a + n], part, times,
+                                     viewmats[a:a + n]))
+        a += n
+    return renders, meta

@@ -102,10 +102,13 @@ def main(argv=None) -> int:
     recs = [r for i, r in sorted(state.records.items()) if i > 0]
     track_iters = sum(r.iters for r in recs)
     ba_iters = slam.mapper.iteration
+    card = f" ({torch.cuda.get_device_name(device)})" if device.type == "cuda" else ""
     print(f"{args.seq}: {slam.width}x{slam.height}, {cfg.system.max_frames} frames, config {args.config} "
-          f"{args.set}, device {device}" + (f" ({torch.cuda.get_device_name(device)})" if device.type == "cuda" else ""))
+          f"{args.set}, device {device}{card}")
     print(f"wall {wall:.1f} s, {len(state.keyframes)} keyframes, {len(slam.mapper.gmap)} Gaussians, "
           f"{track_iters} tracking iterations, {ba_iters} BA iterations, {calls['rasterization']} rasterizer calls")
+    if device.type == "cuda":
+        print(f"peak device memory {torch.cuda.max_memory_allocated(device) / 2**30:.2f} GiB")
     print("phase                              calls   total [s]   per call [ms]")
     for phase in sorted(timer.seconds):
         s, c = timer.seconds[phase], timer.calls[phase]

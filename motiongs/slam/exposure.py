@@ -18,6 +18,11 @@ from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam.config import Config
 
+# Where the SLAM system keeps camera poses: on the host. The pose maths (Exp, the geodesic, Adam on
+# twelve numbers) is a few 4x4 products that `lie` computes on the host anyway; poses kept on a GPU
+# would cost a device round trip (a synchronisation) per operation. Renders copy them over.
+POSE_DEVICE = torch.device("cpu")
+
 
 @dataclass
 class ExposureContext:
@@ -57,8 +62,9 @@ def raster_kwargs(cfg: Config) -> dict:
 def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int, cfg: Config,
                  render_mode: str = "RGB") -> tuple[torch.Tensor, torch.Tensor, dict]:
     """One pinhole render. viewmat [4, 4], K [3, 3] -> (render [H, W, X], alpha [H, W, 1], meta for C = 1)."""
-    out, alpha, meta = render.rasterization(*gmap.render_args(), viewmat[None], K[None], width, height,
-                                            render_mode=render_mode, **raster_kwargs(cfg))
+    args = gmap.render_args()
+    out, alpha, meta = render.rasterization(*args, viewmat[None].to(args[0].device, non_blocking=True), K[None],
+                                            width, height, render_mode=render_mode, **raster_kwargs(cfg))
     return out[0], alpha[0], meta
 
 
@@ -103,13 +109,21 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
 def render_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
                     width: int, height: int, ctx: ExposureContext, cfg: Config) -> blur.BlurredRender:
     """The modelled observation: the exposure integral (blur model) or one sharp render at T_start (A0)."""
-    if not cfg.method.blur_model:
-        out, alpha, meta = render.rasterization(*gmap.render_args(), viewmat_start[None], K[None], width, height,
-                                                **raster_kwargs(cfg))
-        times = torch.full((1,), 0.5, dtype=viewmat_start.dtype, device=viewmat_start.device)
-        return blur.BlurredRender(out[0], out, alpha, meta, times, viewmat_start[None])
-    return blur.render_blurred(*gmap.render_args(), viewmat_start, viewmat_end, K, width, height, ctx.n_samples,
-                               covars2d_add=ctx.covars2d_add, **raster_kwargs(cfg))
+    return render_exposures(gmap, [(viewmat_start, viewmat_end, ctx)], K, width, height, cfg)[0][0]
+
+
+def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torch.Tensor, ExposureContext]],
+                     K: torch.Tensor, width: int, height: int, cfg: Config) -> tuple[list[blur.BlurredRender], dict]:
+    """`render_exposure` for several (viewmat_start [4, 4], viewmat_end [4, 4], ctx) at once, in one
+    rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames."""
+    parts = []
+    for vs, ve, ctx in exposures:
+        if cfg.method.blur_model:
+            times = blur.sample_times(ctx.n_samples, dtype=vs.dtype, device=vs.device)
+            parts.append((blur.subframe_viewmats(vs, ve, times), times, ctx.covars2d_add))
+        else:
+            parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
+    return blur.render_exposures(*gmap.render_args(), parts, K, width, height, **raster_kwargs(cfg))
 
 
 def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,

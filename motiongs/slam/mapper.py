@@ -149,7 +149,7 @@ class Mapper:
         v = torch.div(pix, self.width, rounding_mode="floor").float() + 0.5
         K = self.K
         cam = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1) * depth[:, None]
-        c2w = lie.se3_inverse(viewmat)
+        c2w = lie.se3_inverse(viewmat).to(self.device)  # poses may live on the host
         world = cam @ c2w[:3, :3].T + c2w[:3, 3]
         spacing = (self.width * self.height / n) ** 0.5  # pixels between neighbouring samples
         scales = self.cfg.mapping.init_scale_spacing * spacing * depth / K[0, 0]
@@ -175,18 +175,18 @@ class Mapper:
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
                 total = cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
-                means2d = []
-                for kf in selection:
-                    term, meta = self._keyframe_loss(kf)
-                    total = total + term / len(selection)
-                    if meta["means2d"].requires_grad:
-                        meta["means2d"].retain_grad()
-                        means2d.append(meta)
+                # every selected keyframe's sub-frames in one rasterizer call
+                renders, meta = exposure.render_exposures(self.gmap, [self._exposure(kf) for kf in selection],
+                                                          self.K, self.width, self.height, cfg)
+                for kf, result in zip(selection, renders):
+                    total = total + self._keyframe_loss(kf, result) / len(selection)
+                if meta["means2d"].requires_grad:
+                    meta["means2d"].retain_grad()
                 total.backward()
                 self.opt.step()
                 if pose_opt is not None:
                     pose_opt.step()
-                self._accumulate_densify_stats(means2d)
+                self._accumulate_densify_stats(meta, [len(r.times) for r in renders])
                 self.iteration += 1
                 last = total.detach()  # read once after the loop: no host sync per iteration
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
@@ -222,7 +222,8 @@ class Mapper:
             chosen += [others[int(j)] for j in order]
         return [self.keyframes[i] for i in chosen]
 
-    def _keyframe_loss(self, kf: Keyframe) -> tuple[torch.Tensor, dict]:
+    def _exposure(self, kf: Keyframe) -> tuple[torch.Tensor, torch.Tensor, exposure.ExposureContext]:
+        """(viewmat_start, viewmat_end, event context) of a keyframe as the BA renders it."""
         cfg = self.cfg
         vs, ve = kf.viewmats()
         if kf.frame_index == self.keyframes[0].frame_index:
@@ -233,7 +234,11 @@ class Mapper:
             kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg)
             kf.ctx_version = self.version
-        result = exposure.render_exposure(self.gmap, vs, ve, self.K, self.width, self.height, kf.ctx, cfg)
+        return vs, ve, kf.ctx
+
+    def _keyframe_loss(self, kf: Keyframe, result) -> torch.Tensor:
+        """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender)."""
+        cfg = self.cfg
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         if kf.weight is None:  # the image never changes
             kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
@@ -244,18 +249,20 @@ class Mapper:
             total = total + cfg.loss.lambda_evt * terms["event"]
         if "shape" in terms:
             total = total + cfg.loss.lambda_shape * terms["shape"]
-        return total, result.meta
+        return total
 
-    def _accumulate_densify_stats(self, metas: list[dict]) -> None:
-        """Screen-space mean gradients in 3DGS' normalisation (pixels scaled by half the image size)."""
-        half = self._half
-        for meta in metas:
-            g = meta["means2d"].grad
-            if g is None:
-                continue
-            norm = (g * half).sum(0).norm(dim=-1)  # [N] summed over the exposure's sub-frames
-            seen = (meta["radii"] > 0).any(-1).any(0)
+    def _accumulate_densify_stats(self, meta: dict, counts: list[int]) -> None:
+        """Screen-space mean gradients in 3DGS' normalisation (pixels scaled by half the image size), one
+        observation per keyframe: ``meta`` of all sub-frames, ``counts`` of them per keyframe in order."""
+        g = meta["means2d"].grad  # [C, N, 2]
+        if g is None:
+            return
+        a = 0
+        for n in counts:
+            norm = (g[a:a + n] * self._half).sum(0).norm(dim=-1)  # [N] summed over the exposure's sub-frames
+            seen = (meta["radii"][a:a + n] > 0).any(-1).any(0)
             self.gmap.accumulate_grad(norm, seen)
+            a += n
 
     def densify(self) -> None:
         m = self.cfg.mapping
@@ -294,7 +301,7 @@ class Mapper:
             for k in state["keyframes"]:
                 image, events = load_keyframe(k["frame_index"])
                 self.keyframes.append(Keyframe(k["frame_index"], image, events, k["t_start"], k["t_end"],
-                                               k["base"].to(dev), k["brightness"].to(dev), k["visible"].to(dev)))
+                                               k["base"], k["brightness"].to(dev), k["visible"].to(dev)))
             self.window = KeyframeWindow(self.cfg.keyframes)
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}

@@ -139,7 +139,7 @@ class SLAM:
         f = self.seq.frames[i]
         image, events = self.image(i), self.events(i)
         if i == 0 and not self.mapper.keyframes:
-            eye = torch.eye(4, device=self.device)
+            eye = torch.eye(4, device=exposure.POSE_DEVICE)
             self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye)
             self._last_kf_visible = self.mapper.keyframes[0].visible
             self.state.records[i] = FrameRecord(eye, eye, torch.zeros(2, device=self.device), keyframe=True)
@@ -218,8 +218,9 @@ class SLAM:
         self.state.seconds = float(state["seconds"])
         self._last_kf_visible = self.mapper.keyframes[-1].visible
         self.state.records = {
-            int(i): FrameRecord(**{**r, "viewmat_start": r["viewmat_start"].to(dev),
-                                   "viewmat_end": r["viewmat_end"].to(dev), "brightness": r["brightness"].to(dev)})
+            int(i): FrameRecord(**{**r, "viewmat_start": r["viewmat_start"].to(exposure.POSE_DEVICE),
+                                   "viewmat_end": r["viewmat_end"].to(exposure.POSE_DEVICE),
+                                   "brightness": r["brightness"].to(dev)})
             for i, r in state["records"].items()}
         return int(state["next_frame"])
 
@@ -229,7 +230,7 @@ def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.devi
     (the pose the map's first keyframe had)."""
     slam = SLAM(seq, cfg, device, progress)
     frozen = gmap.detached()
-    eye = torch.eye(4, device=device)
+    eye = torch.eye(4, device=exposure.POSE_DEVICE)
     t0 = time.perf_counter()
     for i in range(slam.n_frames):
         image, events = slam.image(i), slam.events(i)

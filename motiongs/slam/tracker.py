@@ -80,8 +80,11 @@ class Tracker:
                                        tc.grad_min).float()
 
         n_poses = 2 if blur_model else 1
-        rho = torch.zeros(n_poses, 3, device=dev, requires_grad=True)  # translation parts
-        omega = torch.zeros(n_poses, 3, device=dev, requires_grad=True)  # rotation parts
+        # the pose parameters live with the initial poses (the SLAM system keeps them on the host: the
+        # pose maths is a few 4x4 products there, and the update test below then reads no device value)
+        pdev = init_start.device
+        rho = torch.zeros(n_poses, 3, device=pdev, requires_grad=True)  # translation parts
+        omega = torch.zeros(n_poses, 3, device=pdev, requires_grad=True)  # rotation parts
         ab = (brightness.detach().clone() if brightness is not None else torch.zeros(2, device=dev))
         ab.requires_grad_(True)
         opt = torch.optim.Adam([{"params": [rho], "lr": tc.lr_trans}, {"params": [omega], "lr": tc.lr_rot},
