@@ -1,9 +1,11 @@
 """The SLAM system's checkpoints: a run resumed from its checkpoint continues at the saved frame with
 the saved map and poses. And the concurrent front-end/back-end mode runs a sequence to the end."""
 
+import pytest
 import torch
 
 from motiongs.data.sequence import read_sequence
+from motiongs.errors import DataError
 from motiongs.sim.demo import demo_sequence
 from motiongs.slam.config import load_config
 from motiongs.slam.system import CHECKPOINT, SLAM
@@ -54,3 +56,26 @@ def test_downscale_scales_images_intrinsics_and_events(tmp_path, device):
     one_per_block = (full.x % 2 == 0) & (full.y % 2 == 0)  # the events of one source pixel per 2x2 block
     assert len(ev) == int(one_per_block.sum()) > 0 and ev.x.max() < 16 and ev.y.max() < 12
     assert (ev.x == full.x[one_per_block] // 2).all() and (ev.t == full.t[one_per_block]).all()
+
+
+def test_depth_input_seeds_gaussians_at_the_measured_depth(tmp_path, device):
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a0", ["system.depth_input=true", "system.downscale=2"]), device)
+    depth = slam.depth(0)  # [12, 16], the ground truth taken to the working resolution
+    assert depth.shape == (12, 16) and bool((depth > 0).all())
+    slam.mapper.initialise(0, slam.image(0), None, 0.0, 0.0, torch.eye(4), iters=0, depth=depth)
+    means = slam.mapper.gmap.means.detach()  # frame 0 is the identity: world = camera coordinates
+    uv = means @ slam.K.T
+    u, v = (uv[:, 0] / uv[:, 2]).floor().long(), (uv[:, 1] / uv[:, 2]).floor().long()
+    torch.testing.assert_close(means[:, 2], depth[v, u])
+    # monocular (the default) seeds around init_depth_mean instead
+    mono = SLAM(seq, load_config("a0", ["system.downscale=2"]), device)
+    assert mono.depth(0) is None
+
+
+def test_depth_input_without_depth_maps_is_a_clear_error(tmp_path, device):
+    root = demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device))
+    for f in (root / "depth").iterdir():
+        f.unlink()
+    with pytest.raises(DataError, match="depth_input needs a depth map"):
+        SLAM(read_sequence(root), load_config("a0", ["system.depth_input=true"]), device)

@@ -157,6 +157,9 @@ class SystemConfig:
     save_renders: bool = True
     input: str = "blurred"  # "blurred" frames, or "sharp" ground truth (the upper-bound reference row)
     max_frames: int = 0  # 0 = all frames
+    # RGB-D mode: seed new Gaussians at the sequence's depth maps (metres) instead of random (frame 0)
+    # or rendered depths; monocular (False) is the default and the paper's setting
+    depth_input: bool = False
     downscale: int = 1  # track and map at 1/downscale of the resolution (evaluation renders stay full size)
     checkpoint_every: int = 10  # frames between checkpoints for --resume (0 = never)
     progress: bool = True  # live display on a terminal

@@ -83,15 +83,21 @@ class Mapper:
             return self.gmap.detached()
 
     def initialise(self, frame_index: int, image: torch.Tensor, events: EventStream | None, t_start: float,
-                   t_end: float, viewmat: torch.Tensor, iters: int | None = None) -> None:
+                   t_end: float, viewmat: torch.Tensor, iters: int | None = None,
+                   depth: torch.Tensor | None = None) -> None:
         """Frame 0: depths drawn from N(init_depth_mean, init_depth_std^2) (MonoGS' monocular choice: no
         depth is known; the map's scale is fixed by this mean), twice the keyframe density, then
-        ``init_iters`` BA iterations on this keyframe alone."""
+        ``init_iters`` BA iterations on this keyframe alone. ``depth`` [H, W] (RGB-D mode): seeds at the
+        measured depths instead, where they are valid."""
         m = self.cfg.mapping
         with self.lock:
             n = max(1, self.width * self.height * 2 // m.sample_stride)
-            depth = m.init_depth_mean + m.init_depth_std * torch.randn(n, generator=self.gen)
-            self._insert(image, viewmat, depth.clamp_min(m.min_depth_fraction * m.init_depth_mean).to(self.device), n)
+            seeds = m.init_depth_mean + m.init_depth_std * torch.randn(n, generator=self.gen)
+            seeds = seeds.clamp_min(m.min_depth_fraction * m.init_depth_mean).to(self.device)
+            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+            if depth is not None:
+                seeds = _measured_or(depth, pix, seeds)
+            self._insert(image, viewmat, seeds, n, pix)
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
@@ -102,8 +108,9 @@ class Mapper:
 
     def add_keyframe(self, frame_index: int, image: torch.Tensor, events: EventStream | None, t_start: float,
                      t_end: float, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor,
-                     brightness: torch.Tensor, visible: torch.Tensor) -> None:
-        """A new keyframe: Gaussians from its rendered depth, then into the window (may evict)."""
+                     brightness: torch.Tensor, visible: torch.Tensor, depth: torch.Tensor | None = None) -> None:
+        """A new keyframe: Gaussians from its rendered depth (or its measured ``depth`` [H, W] where valid,
+        RGB-D mode), then into the window (may evict)."""
         m = self.cfg.mapping
         with self.lock:
             mid = exposure.mid_pose(viewmat_start, viewmat_end)
@@ -117,8 +124,10 @@ class Mapper:
             covered = alpha[..., 0].reshape(-1)[pix] > m.opaque_alpha
             keep = ~covered | (torch.rand(n, generator=self.gen).to(self.device) < m.covered_seed_fraction)
             pix = pix[keep]
-            depth = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
-            self._insert(image, mid, depth, n, pix)
+            seeds = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
+            if depth is not None:
+                seeds = _measured_or(depth, pix, seeds)
+            self._insert(image, mid, seeds, n, pix)
             kf = Keyframe(frame_index, image, events, t_start, t_end,
                           torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible)
             self.keyframes.append(kf)
@@ -140,11 +149,9 @@ class Mapper:
         return torch.where(solid[pix], d[pix], fill)
 
     def _insert(self, image: torch.Tensor, viewmat: torch.Tensor, depth: torch.Tensor, n: int,
-                pix: torch.Tensor | None = None) -> None:
-        """Back-project pixels ``pix`` [n] (random when None) at ``depth`` [n] from ``viewmat`` [4, 4]:
-        isotropic Gaussians as wide as their share of the image (sqrt(H W / n) pixels apart)."""
-        if pix is None:
-            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+                pix: torch.Tensor) -> None:
+        """Back-project pixels ``pix`` [n'] at ``depth`` [n'] from ``viewmat`` [4, 4]: isotropic Gaussians
+        as wide as a share 1/n of the image (sqrt(H W / n) pixels apart)."""
         u = (pix % self.width).float() + 0.5
         v = torch.div(pix, self.width, rounding_mode="floor").float() + 0.5
         K = self.K
@@ -306,3 +313,9 @@ class Mapper:
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}
             self.version += 1
+
+
+def _measured_or(depth: torch.Tensor, pix: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """The measured depth [H, W] at pixels ``pix`` [n] where it is valid (finite, > 0), else ``fallback`` [n]."""
+    d = depth.reshape(-1)[pix]
+    return torch.where(torch.isfinite(d) & (d > 0), d, fallback)

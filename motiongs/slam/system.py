@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from motiongs import lie
-from motiongs.data.sequence import load_frame_image, load_sharp_image
+from motiongs.data.sequence import load_frame_depth, load_frame_image, load_sharp_image
 from motiongs.data.types import Sequence
 from motiongs.errors import DataError
 from motiongs.events.stream import EventStream
@@ -76,6 +76,8 @@ class SLAM:
         self.n_frames = min(n, cfg.system.max_frames) if cfg.system.max_frames > 0 else n
         if cfg.system.input == "sharp" and any(f.sharp_path is None for f in seq.frames[: self.n_frames]):
             raise DataError(seq.root, "system.input=sharp needs the sharp ground-truth images (sharp.txt)")
+        if cfg.system.depth_input and any(f.depth_path is None for f in seq.frames[: self.n_frames]):
+            raise DataError(seq.root, "system.depth_input needs a depth map for every frame (depth/<image>.npy|png)")
         self.uses_events = cfg.method.blur_model and cfg.method.event_loss
         if self.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
@@ -97,6 +99,14 @@ class SLAM:
         if img.shape[:2] != (self.height, self.width):
             img = cv2.resize(img, (self.width, self.height), interpolation=cv2.INTER_AREA)
         return torch.from_numpy(np.ascontiguousarray(img)).float().to(self.device)
+
+    def depth(self, i: int) -> torch.Tensor | None:  # [H, W] metres, or None in monocular mode
+        if not self.cfg.system.depth_input:
+            return None
+        d = load_frame_depth(self.seq, self.seq.frames[i])
+        if d.shape != (self.height, self.width):  # nearest: averaging would invent depths across edges
+            d = cv2.resize(d, (self.width, self.height), interpolation=cv2.INTER_NEAREST)
+        return torch.from_numpy(np.ascontiguousarray(d)).float().to(self.device)
 
     def events(self, i: int):
         if not self.uses_events:
@@ -140,7 +150,7 @@ class SLAM:
         image, events = self.image(i), self.events(i)
         if i == 0 and not self.mapper.keyframes:
             eye = torch.eye(4, device=exposure.POSE_DEVICE)
-            self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye)
+            self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye, depth=self.depth(i))
             self._last_kf_visible = self.mapper.keyframes[0].visible
             self.state.records[i] = FrameRecord(eye, eye, torch.zeros(2, device=self.device), keyframe=True)
             self.state.keyframes.append(i)
@@ -158,7 +168,7 @@ class SLAM:
             self.state.keyframes.append(i)
             self._last_kf_visible = res.visible
             job = (i, image, events, f.t_start, f.t_end, res.viewmat_start, res.viewmat_end, res.brightness,
-                   res.visible)
+                   res.visible, self.depth(i))
             if backend is None:
                 self.mapper.add_keyframe(*job)
                 self.mapper.optimise(self.cfg.mapping.iters)
