@@ -36,9 +36,11 @@ def rgb_to_sh_dc(rgb: torch.Tensor) -> torch.Tensor:
 class GaussianMap:
     """N 3D Gaussians. ``params`` maps each name in NAMES to a leaf tensor that requires grad:
     means [N, 3], quats [N, 4] wxyz (unnormalised), log_scales [N, 3], opacity_logits [N], sh_dc [N, 3].
+    ``origin`` [N] int64: the keyframe that inserted each Gaussian (-1: unknown); clones and split
+    children inherit their parent's, so the mapper can tell new Gaussians from confirmed ones.
     """
 
-    def __init__(self, means, quats, log_scales, opacity_logits, sh_dc):
+    def __init__(self, means, quats, log_scales, opacity_logits, sh_dc, origin: torch.Tensor | None = None):
         self.params: dict[str, torch.Tensor] = {}
         for name, value in zip(NAMES, (means, quats, log_scales, opacity_logits, sh_dc)):
             self.params[name] = value.detach().float().contiguous().requires_grad_(True)
@@ -46,6 +48,8 @@ class GaussianMap:
         # densification statistics: accumulated screen-space gradient norm and how often it was seen
         self.grad_accum = torch.zeros(n, device=self.device)  # [N]
         self.grad_count = torch.zeros(n, device=self.device)  # [N]
+        self.origin = (torch.full((n,), -1, dtype=torch.int64, device=self.device) if origin is None
+                       else origin.to(device=self.device, dtype=torch.int64).clone())  # [N]
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -99,7 +103,7 @@ class GaussianMap:
 
     def detached(self) -> GaussianMap:
         """A frozen copy (the tracker's view of the map while the mapper keeps optimising)."""
-        copy = GaussianMap(*(self.params[n].detach().clone() for n in NAMES))
+        copy = GaussianMap(*(self.params[n].detach().clone() for n in NAMES), origin=self.origin)
         for p in copy.params.values():
             p.requires_grad_(False)
         return copy
@@ -132,12 +136,13 @@ class GaussianMap:
         self._replace(new, optimizer, pad)
         self.grad_accum = torch.cat([self.grad_accum, self.grad_accum.new_zeros(n_new)])
         self.grad_count = torch.cat([self.grad_count, self.grad_count.new_zeros(n_new)])
+        self.origin = torch.cat([self.origin, other.origin.to(self.device)])
 
     def keep(self, mask: torch.Tensor, optimizer: torch.optim.Optimizer | None = None) -> None:
         """Keep only the Gaussians where ``mask`` [N] is true."""
         new = {n: self.params[n].detach()[mask] for n in NAMES}
         self._replace(new, optimizer, lambda name, m: m[mask])
-        self.grad_accum, self.grad_count = self.grad_accum[mask], self.grad_count[mask]
+        self.grad_accum, self.grad_count, self.origin = self.grad_accum[mask], self.grad_count[mask], self.origin[mask]
 
     # ------------------------------------------------------------------ densify / prune
     def accumulate_grad(self, grad_norm: torch.Tensor, seen: torch.Tensor) -> None:
@@ -163,7 +168,7 @@ class GaussianMap:
         n_clone, n_split = int(clone.sum()), int(split.sum())
         additions = []
         if n_clone:
-            additions.append(GaussianMap(*(self.params[n].detach()[clone] for n in NAMES)))
+            additions.append(GaussianMap(*(self.params[n].detach()[clone] for n in NAMES), origin=self.origin[clone]))
         if n_split:
             additions.append(self._split_children(split, generator))
         for extra in additions:
@@ -184,15 +189,16 @@ class GaussianMap:
         scales = p["log_scales"].exp()  # [2M, 3]
         noise = torch.randn(scales.shape, generator=generator, device="cpu").to(scales.device)
         offsets = (quat_to_rotmat(p["quats"]) @ (noise * scales)[..., None])[..., 0]
-        return GaussianMap(p["means"] + offsets, p["quats"], (scales / 1.6).log(), p["opacity_logits"], p["sh_dc"])
+        return GaussianMap(p["means"] + offsets, p["quats"], (scales / 1.6).log(), p["opacity_logits"], p["sh_dc"],
+                           origin=self.origin[mask].repeat(2))
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, torch.Tensor]:
-        return {n: self.params[n].detach().cpu() for n in NAMES}
+        return {**{n: self.params[n].detach().cpu() for n in NAMES}, "origin": self.origin.cpu()}
 
     @classmethod
     def from_state_dict(cls, state: dict[str, torch.Tensor], device) -> GaussianMap:
-        return cls(*(state[n].to(device) for n in NAMES))
+        return cls(*(state[n].to(device) for n in NAMES), origin=state.get("origin"))
 
     def save_ply(self, path: str | Path) -> None:
         """Standard 3DGS layout (binary little endian, float32): x y z nx ny nz f_dc_0..2 opacity

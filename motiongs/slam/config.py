@@ -145,6 +145,12 @@ class MappingConfig:
     split_scale: float = 0.05
     prune_scale: float = 0.3  # prune Gaussians larger than this x scene extent
     max_gaussians: int = 200_000
+    # MonoGS' monocular pruning: once the window is full, Gaussians inserted by its newest
+    # `unconfirmed_keyframes` keyframes that at most `min_covisible` window keyframes see in their BA
+    # renders are removed (the first time it fills: all Gaussians). A seed at a wrong (guessed) depth
+    # is seen only from the views near the one that made it. 0 = off
+    min_covisible: int = 0
+    unconfirmed_keyframes: int = 3
     final_refine_iters: int = 100
 
 

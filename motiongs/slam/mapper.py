@@ -37,6 +37,7 @@ class Keyframe:
     ctx: exposure.ExposureContext | None = None  # event context for the map version ``ctx_version``
     ctx_version: int = -1
     weight: torch.Tensor | None = None  # [H, W] photometric mask of ``image`` (not dark), built once
+    seen: torch.Tensor | None = None  # [N] bool, Gaussians its last BA render blended (None: stale)
 
     def __post_init__(self):
         self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
@@ -71,6 +72,8 @@ class Mapper:
         self.iteration = 0  # BA iterations so far (densify schedule)
         self.version = 0  # bumped whenever the map changes structure (event contexts go stale)
         self._half = torch.tensor([0.5 * width, 0.5 * height], device=self.device)  # densify normalisation
+        self._prune_due = False  # a keyframe was added: check the covisibility once its BA round is done
+        self._window_filled = False  # the window has been full once (covisibility pruning then narrows)
 
     # ------------------------------------------------------------------ set-up
     def _lrs(self) -> dict[str, float]:
@@ -97,7 +100,7 @@ class Mapper:
             pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
             if depth is not None:
                 seeds = _measured_or(depth, pix, seeds)
-            self._insert(image, viewmat, seeds, n, pix)
+            self._insert(image, viewmat, seeds, n, pix, origin=0)
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
@@ -127,12 +130,13 @@ class Mapper:
             seeds = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
             if depth is not None:
                 seeds = _measured_or(depth, pix, seeds)
-            self._insert(image, mid, seeds, n, pix)
+            self._insert(image, mid, seeds, n, pix, origin=len(self.keyframes))
             kf = Keyframe(frame_index, image, events, t_start, t_end,
                           torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible)
             self.keyframes.append(kf)
             self.window.add(len(self.keyframes) - 1, visible)
             self.version += 1
+            self._prune_due = True
 
     def _depth_at(self, depth: torch.Tensor, alpha: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         """Rendered depth where the map is opaque (alpha > opaque_alpha); elsewhere the median opaque depth with
@@ -149,9 +153,9 @@ class Mapper:
         return torch.where(solid[pix], d[pix], fill)
 
     def _insert(self, image: torch.Tensor, viewmat: torch.Tensor, depth: torch.Tensor, n: int,
-                pix: torch.Tensor) -> None:
+                pix: torch.Tensor, origin: int) -> None:
         """Back-project pixels ``pix`` [n'] at ``depth`` [n'] from ``viewmat`` [4, 4]: isotropic Gaussians
-        as wide as a share 1/n of the image (sqrt(H W / n) pixels apart)."""
+        as wide as a share 1/n of the image (sqrt(H W / n) pixels apart), made by keyframe ``origin``."""
         u = (pix % self.width).float() + 0.5
         v = torch.div(pix, self.width, rounding_mode="floor").float() + 0.5
         K = self.K
@@ -162,6 +166,7 @@ class Mapper:
         scales = self.cfg.mapping.init_scale_spacing * spacing * depth / K[0, 0]
         rgb = image.reshape(-1, 3)[pix]
         new = GaussianMap.from_points(world, rgb, scales, self.cfg.mapping.init_opacity)
+        new.origin.fill_(origin)
         self.gmap.append(new, self.opt)
 
     # ------------------------------------------------------------------ bundle adjustment
@@ -187,6 +192,7 @@ class Mapper:
                                                           self.K, self.width, self.height, cfg)
                 for kf, result in zip(selection, renders):
                     total = total + self._keyframe_loss(kf, result) / len(selection)
+                    kf.seen = (result.meta["n_touched"] > 0).any(0)
                 if meta["means2d"].requires_grad:
                     meta["means2d"].retain_grad()
                 total.backward()
@@ -201,7 +207,30 @@ class Mapper:
         with self.lock:
             for kf in pose_kfs:
                 kf.fold(cfg.method.blur_model)
+            if self._prune_due and not refine:
+                self._prune_due = False
+                self._prune_unconfirmed()
         return float(last)
+
+    def _prune_unconfirmed(self) -> None:
+        """MonoGS' monocular covisibility pruning (see MappingConfig.min_covisible)."""
+        m, ids = self.cfg.mapping, self.window.ids
+        if m.min_covisible <= 0 or len(ids) < self.cfg.keyframes.window:
+            return
+        seen = [self.keyframes[i].seen for i in ids]
+        if any(v is None for v in seen):  # stale after a densify: wait for the next keyframe
+            return
+        n = len(self.gmap)
+        views = sum(_padded(v, n).int() for v in seen)  # [N] window keyframes that see each Gaussian
+        if self._window_filled:
+            candidates = self.gmap.origin >= sorted(ids)[-max(1, min(m.unconfirmed_keyframes, len(ids)))]
+        else:  # the first time the window is full every Gaussian must be confirmed
+            candidates = torch.ones(n, dtype=torch.bool, device=self.device)
+            self._window_filled = True
+        drop = candidates & (views <= m.min_covisible)
+        if bool(drop.any()):
+            self.gmap.keep(~drop, self.opt)
+            self._reindex(~drop)
 
     def _pose_keyframes(self) -> list[Keyframe]:
         """The newest pose_window keyframes of the window; keyframe 0's start pose fixes the gauge."""
@@ -276,12 +305,19 @@ class Mapper:
         with self.lock:
             *_, keep = self.gmap.densify_and_prune(m.densify_grad, self.extent, m.split_scale, m.prune_opacity,
                                                    m.prune_scale, m.max_gaussians, self.opt, self.gen)
-            self.window.remap(keep)
-            for kf in self.keyframes:
-                v = kf.visible
-                v = torch.cat([v, v.new_zeros(len(keep) - len(v))]) if len(v) < len(keep) else v
-                kf.visible = v[keep]
-            self.version += 1
+            self._reindex(keep)
+            for kf in self.keyframes:  # clones and children were never rendered
+                kf.seen = None
+
+    def _reindex(self, keep: torch.Tensor) -> None:
+        """The map kept the Gaussians where ``keep`` [N'] is true (N' counts any appended before): re-index
+        everything measured per Gaussian."""
+        self.window.remap(keep)
+        for kf in self.keyframes:
+            kf.visible = _padded(kf.visible, len(keep))[keep]
+            if kf.seen is not None:
+                kf.seen = _padded(kf.seen, len(keep))[keep]
+        self.version += 1
 
     def final_refine(self, iters: int) -> float:
         """Gaussians only, every keyframe in turn, poses fixed (MonoGS' final colour refinement)."""
@@ -291,6 +327,7 @@ class Mapper:
     def state_dict(self) -> dict:
         return {
             "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "window": list(self.window.ids),
+            "window_filled": self._window_filled,
             "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats()).detach().cpu(),
                            "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
                            "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
@@ -304,6 +341,7 @@ class Mapper:
             self.gmap = GaussianMap.from_state_dict(state["gaussians"], dev)
             self.opt = self.gmap.optimizer(self._lrs())
             self.iteration = int(state["iteration"])
+            self._window_filled = bool(state.get("window_filled", False))
             self.keyframes = []
             for k in state["keyframes"]:
                 image, events = load_keyframe(k["frame_index"])
@@ -319,3 +357,8 @@ def _measured_or(depth: torch.Tensor, pix: torch.Tensor, fallback: torch.Tensor)
     """The measured depth [H, W] at pixels ``pix`` [n] where it is valid (finite, > 0), else ``fallback`` [n]."""
     d = depth.reshape(-1)[pix]
     return torch.where(torch.isfinite(d) & (d > 0), d, fallback)
+
+
+def _padded(mask: torch.Tensor, n: int) -> torch.Tensor:
+    """A mask [n0] measured before Gaussians were appended, padded to [n] (the new ones: False)."""
+    return torch.cat([mask, mask.new_zeros(n - len(mask))]) if len(mask) < n else mask

@@ -1,0 +1,77 @@
+"""The mapper's structural bookkeeping: MonoGS' monocular covisibility pruning, and the origin tags
+(which keyframe made each Gaussian) it relies on, carried through densification."""
+
+import torch
+
+from motiongs.gaussians import GaussianMap
+from motiongs.slam.config import load_config
+from motiongs.slam.mapper import Keyframe, Mapper
+
+# views of six Gaussians (columns) by four window keyframes (rows)
+SEEN = torch.tensor([[1, 1, 1, 1, 1, 0], [1, 1, 0, 1, 1, 0], [1, 0, 0, 0, 1, 0], [1, 0, 0, 0, 1, 1]], dtype=torch.bool)
+ORIGIN = torch.tensor([0, 0, 1, 2, 3, 3])  # views per Gaussian: 4 2 1 2 4 1
+
+
+def _mapper(device, filled: bool) -> Mapper:
+    cfg = load_config("a0", ["keyframes.window=4", "mapping.min_covisible=2", "mapping.unconfirmed_keyframes=2"])
+    K = torch.tensor([[20.0, 0, 8], [0, 20, 6], [0, 0, 1]], device=device)
+    mapper = Mapper(cfg, K, 16, 12, torch.Generator().manual_seed(0))
+    n = len(ORIGIN)
+    means = torch.rand(n, 3, device=device) + torch.tensor([0.0, 0.0, 2.0], device=device)
+    mapper.gmap = GaussianMap.from_points(means, torch.rand(n, 3, device=device), torch.full((n,), 0.1, device=device), 0.5)
+    mapper.gmap.origin = ORIGIN.to(device)
+    mapper.opt = mapper.gmap.optimizer(mapper._lrs())
+    for i in range(4):
+        kf = Keyframe(i, torch.zeros(12, 16, 3, device=device), None, 0.0, 0.0, torch.eye(4).expand(2, 4, 4),
+                      torch.zeros(2, device=device), torch.ones(n, dtype=torch.bool, device=device))
+        kf.seen = SEEN[i].to(device)
+        mapper.keyframes.append(kf)
+        mapper.window.add(i, kf.visible)
+    mapper._window_filled = filled
+    return mapper
+
+
+def test_covisibility_pruning_drops_new_gaussians_that_few_keyframes_see(device):
+    mapper = _mapper(device, filled=True)
+    kept_means = mapper.gmap.means.detach()[[0, 1, 2, 4]]
+    mapper._prune_unconfirmed()
+    # candidates: made by the 2 newest keyframes (origin >= 2); of those, seen by <= 2 keyframes: #3 and #5
+    assert mapper.gmap.origin.tolist() == [0, 0, 1, 3]
+    torch.testing.assert_close(mapper.gmap.means.detach(), kept_means)
+    assert all(len(kf.visible) == 4 and len(kf.seen) == 4 for kf in mapper.keyframes)
+    assert mapper.keyframes[3].seen.tolist() == [True, False, False, True]
+    assert all(len(v) == 4 for v in mapper.window.visible.values())
+
+
+def test_covisibility_pruning_checks_every_gaussian_when_the_window_first_fills(device):
+    mapper = _mapper(device, filled=False)
+    mapper._prune_unconfirmed()
+    assert mapper.gmap.origin.tolist() == [0, 3]  # the two that all four keyframes see
+    assert mapper._window_filled
+
+
+def test_covisibility_pruning_waits_for_a_full_window_and_fresh_views(device):
+    mapper = _mapper(device, filled=True)
+    mapper.keyframes[1].seen = None  # stale (a densify happened after its last render)
+    mapper._prune_unconfirmed()
+    assert len(mapper.gmap) == len(ORIGIN)
+    mapper = _mapper(device, filled=True)
+    mapper.window.ids.pop()  # not full
+    mapper._prune_unconfirmed()
+    assert len(mapper.gmap) == len(ORIGIN)
+
+
+def test_origin_tags_survive_append_split_clone_and_prune(device):
+    n = 8
+    g = GaussianMap.from_points(torch.rand(n, 3, device=device) + 2, torch.rand(n, 3, device=device),
+                                torch.linspace(0.01, 0.2, n, device=device), 0.5)
+    g.origin = torch.arange(n, device=device)
+    g.accumulate_grad(torch.ones(n, device=device), torch.ones(n, dtype=torch.bool, device=device))
+    # every Gaussian is hot; the four largest (> 0.1 of the extent 1) split, the rest clone
+    cloned, split, pruned, keep = g.densify_and_prune(1e-3, 1.0, 0.1, 0.0, 10.0, 1000, None,
+                                                      torch.Generator().manual_seed(0))
+    assert (cloned, split) == (4, 4) and pruned == 4  # the split parents give way to their children
+    big = (torch.linspace(0.01, 0.2, n) > 0.1).nonzero()[:, 0].tolist()
+    small = [i for i in range(n) if i not in big]
+    assert g.origin.tolist() == small + small + big + big  # survivors, clones, then both children
+    assert len(g.state_dict()["origin"]) == len(g) == len(g.detached().origin)
