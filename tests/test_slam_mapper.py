@@ -18,7 +18,8 @@ def _mapper(device, filled: bool) -> Mapper:
     mapper = Mapper(cfg, K, 16, 12, torch.Generator().manual_seed(0))
     n = len(ORIGIN)
     means = torch.rand(n, 3, device=device) + torch.tensor([0.0, 0.0, 2.0], device=device)
-    mapper.gmap = GaussianMap.from_points(means, torch.rand(n, 3, device=device), torch.full((n,), 0.1, device=device), 0.5)
+    colours, scales = torch.rand(n, 3, device=device), torch.full((n,), 0.1, device=device)
+    mapper.gmap = GaussianMap.from_points(means, colours, scales, 0.5)
     mapper.gmap.origin = ORIGIN.to(device)
     mapper.opt = mapper.gmap.optimizer(mapper._lrs())
     for i in range(4):
@@ -75,3 +76,26 @@ def test_origin_tags_survive_append_split_clone_and_prune(device):
     small = [i for i in range(n) if i not in big]
     assert g.origin.tolist() == small + small + big + big  # survivors, clones, then both children
     assert len(g.state_dict()["origin"]) == len(g) == len(g.detached().origin)
+
+
+def test_shape_prior_trains_the_blur_addend_not_the_geometry(tmp_path, device):
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a3", ["mapping.init_iters=0"]), device)
+    f = seq.frames[1]  # a frame with motion in its exposure: its events give the Gaussians a streak
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    mapper = slam.mapper
+    kf = mapper.keyframes[0]
+    vs, ve, ctx = mapper._exposure(kf)
+    assert ctx.streak is not None and ctx.streak.requires_grad and bool((ctx.streak > 0).any())
+    renders, _ = exposure.render_exposures(mapper.gmap, [(vs, ve, ctx)], mapper.K, mapper.width, mapper.height,
+                                           mapper.cfg)
+    shape = exposure.event_terms(renders[0], ctx, mapper.cfg, kf.image)["shape"]
+    shape.backward()
+    assert ctx.streak.grad is not None and float(ctx.streak.grad.abs().sum()) > 0
+    for name, p in mapper.gmap.params.items():  # L_shape leaves the 3D Gaussians alone
+        assert p.grad is None or float(p.grad.abs().sum()) == 0.0, name

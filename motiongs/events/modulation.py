@@ -70,20 +70,40 @@ def shape_loss(covars2d_hat: torch.Tensor, prior: torch.Tensor, visible: torch.T
 
 
 @torch.no_grad()
-def blur_covariance_addend(stats: MotionStats, covars2d: torch.Tensor, cfg: EventConfig,
-                           n_subframes: int = 1) -> torch.Tensor:
-    """Delta-Sigma (eq. 7) in the image plane: the part of the prior that is motion, (kappa^2 - 1)
-    sigma_perp^2 u u^T, bounded by ``cfg.max_blur_var`` through b_max tanh(b / b_max), and divided by
-    (n_subframes - 1)^2 when the exposure integral already renders ``n_subframes`` poses: each
-    sub-frame then only needs the streak between neighbouring samples. Positive semi-definite, rank 1.
-    The same addend serves every sub-frame: expand it to [C, N, 2, 2] for ``covars2d_add``."""
-    # covars2d [N, 2, 2] -> [N, 2, 2]
+def blur_streak(stats: MotionStats, covars2d: torch.Tensor, cfg: EventConfig, n_subframes: int = 1) -> torch.Tensor:
+    """The measured streak variance (px^2, unbounded) along the motion of each Gaussian: the part of the
+    prior that is motion, (kappa^2 - 1) sigma_perp^2, divided by (n_subframes - 1)^2 when the exposure
+    integral already renders ``n_subframes`` poses (each sub-frame then only needs the streak between
+    neighbouring samples)."""
+    # covars2d [N, 2, 2] -> [N]
     if n_subframes < 1:
         raise ValueError(f"n_subframes must be >= 1, got {n_subframes}")
-    if not cfg.max_blur_var > 0:
-        raise ConfigError(f"events.max_blur_var must be > 0, got {cfg.max_blur_var}")
     s2 = _sigma_perp2(covars2d.detach(), cfg)
     kappa = 1.0 + cfg.beta * stats.nu.to(covars2d)
-    streak = (kappa**2 - 1.0) * s2 / max(n_subframes - 1, 1) ** 2
-    bound = cfg.max_blur_var * torch.tanh(streak / cfg.max_blur_var)
-    return bound[..., None, None] * _motion_axis(stats, covars2d)
+    return (kappa**2 - 1.0) * s2 / max(n_subframes - 1, 1) ** 2
+
+
+def motion_axis(stats: MotionStats, like: torch.Tensor) -> torch.Tensor:
+    """u u^T [N, 2, 2] of each Gaussian's motion direction u = (cos phi, sin phi)."""
+    return _motion_axis(stats, like)
+
+
+def bounded_addend(streak: torch.Tensor, axis: torch.Tensor, cfg: EventConfig) -> torch.Tensor:
+    """Delta-Sigma (eq. 7) in the image plane from a streak variance [N] along ``axis`` [N, 2, 2]:
+    b_max tanh(b / b_max) u u^T, bounded by ``cfg.max_blur_var`` (the paper's "bounded via activation
+    functions"). Differentiable in ``streak``; positive semi-definite, rank 1."""
+    if not cfg.max_blur_var > 0:
+        raise ConfigError(f"events.max_blur_var must be > 0, got {cfg.max_blur_var}")
+    bound = cfg.max_blur_var * torch.tanh(streak.clamp_min(0) / cfg.max_blur_var)
+    return bound[..., None, None] * axis
+
+
+@torch.no_grad()
+def blur_covariance_addend(stats: MotionStats, covars2d: torch.Tensor, cfg: EventConfig,
+                           n_subframes: int = 1) -> torch.Tensor:
+    """The measured Delta-Sigma: ``bounded_addend`` of ``blur_streak`` along the motion axis. The same
+    addend serves every sub-frame: expand it to [C, N, 2, 2] for ``covars2d_add``."""
+    # covars2d [N, 2, 2] -> [N, 2, 2]
+    if not cfg.max_blur_var > 0:
+        raise ConfigError(f"events.max_blur_var must be > 0, got {cfg.max_blur_var}")
+    return bounded_addend(blur_streak(stats, covars2d, cfg, n_subframes), _motion_axis(stats, covars2d), cfg)

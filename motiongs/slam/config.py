@@ -56,6 +56,9 @@ class EventConfig:
     sigma_perp: float = 1.0  # base std of the prior kernel across the motion, pixels
     sigma_perp_mode: str = "minor_axis"  # "minor_axis": sigma_perp^2 = the Gaussian's own minor variance; "fixed"
     max_blur_var: float = 25.0  # bound (px^2) of the blur covariance addend along the motion (eq. 7)
+    # Adam lr (px^2 per step) of the addend's streak variance in the window BA, learnt from the
+    # measurement on (eq. 7's Delta-Sigma "learnt indirectly through the shape prior"); 0 = keep measured
+    streak_lr: float = 0.1
     eps: float = 1e-6  # eq. 4 denominator guard
     contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
     grid_levels: int = 5  # hash-grid resolutions (cells 4..64 px, so large footprints stay O(few) cells)

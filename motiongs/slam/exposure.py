@@ -34,9 +34,35 @@ class ExposureContext:
     t_end: float
     stats: object | None = None  # events.MotionStats of the Gaussians (None when events are off)
     prior: torch.Tensor | None = None  # [N, 2, 2] event-aligned prior covariance (spatial modulation)
-    covars2d_add: torch.Tensor | None = None  # [N, 2, 2] blur addend for the renderer (spatial modulation)
+    # the renderer's blur addend (spatial modulation): streak variance [N] (px^2) along axis [N, 2, 2],
+    # measured from the events; the window BA learns the streak further (`learn_streak`)
+    streak: torch.Tensor | None = None
+    axis: torch.Tensor | None = None
+    event_cfg: object | None = None  # the EventConfig that bounds the addend
     visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
+    _streak_opt: object | None = None
+
+    @property
+    def covars2d_add(self) -> torch.Tensor | None:
+        """[N, 2, 2] Delta-Sigma of eq. 7 for the renderer, or None without spatial modulation."""
+        if self.streak is None:
+            return None
+        from motiongs.events import modulation
+
+        return modulation.bounded_addend(self.streak, self.axis, self.event_cfg)
+
+    def learn_streak(self, lr: float) -> None:
+        """Make the streak a parameter of its own Adam (the window BA): eq. 7's Delta-Sigma is learnt
+        through L_shape and the photometric loss, starting from the measurement."""
+        if self.streak is not None and lr > 0:
+            self.streak = self.streak.detach().clone().requires_grad_(True)
+            self._streak_opt = torch.optim.Adam([self.streak], lr=lr)
+
+    def step_streak(self) -> None:
+        if self._streak_opt is not None:
+            self._streak_opt.step()
+            self._streak_opt.zero_grad(set_to_none=True)
 
 
 class CachedArgs:
@@ -102,7 +128,8 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
         ctx.n_samples = blur.num_samples(speed, exposure, cfg.blur)
     if m.spatial_modulation:
         ctx.prior = modulation.spatial_prior(stats, covars2d, cfg.events)
-        ctx.covars2d_add = modulation.blur_covariance_addend(stats, covars2d, cfg.events, n_subframes=ctx.n_samples)
+        ctx.streak = modulation.blur_streak(stats, covars2d, cfg.events, n_subframes=ctx.n_samples)
+        ctx.axis, ctx.event_cfg = modulation.motion_axis(stats, covars2d), cfg.events
     return ctx
 
 
@@ -150,11 +177,16 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
     if ctx.prior is not None:
         from motiongs.events import modulation
 
-        # L_shape constrains the projection of the 3D Gaussian itself (the renderer's covars2d include
-        # the blur addend, which is fixed here): take the mid-exposure sub-frame, addend removed.
+        # L_shape compares the modulated kernel as rendered (mid-exposure sub-frame: the projected 3D
+        # Gaussian plus the addend) with the prior, and trains only the addend: the paper's "without
+        # altering its underlying 3D geometry" (Sigma = Sigma_base + Delta-Sigma, eq. after 6). Pulling the
+        # Gaussian itself towards a motion streak would blur the map (docs/results.md).
         mid = result.meta["covars2d"].shape[0] // 2
-        covars2d_hat = result.meta["covars2d"][mid]  # [N, 2, 2]
-        if ctx.covars2d_add is not None:
-            covars2d_hat = covars2d_hat - ctx.covars2d_add
-        terms["shape"] = modulation.shape_loss(covars2d_hat, ctx.prior, ctx.visible)
+        kernel = result.meta["covars2d"][mid]  # [N, 2, 2]
+        add = ctx.covars2d_add
+        if add is not None:
+            kernel = (kernel - add).detach() + add
+        else:
+            kernel = kernel.detach()
+        terms["shape"] = modulation.shape_loss(kernel, ctx.prior, ctx.visible)
     return terms

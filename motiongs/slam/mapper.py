@@ -199,6 +199,8 @@ class Mapper:
                 self.opt.step()
                 if pose_opt is not None:
                     pose_opt.step()
+                for kf in selection:
+                    kf.ctx.step_streak()
                 self._accumulate_densify_stats(meta, [len(r.times) for r in renders])
                 self.iteration += 1
                 last = total.detach()  # read once after the loop: no host sync per iteration
@@ -269,6 +271,7 @@ class Mapper:
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
             kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg)
+            kf.ctx.learn_streak(cfg.events.streak_lr)
             kf.ctx_version = self.version
         return vs, ve, kf.ctx
 
