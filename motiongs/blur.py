@@ -147,7 +147,7 @@ def render_exposures(
     and the rasterizer's meta for all C = sum n_k cameras (the mapper reads the means2d gradients
     from it)."""
     if K.shape != (3, 3):
-        raise ValueError(f"render_blurred: K must be [3, 3], got {list(K.shape)}")
+        raise ValueError(f"render_exposures: K must be [3, 3], got {list(K.shape)}")
     counts = [int(v.shape[0]) for v, _, _ in exposures]
     n_cams, n_gauss = sum(counts), means.shape[0]
     # non_blocking: a host-to-device copy from pageable memory is staged at once and waits for nothing
