@@ -73,6 +73,8 @@ def test_shipped_defaults_match_dataclasses():
     ("keyframes.window=2", "protect_newest"),
     ("system.device=tpu", "system.device"),
     ("tracking.converge_on=both", "converge_on"),
+    ("mapping.unconfirmed_keyframes=0", "unconfirmed_keyframes"),
+    ("events.streak_lr=-1", "streak_lr"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])

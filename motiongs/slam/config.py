@@ -309,6 +309,9 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
+        (cfg.mapping.min_covisible >= 0 and cfg.mapping.unconfirmed_keyframes >= 1,
+         "mapping: need min_covisible >= 0 and unconfirmed_keyframes >= 1"),
+        (cfg.events.streak_lr >= 0.0, "events.streak_lr must be >= 0"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]
