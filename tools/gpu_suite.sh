@@ -5,13 +5,14 @@
 #   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh prepare'   # simulate the suite, start MPS
 #   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh run 8.5'   # runs for 8.5 minutes; repeat
 #
-# Settings come from the environment: FRAMES (frames per sequence, default 60), JOBS (runs at once,
-# default 12), SUITE_SET (overrides for every run). Everything lives in /tmp on the machine, which
+# Settings come from the environment: FRAMES (frames simulated per sequence, default 50), JOBS (runs at
+# once, default 14), SUITE_SET (overrides for every run; default: mapped at half resolution, the first
+# 30 frames, the settings of docs/results.md section 1). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
-FRAMES=${FRAMES:-60}
-JOBS=${JOBS:-12}
-SUITE_SET=${SUITE_SET:-system.downscale=2}
+FRAMES=${FRAMES:-50}
+JOBS=${JOBS:-14}
+SUITE_SET=${SUITE_SET:-system.downscale=2 system.max_frames=30}
 SUITE=/tmp/motiongs-suite
 RUNS=/tmp/motiongs-suite-runs
 
