@@ -294,3 +294,49 @@ def test_poses_on_host_gaussians_on_device(rng, device):
     assert torch.allclose(out.image, ref.image, atol=1e-5)
     out.image.sum().backward()
     assert xi.grad is not None and xi.grad.abs().max() > 0
+
+
+def test_several_exposures_in_one_call_equal_separate_renders(rng, device, raster):
+    """`render_exposures` (the window BA's batched call): each exposure's render, its meta slice and the
+    gradients to the Gaussians, the poses and the addend equal those of one `render_blurred` per exposure,
+    with sub-frame counts that differ and an addend on only one of them."""
+    rasterize, dtype, tol = raster
+    g, K = scene(rng, dtype=dtype, device=device)
+    N = g["means"].shape[0]
+    counts = (3, 1, 5)
+    poses = [exposure_poses(rng, dtype=dtype, device=device) for _ in counts]
+    a = torch.randn(N, 2, 2, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
+    adds = [None, None, (0.5 * a @ a.transpose(-1, -2)).requires_grad_()]  # [N, 2, 2] PSD on the last
+    weights = torch.rand(len(counts), H, W, 3, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
+
+    def run(batched: bool):
+        gg = {k: v.detach().clone().requires_grad_() for k, v in g.items()}
+        xis = [torch.zeros(6, dtype=dtype, device=device, requires_grad=True) for _ in counts]
+        starts = [lie.apply_delta(T0, xi) for (T0, _), xi in zip(poses, xis)]
+        times = [blur.sample_times(n, dtype=dtype, device=device) for n in counts]
+        if batched:
+            parts = [(blur.subframe_viewmats(s, T1, t), t, add)
+                     for s, (_, T1), t, add in zip(starts, poses, times, adds)]
+            renders, meta = blur.render_exposures(**gg, exposures=parts, K=K, width=W, height=H, rasterizer=rasterize)
+            assert meta["means2d"].shape[0] == sum(counts)
+        else:
+            renders = [blur.render_blurred(**gg, viewmat_start=s, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+                                           covars2d_add=add, rasterizer=rasterize)
+                       for s, (_, T1), n, add in zip(starts, poses, counts, adds)]
+        loss = sum((w * r.image).sum() for w, r in zip(weights, renders))
+        if adds[2].grad is not None:
+            adds[2].grad = None
+        loss.backward()
+        grads = [gg[k].grad.clone() for k in ("means", "scales", "opacities", "colors")]
+        return renders, grads + [xi.grad.clone() for xi in xis] + [adds[2].grad.clone()]
+
+    batched, grads_b = run(True)
+    separate, grads_s = run(False)
+    for b, s, n in zip(batched, separate, counts):
+        assert b.subframes.shape[0] == n and b.meta["n_cameras"] == n
+        assert torch.allclose(b.image, s.image, atol=tol) and torch.allclose(b.alphas, s.alphas, atol=tol)
+        assert torch.allclose(b.meta["means2d"], s.meta["means2d"], atol=tol)
+        assert torch.equal(b.meta["radii"], s.meta["radii"])
+    for gb, gs in zip(grads_b, grads_s):
+        scale = gs.abs().max().item()
+        assert scale > 0 and (gb - gs).abs().max().item() <= 1e-4 * scale + tol
