@@ -133,6 +133,7 @@ def report(names: list[str], args, status: dict) -> str:
         lines += [f"Overrides for every run: `{' '.join(args.set)}`"
                   + (f", first {args.max_frames} frames only" if args.max_frames else "") + ".", ""]
     per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
+    finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
         lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail | frames/s | status |",
                   "|---|---|---|---|---|---|---|---|"]
@@ -148,6 +149,7 @@ def report(names: list[str], args, status: dict) -> str:
                 lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             per_variant[v].append(m)
+            finished[v][name] = m
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
                          f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('ssim'), '.3f')} | "
@@ -165,13 +167,31 @@ def report(names: list[str], args, status: dict) -> str:
         a = avg[v]
         lines.append(f"| {LABELS[v]} | {len(rows)} | {fmt(a['ate_rmse_cm'], '.2f')} | {fmt(a['psnr'], '.2f')} | "
                      f"{fmt(a['ssim'], '.3f')} | {fmt(a['lpips'], '.3f')} | {fmt(a['n_tracking_failures'], '.1f')} |")
-    if "A0" in avg and "A5" in avg and avg["A0"]["ate_rmse_cm"] and avg["A5"]["ate_rmse_cm"] is not None:
-        red = 100 * (1 - avg["A5"]["ate_rmse_cm"] / avg["A0"]["ate_rmse_cm"])
-        gain = (avg["A5"]["psnr"] or 0) - (avg["A0"]["psnr"] or 0)
-        lines += ["", f"Paper targets: A5 vs A0 ATE reduction ≥ 50 % (here {red:.1f} %), PSNR gain ≥ 4 dB "
-                      f"(here {gain:+.2f} dB). Averages are over the sequences each variant completed; compare rows "
-                      "only where the sequence counts agree."]
+    lines += ["", "Averages are over the sequences each variant completed; compare rows only where the sequence "
+                  "counts agree."]
+    lines += target_lines(finished)
     return "\n".join(lines) + "\n"
+
+
+def target_lines(finished: dict[str, dict[str, dict]]) -> list[str]:
+    """The paper's targets (A5 against A0), on the sequences where both finished, and only there."""
+    if "A0" not in finished or "A5" not in finished:
+        return []
+    both = [n for n in finished["A0"] if n in finished["A5"]]
+    ate = [n for n in both if finished["A0"][n].get("ate_rmse_cm") and finished["A5"][n].get("ate_rmse_cm") is not None]
+    psnr = [n for n in both if finished["A0"][n].get("psnr") is not None and finished["A5"][n].get("psnr") is not None]
+    if not ate and not psnr:
+        return ["", "Paper targets: no sequence where both A0 and A5 finished."]
+    out = ["", "Paper targets (A5 against A0, on the sequences where both finished):"]
+    if ate:
+        a0 = sum(finished["A0"][n]["ate_rmse_cm"] for n in ate) / len(ate)
+        a5 = sum(finished["A5"][n]["ate_rmse_cm"] for n in ate) / len(ate)
+        out.append(f"ATE reduction ≥ 50 %: {100 * (1 - a5 / a0):.1f} % (mean {a5:.2f} vs {a0:.2f} cm on "
+                   f"{', '.join(ate)});")
+    if psnr:
+        gain = sum(finished["A5"][n]["psnr"] - finished["A0"][n]["psnr"] for n in psnr) / len(psnr)
+        out.append(f"PSNR gain ≥ 4 dB: {gain:+.2f} dB (mean over {', '.join(psnr)}).")
+    return out
 
 
 blurred_rows: dict[str, dict] = {}
