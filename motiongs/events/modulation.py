@@ -104,6 +104,4 @@ def blur_covariance_addend(stats: MotionStats, covars2d: torch.Tensor, cfg: Even
     """The measured Delta-Sigma: ``bounded_addend`` of ``blur_streak`` along the motion axis. The same
     addend serves every sub-frame: expand it to [C, N, 2, 2] for ``covars2d_add``."""
     # covars2d [N, 2, 2] -> [N, 2, 2]
-    if not cfg.max_blur_var > 0:
-        raise ConfigError(f"events.max_blur_var must be > 0, got {cfg.max_blur_var}")
     return bounded_addend(blur_streak(stats, covars2d, cfg, n_subframes), _motion_axis(stats, covars2d), cfg)

@@ -154,7 +154,7 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
 
 
 def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
-                image: torch.Tensor) -> dict[str, torch.Tensor]:
+                image: torch.Tensor, shape: bool = True) -> dict[str, torch.Tensor]:
     """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled.
 
     image [H, W, 3]: the observation. Where the map does not cover a pixel the render is background
@@ -174,7 +174,7 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
                                                     completed.device)
     terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
                                                theta, cfg.events, frames=ctx.frames)
-    if ctx.prior is not None:
+    if shape and ctx.prior is not None:  # (the tracker has no L_shape: eq. 10 is photo + events)
         from motiongs.events import modulation
 
         # L_shape compares the modulated kernel as rendered (mid-exposure sub-frame: the projected 3D

@@ -192,7 +192,8 @@ class Mapper:
                                                           self.K, self.width, self.height, cfg)
                 for kf, result in zip(selection, renders):
                     total = total + self._keyframe_loss(kf, result) / len(selection)
-                    kf.seen = (result.meta["n_touched"] > 0).any(0)
+                    if m.min_covisible > 0:  # only the covisibility pruning reads it
+                        kf.seen = (result.meta["n_touched"] > 0).any(0)
                 if meta["means2d"].requires_grad:
                     meta["means2d"].retain_grad()
                 total.backward()
