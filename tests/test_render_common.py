@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import inspect
+
 import torch
 
 from motiongs import reference, render
@@ -10,6 +12,7 @@ FWD_MEAN_TOL = 1e-6  # done-when: forward mean abs error
 FWD_MAX_TOL = 5e-3  # isolated pixels where float32 and float64 fall on different sides of a threshold
 CALM_MAX_TOL = 1e-4  # max abs error away from threshold pixels
 GRAD_REL_TOL = 1e-3  # done-when: ||diff|| / ||ref|| per gradient
+EPS2D = inspect.signature(reference.rasterization).parameters["eps2d"].default
 ALPHA_BAND = 2e-5  # float32 alphas are within ~1e-6 of float64 ones: 20x margin around 1/255
 T_BAND = 1e-4  # relative band around the 1e-4 transmittance stop (float32 T: ~1e-5 relative)
 # Threshold pixels may be at most 3 % of an image (observed <= 0.9 % over 300 random scenes). In
@@ -156,7 +159,13 @@ def compare(rng, scene, width, height, grad_keys, max_flagged=0.03, **kw):
     assert err2d.numel() == 0 or err2d.max() <= 1e-4, "means2d"
     valid = m0["radii"].max(-1).values > 0
     assert ((m1["radii"] - m0["radii"]).abs() <= 1).all()
-    assert (m1["radii"] == m0["radii"]).double().mean() >= 0.99
+    # ceil(3.33 sigma) may round the other way in float32 only where 3.33 sigma sits on an integer
+    differ = m1["radii"] != m0["radii"]
+    if differ.any():
+        var = torch.diagonal(m0["covars2d"].double(), dim1=-2, dim2=-1) + kw.get("eps2d", EPS2D)  # [C, N, 2]
+        extent = reference.RADIUS_SIGMAS * var.clamp_min(0).sqrt()
+        on_integer = (extent - extent.round()).abs() <= 1e-4 * extent.clamp_min(1.0)
+        assert on_integer[differ].all(), "radii differ away from a rounding boundary"
     touched = (m1["n_touched"] - m0["n_touched"]).abs()
     assert touched.sum() <= 2 + 0.01 * m0["n_touched"].sum(), "n_touched disagrees"
     if valid.any():

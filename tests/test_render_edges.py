@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from test_render_common import ALL_GRADS, SATURATED_FLAGGED, call, compare, random_scene
+from test_render_common import ALL_GRADS, SATURATED_FLAGGED, call, compare, hat, random_scene
 
 from motiongs import reference, render
 from motiongs.errors import ConfigError
@@ -80,11 +80,32 @@ def test_one_huge_gaussian_covers_the_frame(rng, device):
 
 
 def test_saturation_stops_before_t_drops_to_1e_4(rng, device):
-    w, h = 16, 12
-    scene = random_scene(rng, 24, 2, w, h, device)
-    scene["means"][:, :2] *= 0.2  # a stack of large, almost opaque layers in front of every pixel
-    scene["scales"] *= 8.0
-    scene["opacities"] = 0.95 + 0.04 * torch.rand(24, generator=rng, dtype=torch.float64).to(device)
+    # A fixed stack of large, almost opaque layers in front of every pixel saturates by construction. A
+    # random one did not always (seeds 21, 41), and one float32 radius ceil flip failed compare's 99 %
+    # radii check (seed 377: 96 radii). This stack keeps its margins (3.33 sigma >= 1e-3 px from a ceil
+    # step, T >= 3.8e-4 relative from the stop). Random is only what changes neither T nor radii: colours,
+    # index order and compare's loss weights.
+    w, h, n = 16, 12, 12
+    k = torch.arange(n, dtype=torch.float64)
+    z = 2.0 + 0.08 * k  # distinct depths
+    ang = 2.399963 * k  # golden angle: centres spread over a disc around the axis, footprints turn
+    r = 0.45 * z * torch.sqrt((k + 0.5) / n)
+    means = torch.stack([r * torch.cos(ang), 0.7 * r * torch.sin(ang), z], -1)
+    one = torch.ones_like(k)
+    quats = torch.stack([torch.cos(0.5 * ang), 0.1 * one, 0.05 * one, torch.sin(0.5 * ang)], -1)
+    scales = torch.stack([0.9 + 0.3 * torch.cos(ang), 0.7 + 0.2 * torch.sin(ang), 0.3 * one], -1)
+    # radii of 15-36 px: uneven overlap, so pixels stop after 3 to 11 layers (about a tenth never do)
+    scales = scales * (0.5 * z)[:, None]
+    opacities = 0.95 + 0.04 * (0.618034 * k % 1.0)
+    f = 1.1 * max(w, h)
+    Ks = torch.tensor([[f, 0, 0.5 * w + 0.3], [0, f, 0.5 * h - 0.2], [0, 0, 1]], dtype=torch.float64).repeat(2, 1, 1)
+    Ks[1, 0, 0] *= 1.03
+    twist = torch.tensor([[0.0] * 6, [0.03, -0.04, 0.02, 0.05, -0.03, 0.04]], dtype=torch.float64)
+    perm = torch.randperm(n, generator=rng)
+    scene = dict(means=means[perm], quats=quats[perm], scales=scales[perm], opacities=opacities[perm],
+                 colors=torch.rand(n, 3, generator=rng, dtype=torch.float64),
+                 viewmats=torch.linalg.matrix_exp(hat(twist)), Ks=Ks)
+    scene = {key: v.to(device) for key, v in scene.items()}
     renders, alphas, meta = compare(rng, scene, w, h, ALL_GRADS, render_mode="RGB+ED", max_flagged=SATURATED_FLAGGED)[0]
     t_final = 1.0 - alphas.double()
     assert (t_final < 1e-3).float().mean() > 0.5  # the saturated branch is exercised
