@@ -99,3 +99,38 @@ def test_shape_prior_trains_the_blur_addend_not_the_geometry(tmp_path, device):
     assert ctx.streak.grad is not None and float(ctx.streak.grad.abs().sum()) > 0
     for name, p in mapper.gmap.params.items():  # L_shape leaves the 3D Gaussians alone
         assert p.grad is None or float(p.grad.abs().sum()) == 0.0, name
+
+
+def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whole_loss(tmp_path, device):
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    mapper = slam.mapper
+    kf = mapper.keyframes[0]
+    params = list(mapper.gmap.params.values())
+
+    def loss_terms():
+        renders, meta = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
+                                                  mapper.height, mapper.cfg)
+        photo, rest = mapper._keyframe_loss(kf, renders[0])
+        return photo, rest, meta["means2d"]
+
+    photo, rest, means2d = loss_terms()
+    assert float(rest.detach()) > 0
+    g_photo = torch.autograd.grad(photo, means2d, retain_graph=True)[0]
+    g_total, *g_params = torch.autograd.grad(photo + rest, [means2d, *params])
+    assert not torch.allclose(g_photo, g_total, rtol=0.1, atol=0.0)  # L_LI reaches the screen-space means
+    tol = dict(rtol=1e-4, atol=1e-7)  # CUDA atomics may sum in another order
+    for on, expected in ((True, g_photo), (False, g_total)):
+        mapper.cfg.mapping.densify_on_photometric = on
+        mapper.opt.zero_grad(set_to_none=True)
+        photo, rest, means2d = loss_terms()
+        torch.testing.assert_close(mapper._backward(photo, rest, means2d), expected, **tol)
+        for p, g in zip(params, g_params):  # the optimiser steps on the whole loss either way
+            torch.testing.assert_close(p.grad, g, **tol)

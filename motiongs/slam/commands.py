@@ -81,7 +81,7 @@ def run_map(args: argparse.Namespace) -> int:
     if args.resume and run_dir is None:
         raise ConfigError("--resume needs --out RUN (the folder of the interrupted run)")
     cfg = _config(args.config or (str(resumed_cfg) if resumed_cfg else None), args.set, args.device, default_cfg)
-    seq = read_sequence(seq_dir, load_events=cfg.method.blur_model and cfg.method.event_loss)
+    seq = read_sequence(seq_dir, load_events=cfg.method.uses_events)
     if run_dir is None:
         run_dir = _fresh_dir(Path("runs") / seq_dir.name)
     cfg.system.sequence = str(Path(seq_dir).resolve())
@@ -110,7 +110,7 @@ def run_track(args: argparse.Namespace) -> int:
     cfg = _config(args.config or (str(map_dir / "config.yaml") if (map_dir / "config.yaml").is_file() else None),
                   args.set, args.device, "motiongs.yaml")
     seq_dir = Path(args.sequence)
-    seq = read_sequence(seq_dir, load_events=cfg.method.blur_model and cfg.method.event_loss)
+    seq = read_sequence(seq_dir, load_events=cfg.method.uses_events)
     cfg.system.sequence = str(seq_dir.resolve())
     device = _device(cfg)
     gmap = GaussianMap.load_ply(map_dir / "map.ply", device)

@@ -186,25 +186,24 @@ class Mapper:
                 self.opt.zero_grad(set_to_none=True)
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
-                total = cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
+                photo, rest = 0.0, cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
                 # every selected keyframe's sub-frames in one rasterizer call
                 renders, meta = exposure.render_exposures(self.gmap, [self._exposure(kf) for kf in selection],
                                                           self.K, self.width, self.height, cfg)
                 for kf, result in zip(selection, renders):
-                    total = total + self._keyframe_loss(kf, result) / len(selection)
+                    p, r = self._keyframe_loss(kf, result)
+                    photo, rest = photo + p / len(selection), rest + r / len(selection)
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
-                if meta["means2d"].requires_grad:
-                    meta["means2d"].retain_grad()
-                total.backward()
+                grad2d = self._backward(photo, rest, meta["means2d"])
                 self.opt.step()
                 if pose_opt is not None:
                     pose_opt.step()
                 for kf in selection:
                     kf.ctx.step_streak()
-                self._accumulate_densify_stats(meta, [len(r.times) for r in renders])
+                self._accumulate_densify_stats(grad2d, meta, [len(r.times) for r in renders])
                 self.iteration += 1
-                last = total.detach()  # read once after the loop: no host sync per iteration
+                last = (photo + rest).detach()  # read once after the loop: no host sync per iteration
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
                     self.densify()
         with self.lock:
@@ -276,25 +275,44 @@ class Mapper:
             kf.ctx_version = self.version
         return vs, ve, kf.ctx
 
-    def _keyframe_loss(self, kf: Keyframe, result) -> torch.Tensor:
-        """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender)."""
+    def _backward(self, photo: torch.Tensor, rest: torch.Tensor, means2d: torch.Tensor) -> torch.Tensor | None:
+        """Gradients of photo + rest into every parameter; returns the screen-space gradient [C, N, 2] the
+        densification statistic reads: of ``photo`` alone (mapping.densify_on_photometric) or of the
+        sum. ``rest`` holds the terms besides L_photo (L_LI, L_shape, isotropy)."""
+        if not means2d.requires_grad:
+            (photo + rest).backward()
+            return None
+        means2d.retain_grad()
+        # a second backward pass only where another term reaches the image (L_LI)
+        if self.cfg.mapping.densify_on_photometric and rest.grad_fn is not None and self.cfg.method.uses_events:
+            photo.backward(retain_graph=True)
+            grad2d = means2d.grad.clone()
+            rest.backward()
+            return grad2d
+        (photo + rest).backward()
+        return means2d.grad
+
+    def _keyframe_loss(self, kf: Keyframe, result) -> tuple[torch.Tensor, torch.Tensor]:
+        """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender), as
+        (lambda_photo L_photo, the event terms lambda_evt L_LI + lambda_shape L_shape)."""
         cfg = self.cfg
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         if kf.weight is None:  # the image never changes
             kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
         weight = kf.weight
-        total = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
+        photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
         terms = exposure.event_terms(result, kf.ctx, cfg, kf.image)
+        rest = photo.new_zeros(())
         if "event" in terms:
-            total = total + cfg.loss.lambda_evt * terms["event"]
+            rest = rest + cfg.loss.lambda_evt * terms["event"]
         if "shape" in terms:
-            total = total + cfg.loss.lambda_shape * terms["shape"]
-        return total
+            rest = rest + cfg.loss.lambda_shape * terms["shape"]
+        return photo, rest
 
-    def _accumulate_densify_stats(self, meta: dict, counts: list[int]) -> None:
-        """Screen-space mean gradients in 3DGS' normalisation (pixels scaled by half the image size), one
-        observation per keyframe: ``meta`` of all sub-frames, ``counts`` of them per keyframe in order."""
-        g = meta["means2d"].grad  # [C, N, 2]
+    def _accumulate_densify_stats(self, g: torch.Tensor | None, meta: dict, counts: list[int]) -> None:
+        """Screen-space mean gradients ``g`` [C, N, 2] in 3DGS' normalisation (pixels scaled by half the
+        image size), one observation per keyframe: ``meta`` of all sub-frames, ``counts`` of them per
+        keyframe in order."""
         if g is None:
             return
         a = 0

@@ -78,7 +78,7 @@ class SLAM:
             raise DataError(seq.root, "system.input=sharp needs the sharp ground-truth images (sharp.txt)")
         if cfg.system.depth_input and any(f.depth_path is None for f in seq.frames[: self.n_frames]):
             raise DataError(seq.root, "system.depth_input needs a depth map for every frame (depth/<image>.npy|png)")
-        self.uses_events = cfg.method.blur_model and cfg.method.event_loss
+        self.uses_events = cfg.method.uses_events
         if self.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
