@@ -127,7 +127,7 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
     g_total, *g_params = torch.autograd.grad(photo + rest, [means2d, *params])
     assert not torch.allclose(g_photo, g_total, rtol=0.1, atol=0.0)  # L_LI reaches the screen-space means
     tol = dict(rtol=1e-4, atol=1e-7)  # CUDA atomics may sum in another order
-    for on, expected in ((True, g_photo), (False, g_total)):
+    for on, expected in ((True, g_photo), (False, g_total)):  # False is the default
         mapper.cfg.mapping.densify_on_photometric = on
         mapper.opt.zero_grad(set_to_none=True)
         photo, rest, means2d = loss_terms()

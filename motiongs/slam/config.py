@@ -143,11 +143,11 @@ class MappingConfig:
     # 3DGS' 2e-4 assumes ~1000 px images: the screen-space gradient of a mean-over-pixels loss grows as
     # the image shrinks, and at 64x48 to 160x120 nearly every Gaussian crossed 2e-4 at each densify
     densify_grad: float = 6e-4
-    # the statistic is the screen-space gradient of L_photo alone (3DGS' criterion, set for a photometric
-    # loss). lambda_evt L_LI's log-domain gradient is larger: on living_lowlight (A2, 160x120) 21 % of the
-    # Gaussians crossed densify_grad from it alone against 2 % from L_photo. False = the whole BA loss
-    # (one backward pass instead of two in the event variants)
-    densify_on_photometric: bool = True
+    # True: the statistic is the screen-space gradient of L_photo alone (3DGS' criterion is set for a
+    # photometric loss; on living_lowlight, A2 at 160x120, L_LI alone put 21 % of the Gaussians over
+    # densify_grad against 2 % from L_photo), at a second backward pass in the event variants. Off:
+    # on the CPU run measured it cut the map by a fifth and changed PSNR by -0.3 dB (docs/results.md)
+    densify_on_photometric: bool = False
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
     pose_lr_scale: float = 0.5  # window BA pose lr = this x the tracking lr
