@@ -126,15 +126,19 @@ def sine_scene(shift, h=24, w=32, n_fine=400, times=None, travel=6.0):
     return image
 
 
-def esim_events(image, n_fine=400, log_eps=1e-3):
-    """ESIM-style: per pixel a reference log level; one event per threshold crossing at fine steps."""
-    ts = torch.linspace(0, 1, n_fine + 1, dtype=torch.float64)
-    ref = torch.log(log_eps + image(0.0))
+def esim_events(image, n_fine=400, log_eps=1e-3, preroll=0.0):
+    """ESIM-style: per pixel a reference log level; one event per threshold crossing at fine steps.
+    ``preroll`` > 0 starts the references at t = -preroll (a sensor does not reset them at the exposure
+    start); only events in (0, 1] are returned."""
+    ts = torch.linspace(-preroll, 1, round(n_fine * (1 + preroll)) + 1, dtype=torch.float64)
+    ref = torch.log(log_eps + image(-preroll))
     out = []
     for t in ts[1:].tolist():
         lv = torch.log(log_eps + image(t))
         k = torch.trunc((lv - ref) / THETA)
         ref = ref + k * THETA
+        if t <= 0.0:
+            continue
         for j in range(1, int(k.abs().max().item()) + 1):
             yy, xx = torch.nonzero(k.abs() >= j, as_tuple=True)
             out.append((xx, yy, torch.full((len(xx),), t, dtype=torch.float64), torch.sign(k[yy, xx])))
@@ -142,10 +146,11 @@ def esim_events(image, n_fine=400, log_eps=1e-3):
     return {"x": x.int(), "y": y.int(), "t": t.float(), "p": p.float()}
 
 
-def test_loss_minimal_at_true_motion(device):
+@pytest.mark.parametrize("window", ["interval", "cumulative"])
+def test_loss_minimal_at_true_motion(device, window):
     """ESIM events of a moving texture: the loss of renders at the true motion is the smallest, and it
     grows with the error of a constant offset (a wrong pose)."""
-    cfg = EventConfig()
+    cfg = EventConfig(li_window=window)
     ev = {k: v.to(device) for k, v in esim_events(sine_scene(0.0)).items()}
     times = torch.linspace(0, 1, 9, dtype=torch.float64)
     loss = lambda s: event_loss(sine_scene(s, times=times).to(device), times.float().to(device), ev, 0.0, 1.0,
@@ -155,8 +160,28 @@ def test_loss_minimal_at_true_motion(device):
     assert vals[0.0] < vals[-0.5] < vals[-1.0] < vals[-2.0]
 
 
-def test_loss_gradient_matches_finite_differences(device, rng):
-    cfg = EventConfig()
+def test_cumulative_windows_fit_the_true_contrast_of_a_slow_edge(device):
+    """A texture moving 2 px in the exposure, 17 sub-frames: a bin holds 0 or 1 event where the change
+    is a fraction of theta. Renders whose log change since t_0 is scaled by a: over windows from t_0 the
+    loss is lowest near a = 1 (per bin it is lowest at a = 2, the overshoot the docstring explains)."""
+    image = sine_scene(0.0, travel=2.0)
+    ev = {k: v.to(device) for k, v in esim_events(image, n_fine=800, preroll=1.0).items()}
+    times = torch.linspace(0, 1, 17, dtype=torch.float64)
+    log0 = torch.log(1e-3 + image(0.0))
+    scales = [0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.4, 1.7, 2.0]
+
+    def loss(a):
+        logs = torch.stack([log0 + a * (torch.log(1e-3 + image(t)) - log0) for t in times.tolist()])
+        frames = (torch.exp(logs) - 1e-3)[..., None].expand(-1, -1, -1, 3).float().to(device)
+        return event_loss(frames, times.float().to(device), ev, 0.0, 1.0, THETA, EventConfig(li_window="cumulative"))
+
+    best = min(scales, key=lambda a: loss(a).item())
+    assert 0.9 <= best <= 1.1
+
+
+@pytest.mark.parametrize("window", ["interval", "cumulative"])
+def test_loss_gradient_matches_finite_differences(device, rng, window):
+    cfg = EventConfig(li_window=window)
     n, h, w = 3, 5, 6
     frames = (0.2 + 0.6 * torch.rand(n, h, w, 3, generator=rng, dtype=torch.float64)).to(device).requires_grad_(True)
     ev = random_events(rng, 200, 0.0, 1.0)

@@ -10,6 +10,13 @@ and compared with the rendered log-luminance change over the same interval, in e
 
 L_LI = mean over intervals and pixels of rho(r) or w0 rho(h), rho the Charbonnier sqrt(x^2 + e^2) - e.
 A pixel with no event only says that its change stayed below one threshold, hence the hinge.
+
+``events.li_window``: "interval" compares each bin (t_{k-1}, t_k] as above; "cumulative" compares the
+windows (t_0, t_k] (event sums from the exposure start, as EventNeRF's windows). Per bin, a slow edge
+gives 0 or 1 event where the change is a fraction of theta: the L1-like rho then fits 1 where one fell
+and the hinge leaves the empty bins free, so the fitted change overshoots (ESIM events of a texture
+moving 1-2 px in the exposure: the loss is lowest for a log-contrast change 1.4-2x the true one at 9-33
+bins). Over windows from t_0 the quantisation error stays within one event and does not pile up.
 """
 
 from __future__ import annotations
@@ -109,7 +116,11 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
     sums, counts = sums.to(subframes), counts.to(subframes)
 
     log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
-    dl = (log_y[1:] - log_y[:-1]) / theta  # [n - 1, H, W], in events
+    if cfg.li_window == "cumulative":  # windows (t_0, t_k]: module docstring
+        sums, counts = sums.cumsum(0), counts.cumsum(0)
+        dl = (log_y[1:] - log_y[:1]) / theta  # [n - 1, H, W], in events
+    else:
+        dl = (log_y[1:] - log_y[:-1]) / theta
     with_events = counts > 0
     on = charbonnier(sums - dl, cfg.charbonnier_eps)
     off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)

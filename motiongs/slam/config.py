@@ -17,6 +17,8 @@ import yaml
 
 from motiongs.errors import ConfigError
 
+LI_WINDOWS = ("interval", "cumulative")  # EventConfig.li_window
+
 
 @dataclass
 class MethodConfig:
@@ -72,6 +74,7 @@ class EventConfig:
     charbonnier_eps: float = 1e-3  # robust rho of L_LI
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
+    li_window: str = "interval"  # L_LI per sub-frame bin, or "cumulative": from the exposure start (events/loss.py)
 
 
 @dataclass
@@ -322,6 +325,7 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.min_covisible >= 0 and cfg.mapping.unconfirmed_keyframes >= 1,
          "mapping: need min_covisible >= 0 and unconfirmed_keyframes >= 1"),
         (cfg.events.streak_lr >= 0.0, "events.streak_lr must be >= 0"),
+        (cfg.events.li_window in LI_WINDOWS, f"events.li_window must be one of {', '.join(LI_WINDOWS)}"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]
