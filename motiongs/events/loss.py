@@ -12,7 +12,7 @@ L_LI = mean over intervals and pixels of rho(r) or w0 rho(h), rho the Charbonnie
 A pixel with no event only says that its change stayed below one threshold, hence the hinge.
 
 ``events.li_window``: "interval" compares each bin (t_{k-1}, t_k] as above; "cumulative" compares the
-windows (t_0, t_k] (event sums from the exposure start, as EventNeRF's windows). Per bin, a slow edge
+windows (t_0, t_k] (event sums from the exposure start). Per bin, a slow edge
 gives 0 or 1 event where the change is a fraction of theta: the L1-like rho then fits 1 where one fell
 and the hinge leaves the empty bins free, so the fitted change overshoots (ESIM events of a texture
 moving 1-2 px in the exposure: the loss is lowest for a log-contrast change 1.4-2x the true one at 9-33
