@@ -7,7 +7,9 @@
 #
 # Settings come from the environment: FRAMES (frames simulated per sequence, default 50), JOBS (runs at
 # once, default 14), SUITE_SET (overrides for every run; default: mapped at half resolution, the first
-# 30 frames, the settings of docs/results.md section 1). Everything lives in /tmp on the machine, which
+# 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
+# session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
+# only valid while the code paths of those variants are unchanged). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
 FRAMES=${FRAMES:-50}
@@ -39,6 +41,10 @@ case "${1:-}" in
   prepare)
     start_mps
     python3 -m motiongs.cli simulate "$SUITE" --suite --device cuda --frames "$FRAMES" --time
+    if [[ -n ${SEED_RUNS:-} ]]; then
+      mkdir -p "$RUNS" && tar xzf "$SEED_RUNS" -C "$RUNS" --skip-old-files &&
+        echo "seeded $(find "$RUNS" -name metrics.json | wc -l) finished runs from $SEED_RUNS"
+    fi
     ;;
   run)
     minutes=${2:-8.5}
