@@ -75,6 +75,7 @@ def test_shipped_defaults_match_dataclasses():
     ("tracking.converge_on=both", "converge_on"),
     ("mapping.unconfirmed_keyframes=0", "unconfirmed_keyframes"),
     ("events.streak_lr=-1", "streak_lr"),
+    ("events.li_window=bins", "li_window must be one of interval, cumulative"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])
