@@ -105,7 +105,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     m = cfg.method
     if not m.blur_model:
         return ExposureContext(1, None, t_start, t_end)
-    use_events = m.event_loss and events is not None and len(events) > 0
+    use_events = m.uses_events and events is not None and len(events) > 0
     ctx = ExposureContext(cfg.blur.n0, events if use_events else None, t_start, t_end)
     if not (use_events and (m.spatial_modulation or m.temporal_modulation)) or len(gmap) == 0:
         return ctx

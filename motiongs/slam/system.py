@@ -78,12 +78,11 @@ class SLAM:
             raise DataError(seq.root, "system.input=sharp needs the sharp ground-truth images (sharp.txt)")
         if cfg.system.depth_input and any(f.depth_path is None for f in seq.frames[: self.n_frames]):
             raise DataError(seq.root, "system.depth_input needs a depth map for every frame (depth/<image>.npy|png)")
-        self.uses_events = cfg.method.uses_events
-        if self.uses_events and seq.events is None:
+        if cfg.method.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
         self._events = seq.events
-        if self.uses_events and s > 1:
+        if cfg.method.uses_events and s > 1:
             # L_LI compares a pixel's event count with its log-intensity change; a downscaled pixel's
             # change is about the mean of its s x s sources, so keep the events of one source pixel per
             # block (summing all of them would count s^2 times too many)
@@ -109,7 +108,7 @@ class SLAM:
         return torch.from_numpy(np.ascontiguousarray(d)).float().to(self.device)
 
     def events(self, i: int):
-        if not self.uses_events:
+        if not self.cfg.method.uses_events:
             return None
         f = self.seq.frames[i]
         return self._events.slice(f.t_start, f.t_end)
