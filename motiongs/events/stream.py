@@ -140,6 +140,18 @@ class EventStream:
         s = self.window(t0, t1)
         return EventStream(self.x[s], self.y[s], self.t[s], self.p[s], self.width, self.height)
 
+    def downscaled(self, s: int, width: int, height: int) -> EventStream:
+        """The events at 1/``s`` of the resolution (a ``width`` x ``height`` sensor): one source pixel per
+        s x s block. L_LI compares a pixel's event count with its log-intensity change, and a downscaled
+        pixel's change is about the mean of its s^2 sources': summing them would count s^2 times too many,
+        and their mean (fractional counts) fitted a lower contrast than the truth's on the suite
+        (docs/results.md, "L_LI at the true renders")."""
+        if s == 1 and (width, height) == (self.width, self.height):
+            return self
+        keep = (self.x % s == 0) & (self.y % s == 0) & (self.x // s < width) & (self.y // s < height)
+        return EventStream((self.x[keep] // s).astype(np.int32), (self.y[keep] // s).astype(np.int32),
+                           self.t[keep], self.p[keep], width, height)
+
     def to_torch(self, device: torch.device | str, t_ref: float | None = None) -> dict[str, torch.Tensor]:
         """Columns as tensors on ``device``. Times become float32 seconds relative to ``t_ref``
         (default: the first event), so GPU kernels keep microsecond precision on long recordings."""

@@ -22,7 +22,6 @@ from motiongs import lie
 from motiongs.data.sequence import load_frame_depth, load_frame_image, load_sharp_image
 from motiongs.data.types import Sequence
 from motiongs.errors import DataError
-from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import Config
@@ -83,13 +82,7 @@ class SLAM:
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
         self._events = seq.events
         if cfg.method.uses_events and s > 1:
-            # L_LI compares a pixel's event count with its log-intensity change; a downscaled pixel's
-            # change is about the mean of its s x s sources, so keep the events of one source pixel per
-            # block (summing all of them would count s^2 times too many)
-            e = seq.events
-            keep = (e.x % s == 0) & (e.y % s == 0) & (e.x // s < self.width) & (e.y // s < self.height)
-            self._events = EventStream((e.x[keep] // s).astype(np.int32), (e.y[keep] // s).astype(np.int32),
-                                       e.t[keep], e.p[keep], self.width, self.height)
+            self._events = seq.events.downscaled(s, self.width, self.height)
 
     # ------------------------------------------------------------------ inputs
     def image(self, i: int) -> torch.Tensor:  # [H, W, 3]
