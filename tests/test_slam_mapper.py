@@ -1,6 +1,7 @@
 """The mapper's structural bookkeeping: MonoGS' monocular covisibility pruning, and the origin tags
 (which keyframe made each Gaussian) it relies on, carried through densification."""
 
+import pytest
 import torch
 
 from motiongs.gaussians import GaussianMap
@@ -134,3 +135,40 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
         torch.testing.assert_close(mapper._backward(photo, rest, means2d), expected, **tol)
         for p, g in zip(params, g_params):  # the optimiser steps on the whole loss either way
             torch.testing.assert_close(p.grad, g, **tol)
+
+
+def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_path, device):
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    mapper, kf = slam.mapper, slam.mapper.keyframes[0]
+
+    def ba_rest():
+        renders, _ = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
+                                               mapper.height, mapper.cfg)
+        return float(mapper._keyframe_loss(kf, renders[0])[1].detach())
+
+    def tracking_loss():
+        vs, ve = kf.viewmats()
+        ctx = exposure.prepare_exposure(mapper.gmap, vs, ve, slam.K, slam.width, slam.height, slam.events(1),
+                                        f.t_start, f.t_end, slam.cfg)
+        mask = torch.ones(slam.height, slam.width, device=device)
+        total, _, _ = slam.tracker._loss(mapper.gmap, vs, ve, kf.brightness, kf.image, mask, ctx)
+        return float(total.detach())
+
+    both_ba, both_track = ba_rest(), tracking_loss()
+    assert both_ba > 0
+    slam.cfg.loss.event_in_mapping = False
+    assert ba_rest() == 0.0 and tracking_loss() == both_track  # A2 has no L_shape: nothing else is in "rest"
+    slam.cfg.loss.event_in_mapping, slam.cfg.loss.event_in_tracking = True, False
+    without = tracking_loss()
+    assert ba_rest() == both_ba and without < both_track
+    slam.cfg.loss.lambda_evt = 0.0
+    slam.cfg.loss.event_in_tracking = True
+    assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term

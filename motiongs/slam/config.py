@@ -83,6 +83,10 @@ class LossConfig:
     lambda_evt: float = 2.0  # paper
     lambda_shape: float = 0.2  # paper
     lambda_iso: float = 10.0  # isotropy regulariser in mapping (MonoGS)
+    # where lambda_evt L_LI applies: the paper puts it in both tracking (eq. 10) and the window BA
+    # (eq. 13); one of them off separates what the event term does to the poses from what it does to the map
+    event_in_tracking: bool = True
+    event_in_mapping: bool = True
     charbonnier_eps: float = 1e-3  # robust rho of L_photo
 
 

@@ -154,8 +154,9 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
 
 
 def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
-                image: torch.Tensor, shape: bool = True) -> dict[str, torch.Tensor]:
-    """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled.
+                image: torch.Tensor, shape: bool = True, event: bool = True) -> dict[str, torch.Tensor]:
+    """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled
+    (``event`` / ``shape`` False leave that term out).
 
     image [H, W, 3]: the observation. Where the map does not cover a pixel the render is background
     (black), whose log intensity is -log(eps): an edge of the map sliding over it would predict dozens
@@ -164,16 +165,16 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
     terms: dict[str, torch.Tensor] = {}
     if ctx.events is None:
         return terms
-    from motiongs.events import loss as event_loss_mod
+    if event:
+        from motiongs.events import loss as event_loss_mod
 
-    theta = cfg.events.contrast_threshold
-    completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
-    n, h, w = completed.shape[:3]
-    if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
-        ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
-                                                    completed.device)
-    terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
-                                               theta, cfg.events, frames=ctx.frames)
+        completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
+        n, h, w = completed.shape[:3]
+        if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
+            ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
+                                                        completed.device)
+        terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
+                                                   cfg.events.contrast_threshold, cfg.events, frames=ctx.frames)
     if shape and ctx.prior is not None:  # (the tracker has no L_shape: eq. 10 is photo + events)
         from motiongs.events import modulation
 

@@ -301,7 +301,7 @@ class Mapper:
             kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
         weight = kf.weight
         photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, kf.ctx, cfg, kf.image)
+        terms = exposure.event_terms(result, kf.ctx, cfg, kf.image, event=cfg.loss.event_in_mapping)
         rest = photo.new_zeros(())
         if "event" in terms:
             rest = rest + cfg.loss.lambda_evt * terms["event"]

@@ -130,7 +130,7 @@ class Tracker:
         # lower the loss by looking away from the map
         weight = mask * result.alpha[..., 0].detach()
         total = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, ctx, cfg, image, shape=False)
+        terms = exposure.event_terms(result, ctx, cfg, image, shape=False, event=cfg.loss.event_in_tracking)
         if "event" in terms:
             total = total + cfg.loss.lambda_evt * terms["event"]
         if not residual:  # only the final evaluation reads it
