@@ -111,6 +111,7 @@ def write_keys_kernel(
     conics: wp.array2d(dtype=wp.vec3),  # [C, N]
     opacities: wp.array2d(dtype=float),  # [C, N]
     depths: wp.array2d(dtype=float),  # [C, N]
+    counts: wp.array(dtype=wp.int32),  # [C * N] from count_tiles_kernel
     offsets: wp.array(dtype=wp.int32),  # [C * N] exclusive prefix sum of the counts
     tile_size: int,
     tiles_x: int,
@@ -122,21 +123,30 @@ def write_keys_kernel(
     c, i = wp.tid()
     n = radii.shape[1]
     r = radii[c, i]
+    k = offsets[c * n + i]
+    end = k + counts[c * n + i]
     if r[0] > 0 or r[1] > 0:
         mean = means2d[c, i]
         conic = conics[c, i]
         o = opacities[c, i]
         box = tile_box(mean, r, tile_size, tiles_x, tiles_y)
-        k = offsets[c * n + i]
         depth_bits = wp.int64(float_bits(depths[c, i]))
         cam_base = c * tiles_x * tiles_y
         for ty in range(box[2], box[3]):
             for tx in range(box[0], box[1]):
-                if exact == 0 or tile_touched(mean, conic, o, tx, ty, tile_size):
+                if k < end and (exact == 0 or tile_touched(mean, conic, o, tx, ty, tile_size)):
                     tile = wp.int64(cam_base + ty * tiles_x + tx)
                     keys[k] = (tile << wp.int64(32)) | depth_bits
                     ids[k] = c * n + i
                     k += 1
+    # This pass must find the tiles the count found; should float evaluation ever differ between the
+    # two kernels, a slot left unwritten would hold garbage whose tile id indexes `ranges` out of
+    # bounds. It gets the sentinel tile C * tiles instead, which sorts last and owns no range.
+    sentinel = wp.int64(radii.shape[0] * tiles_x * tiles_y) << wp.int64(32)
+    while k < end:
+        keys[k] = sentinel
+        ids[k] = c * n + i
+        k += 1
 
 
 @wp.kernel
@@ -146,13 +156,17 @@ def tile_ranges_kernel(
     ranges: wp.array2d(dtype=wp.int32),  # [C * tiles, 2] out, zero-initialised: [start, end) per tile
 ):
     k = wp.tid()
+    n_tiles = ranges.shape[0]  # keys of tile n_tiles are write_keys_kernel's sentinels: no range
     tile = int(keys[k] >> wp.int64(32))
     if k == 0:
-        ranges[tile, 0] = 0
+        if tile < n_tiles:
+            ranges[tile, 0] = 0
     else:
         prev = int(keys[k - 1] >> wp.int64(32))
         if prev != tile:
-            ranges[prev, 1] = k
-            ranges[tile, 0] = k
-    if k == count - 1:
+            if prev < n_tiles:
+                ranges[prev, 1] = k
+            if tile < n_tiles:
+                ranges[tile, 0] = k
+    if k == count - 1 and tile < n_tiles:
         ranges[tile, 1] = count

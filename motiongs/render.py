@@ -221,31 +221,45 @@ def _project_outputs(means2d, covars2d, conics, depths, radii):
             None if radii is None else to_warp(radii, wp.vec2i)]
 
 
+MAX_INTERSECTIONS_X2 = 2**31 - 1  # the sort's buffers hold 2x the intersections, indexed by int32
+
+
 def _bin(means2d, conics, opacities, radii, depths, tile_size, tiles_x, tiles_y):
     """Sorted tile intersections: (ranges [C * tiles, 2] int32, ids [M] int32 flat Gaussian index)."""
     n_cams, n = depths.shape
     dev = depths.device
-    ranges = torch.zeros(n_cams * tiles_x * tiles_y, 2, dtype=torch.int32, device=dev)
     if n_cams * n == 0:
-        return ranges, torch.zeros(1, dtype=torch.int32, device=dev)
+        return torch.zeros(n_cams * tiles_x * tiles_y, 2, dtype=torch.int32, device=dev), \
+            torch.zeros(1, dtype=torch.int32, device=dev)
     counts = torch.empty(n_cams * n, dtype=torch.int32, device=dev)
-    exact = int(TILE_EXACT)
     gauss = [to_warp(means2d, wp.vec2), to_warp(radii, wp.vec2i), to_warp(conics, wp.vec3), to_warp(opacities)]
-    wp.launch(binning.count_tiles_kernel, dim=(n_cams, n), inputs=[*gauss, tile_size, tiles_x, tiles_y, exact],
-              outputs=[to_warp(counts)])
-    offsets = torch.cumsum(counts, 0, dtype=torch.int32)
+    wp.launch(binning.count_tiles_kernel, dim=(n_cams, n),
+              inputs=[*gauss, tile_size, tiles_x, tiles_y, int(TILE_EXACT)], outputs=[to_warp(counts)])
+    return _sorted_intersections(gauss, depths, counts, tile_size, tiles_x, tiles_y)
+
+
+def _sorted_intersections(gauss: list, depths, counts, tile_size, tiles_x, tiles_y):
+    """_bin's second half: keys for ``counts`` [C * N] intersections per Gaussian, sorted, then ranges."""
+    n_cams, n = depths.shape
+    dev = depths.device
+    ranges = torch.zeros(n_cams * tiles_x * tiles_y, 2, dtype=torch.int32, device=dev)
+    offsets = torch.cumsum(counts, 0, dtype=torch.int64)
     total = int(offsets[-1])  # the one host sync: the sort needs the number of intersections
     if total == 0:
         return ranges, torch.zeros(1, dtype=torch.int32, device=dev)
-    offsets = offsets - counts  # exclusive
+    if 2 * total > MAX_INTERSECTIONS_X2:  # int32 offsets and ids would wrap and index out of bounds
+        raise RuntimeError(f"{total} tile intersections in one rasterizer call (at most {MAX_INTERSECTIONS_X2 // 2}): "
+                           "render fewer cameras at once, fewer Gaussians or a smaller image")
+    offsets = (offsets - counts).to(torch.int32)  # exclusive
     keys = torch.empty(2 * total, dtype=torch.int64, device=dev)  # radix sort needs 2x capacity
     ids = torch.empty(2 * total, dtype=torch.int32, device=dev)
     w_keys, w_ids = to_warp(keys), to_warp(ids)
     wp.launch(binning.write_keys_kernel, dim=(n_cams, n),
-              inputs=[*gauss, to_warp(depths), to_warp(offsets), tile_size, tiles_x, tiles_y, exact],
+              inputs=[*gauss, to_warp(depths), to_warp(counts), to_warp(offsets), tile_size, tiles_x, tiles_y,
+                      int(TILE_EXACT)],
               outputs=[w_keys, w_ids])
-    # only the bits in use: 32 depth bits + enough for the largest global tile id
-    end_bit = 32 + max(1, (n_cams * tiles_x * tiles_y - 1).bit_length())
+    # only the bits in use: 32 depth bits + enough for the largest global tile id (and the sentinel)
+    end_bit = 32 + max(1, (n_cams * tiles_x * tiles_y).bit_length())
     wp.utils.radix_sort_pairs(w_keys, w_ids, total, end_bit=end_bit)
     wp.launch(binning.tile_ranges_kernel, dim=total, inputs=[w_keys, total], outputs=[to_warp(ranges)])
     return ranges, ids[:total]
