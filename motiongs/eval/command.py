@@ -61,6 +61,12 @@ def print_table(m: dict) -> None:
     table.add_row("PSNR over gt > 0, dB", _fmt(m.get("psnr_gt_positive"), ".2f"), n_img)
     table.add_row("SSIM", _fmt(m.get("ssim"), ".4f"), n_img)
     table.add_row("LPIPS (alex)", _fmt(m.get("lpips"), ".4f"), n_img)
+    if m.get("psnr_pose_refined") is not None:
+        table.add_row("PSNR / SSIM, poses refined on the gt",
+                      f"{_fmt(m['psnr_pose_refined'], '.2f')} / {_fmt(m.get('ssim_pose_refined'), '.4f')}",
+                      f"working resolution, {m.get('pose_refine_iters')} steps")
+        if m.get("psnr_working") is not None:
+            table.add_row("PSNR at the estimated poses", _fmt(m["psnr_working"], ".2f"), "working resolution")
     if m.get("render_fps") is not None:
         table.add_row("render FPS", _fmt(m["render_fps"], ".1f"), "map.ply, one camera")
     console = Console()
@@ -90,6 +96,17 @@ def run(args: argparse.Namespace) -> int:
             metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
             metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
             write_metrics(run_dir / "metrics.json", metrics)
+        if args.refine_poses > 0:
+            from motiongs.eval.pose_refine import PoseRefineConfig, pose_refined_metrics
+            from motiongs.eval.protocol import run_downscale
+
+            refined = pose_refined_metrics(run_dir, read_sequence(seq_dir, load_events=False), metrics["eval_frames"],
+                                           run_downscale(run_dir), device, PoseRefineConfig(iters=args.refine_poses))
+            if not refined:
+                metrics["messages"].append("pose-refined metrics skipped: no eval frame with a sharp ground truth "
+                                           "and a pose")
+            metrics.update(refined)
+            write_metrics(run_dir / "metrics.json", metrics)
     if args.json:
         json.dump(metrics, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -111,4 +128,7 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="auto", help="auto|cpu|cuda for the image metrics (default auto)")
     p.add_argument("--no-lpips", action="store_true", help="skip LPIPS")
     p.add_argument("--fps", action="store_true", help="also time rendering of RUN/map.ply (use a GPU)")
+    p.add_argument("--refine-poses", type=int, default=0, metavar="N",
+                   help="also PSNR/SSIM at the working resolution with each eval pose refined for N steps on "
+                        "its ground truth, the map fixed: the map's error without the pose's (a diagnostic)")
     p.set_defaults(func=run)

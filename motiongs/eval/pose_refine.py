@@ -1,0 +1,102 @@
+"""Image metrics with the map held fixed and each eval frame's pose refined on its ground truth.
+
+The protocol's PSNR (protocol.py) renders the final map at each eval frame's *estimated* pose, so it
+mixes two errors: the map's and the pose's. At our working resolutions a pose error of 1-2 cm at 2 m
+shifts the image by about a pixel, which on a textured scene costs several dB by itself. Refining
+each eval pose on the sharp ground truth (test-time pose optimisation, as deblurring NeRF/GS papers
+evaluate when poses are not exact) leaves the map's own error: `psnr_pose_refined` and
+`ssim_pose_refined`, at the working resolution (render and ground truth area-averaged to 1/s as the
+SLAM input was), beside `psnr_working`. It is a diagnostic, not the headline number: the optimiser
+picks the best-fitting view, so it is an upper bound on what the map shows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from motiongs import lie
+from motiongs.data.sequence import load_sharp_image
+from motiongs.data.tum import read_tum
+from motiongs.errors import DataError
+from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
+
+
+@dataclass
+class PoseRefineConfig:
+    iters: int = 100
+    lr_rot: float = 0.003  # the tracker's learning rates (MonoGS)
+    lr_trans: float = 0.001
+
+
+def _area(img: np.ndarray, s: int) -> np.ndarray:
+    h, w = img.shape[:2]
+    return cv2.resize(img, (max(1, w // s), max(1, h // s)), interpolation=cv2.INTER_AREA) if s > 1 else img
+
+
+def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: PoseRefineConfig) -> torch.Tensor:
+    """World-to-camera ``viewmat`` [4, 4] (host) refined so that ``render_fn(viewmat) -> [H, W, 3]``
+    matches ``target`` [H, W, 3] in L1; returns the refined viewmat (detached)."""
+    rho = torch.zeros(3, dtype=viewmat.dtype, requires_grad=True)
+    omega = torch.zeros(3, dtype=viewmat.dtype, requires_grad=True)
+    opt = torch.optim.Adam([{"params": [rho], "lr": cfg.lr_trans}, {"params": [omega], "lr": cfg.lr_rot}])
+    for _ in range(cfg.iters):
+        opt.zero_grad(set_to_none=True)
+        loss = (render_fn(lie.apply_delta(viewmat, torch.cat([rho, omega]))) - target).abs().mean()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        return lie.apply_delta(viewmat, torch.cat([rho, omega])).detach()
+
+
+def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale: int, device: torch.device,
+                         cfg: PoseRefineConfig | None = None) -> dict:
+    """{psnr_pose_refined, ssim_pose_refined, pose_refine_iters} over ``frames`` (those with a sharp ground
+    truth and a pose in RUN/trajectory.txt), at 1/``downscale`` of the sequence's resolution."""
+    from motiongs.gaussians import GaussianMap
+    from motiongs.render import rasterization
+
+    cfg = cfg or PoseRefineConfig()
+    run_dir = Path(run_dir)
+    gmap = GaussianMap.load_ply(run_dir / "map.ply", device=device)
+    if len(gmap) == 0:
+        raise DataError(run_dir / "map.ply", "map has no Gaussians")
+    est = read_tum(run_dir / "trajectory.txt")
+    c = seq.calib
+    s = max(1, int(downscale))
+    width, height = max(1, c.width // s), max(1, c.height // s)
+    K = torch.from_numpy(c.K).float().clone()
+    K[0] *= width / c.width
+    K[1] *= height / c.height
+    K = K.to(device)[None]  # [1, 3, 3]
+    args = [a.detach() for a in gmap.render_args()]
+
+    def render_fn(viewmat):  # [4, 4] host -> [H, W, 3] on device
+        out, _, _ = rasterization(*args, viewmat.to(device=device, dtype=torch.float32)[None], K, width, height)
+        return out[0, ..., :3]
+
+    rows = []
+    for i in frames:
+        f = seq.frames[i]
+        if f.sharp_path is None:
+            continue
+        match = np.nonzero(np.abs(est.t - f.t) < 1e-6)[0]
+        if len(match) == 0:
+            match = np.nonzero(np.abs(est.t - f.t_mid) < 1e-6)[0]
+        if len(match) == 0:
+            continue
+        gt = torch.from_numpy(np.ascontiguousarray(_area(load_sharp_image(seq, f), s))).float().to(device)
+        viewmat = torch.linalg.inv(torch.from_numpy(est.c2w[match[0]]).double())
+        refined = refine_pose(render_fn, viewmat, gt, cfg)
+        with torch.no_grad():
+            img = render_fn(refined).clamp(0, 1).double().cpu()
+        gt64 = gt.double().cpu()
+        rows.append((float(psnr_per_image(img, gt64)[0]), float(ssim_per_image(img, gt64)[0])))
+    if not rows:
+        return {}
+    psnr, ssim = (float(v) for v in np.mean(rows, axis=0))
+    return {"psnr_pose_refined": psnr, "ssim_pose_refined": ssim, "pose_refine_iters": cfg.iters}

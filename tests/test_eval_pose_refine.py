@@ -1,0 +1,54 @@
+"""eval --refine-poses: the pose refinement moves a perturbed pose back to the one that rendered the target."""
+
+import json
+
+import torch
+from test_render_common import random_scene
+
+from motiongs import lie
+from motiongs.eval.pose_refine import PoseRefineConfig, refine_pose
+from motiongs.render import rasterization
+
+
+def test_refinement_recovers_a_perturbed_pose(rng, device):
+    w, h = 40, 30
+    scene = random_scene(rng, 300, 1, w, h, device, dtype=torch.float32)
+    scene["scales"] = scene["scales"] * 3.0  # overlapping footprints: a smooth, well-textured image
+    scene["opacities"] = torch.full_like(scene["opacities"], 0.9)
+    args = [scene[k] for k in ("means", "quats", "scales", "opacities", "colors")]
+    K = scene["Ks"][:1]
+    true_view = scene["viewmats"][0].double().cpu()
+
+    def render_fn(viewmat):
+        out, _, _ = rasterization(*args, viewmat.to(device=device, dtype=torch.float32)[None], K, w, h)
+        return out[0, ..., :3]
+
+    with torch.no_grad():
+        target = render_fn(true_view)
+    xi = torch.cat([0.02 * torch.randn(3, generator=rng, dtype=torch.float64),  # ~1 px at 3 units
+                    0.01 * torch.randn(3, generator=rng, dtype=torch.float64)])
+    start = lie.apply_delta(true_view, xi)
+    refined = refine_pose(render_fn, start, target, PoseRefineConfig(iters=150, lr_rot=0.002, lr_trans=0.004))
+    err = lambda v: float(lie.se3_log(v @ torch.linalg.inv(true_view)).norm())
+    with torch.no_grad():
+        l1 = lambda v: float((render_fn(v) - target).abs().mean())
+        assert l1(refined) < 0.5 * l1(start)
+    assert err(refined) < 0.5 * err(start), (err(start), err(refined))
+
+
+def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
+    from motiongs.cli import main
+    from motiongs.sim.demo import demo_sequence
+
+    seq = demo_sequence(tmp_path / "seq", frames=11, size=(32, 24), device=str(device))  # eval frames 5, 10
+    run = tmp_path / "run"
+    assert main(["map", str(seq), "--out", str(run), "--config", "a0", "--device", str(device),
+                 "--set", "tracking.iters=5", "--set", "mapping.init_iters=20", "--set", "mapping.iters=2",
+                 "--set", "mapping.final_refine_iters=2", "--set", "system.progress=false",
+                 # few keyframes, so that frames 5 and 10 stay evaluation frames
+                 "--set", "keyframes.translation=0.2", "--set", "keyframes.overlap=0.5"]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(run), "--refine-poses", "3", "--no-lpips", "--json", "--device", str(device)]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["pose_refine_iters"] == 3 and 0.0 < m["psnr_pose_refined"] < 100.0 and 0.0 < m["ssim_pose_refined"] <= 1.0
+    assert json.loads((run / "metrics.json").read_text())["psnr_pose_refined"] == m["psnr_pose_refined"]
