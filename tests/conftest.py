@@ -1,6 +1,8 @@
 """Tests run on Warp's CPU device by default; MOTIONGS_TEST_DEVICE=cuda:0 runs them on a GPU."""
 
+import importlib.util
 import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -8,6 +10,15 @@ import torch
 from motiongs import warp_bridge
 
 DEVICE = os.environ.get("MOTIONGS_TEST_DEVICE", "cpu")
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
+
+
+def load_tool(name: str):
+    """A script of tools/ (not a package) as a module, for testing its functions."""
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 @pytest.fixture(scope="session", autouse=True)

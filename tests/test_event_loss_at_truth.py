@@ -1,22 +1,15 @@
 """tools/event_loss_at_truth.py: L_LI of the simulator's true renders ranks the truth above no motion."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
+from conftest import load_tool
 
 from motiongs.cli import main as motiongs_main
 from motiongs.data.sequence import read_sequence
 from motiongs.errors import DataError
 
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "event_loss_at_truth.py"
-
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("event_loss_at_truth", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("event_loss_at_truth")
 
 
 def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):

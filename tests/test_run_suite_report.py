@@ -1,16 +1,10 @@
 """tools/run_suite.py: the paper's targets are computed on the sequences where both A0 and A5 finished."""
 
-import importlib.util
-from pathlib import Path
-
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "run_suite.py"
+from conftest import load_tool
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("run_suite", TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_tool("run_suite")
 
 
 def test_targets_use_matched_sequences_only():
