@@ -19,3 +19,23 @@ def test_targets_use_matched_sequences_only():
     assert "50.0 % (mean 1.00 vs 2.00 cm on a)" in text  # only a has both ATEs
     assert "+4.00 dB (mean over a, b)" in text  # (6 + 2) / 2; c does not count
     assert "no sequence" in "\n".join(tool.target_lines({"A0": {"a": {}}, "A5": {"b": {}}}))
+
+
+def test_report_shows_pose_refined_psnr_and_asks_only_for_the_missing_eval(tmp_path):
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    run = tmp_path / "seq_a" / "A0"
+    run.mkdir(parents=True)
+    (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": 20.0}))
+    args = Namespace(out=tmp_path, variants=["A0", "A2-map"], set=[], max_frames=0, device="cpu", refine_poses=100)
+    assert tool.needs_refined_eval(run, args)
+    assert not tool.needs_refined_eval(run, Namespace(**{**vars(args), "refine_poses": 0}))
+    (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": 20.0,
+                                                  "psnr_pose_refined": 23.25}))
+    assert not tool.needs_refined_eval(run, args)
+    text = tool.report(["seq_a"], args, {})
+    row = next(line for line in text.splitlines() if line.startswith("| A0 baseline"))
+    assert "| 20.00 | 23.25 |" in row
+    assert "A2, L_LI in mapping only | – | – | – |" in text  # an optional row, not run

@@ -9,7 +9,8 @@
 # once, default 14), SUITE_SET (overrides for every run; default: mapped at half resolution, the first
 # 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
-# only valid while the code paths of those variants are unchanged). Everything lives in /tmp on the machine, which
+# only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
+# arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
 FRAMES=${FRAMES:-50}
@@ -52,7 +53,7 @@ case "${1:-}" in
     sets=()
     for kv in $SUITE_SET; do sets+=(--set "$kv"); done
     timeout $(( ${minutes%.*} * 60 + 90 )) python3 tools/run_suite.py --suite-dir "$SUITE" --out "$RUNS" \
-      --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/results.md" "${sets[@]}"
+      --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/results.md" "${sets[@]}" ${SUITE_ARGS:-}
     # the runs' small files (no renders, maps or checkpoints) come back for the record
     tar czf "$OUT/suite_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
       --exclude='*.png' . && echo "packed $(du -h "$OUT/suite_runs.tgz" | cut -f1)"

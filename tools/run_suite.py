@@ -38,10 +38,16 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # the upper bound: sharp frames hold no blur to model, and events spanning an exposure would contradict
     # a sharp image, so the sharp-input row runs the single-pose system (A0) on the ground-truth frames
     "sharp": ("ablation/a0.yaml", ["system.input=sharp"]),
+    # optional rows (not in the default --variants): L_LI in the window BA only, not in the tracker
+    # (docs/results.md section 5: on the CPU the tracker's event term cost ATE and PSNR)
+    "A2-map": ("ablation/a2.yaml", ["loss.event_in_tracking=false"]),
+    "A5-map": ("ablation/a5.yaml", ["loss.event_in_tracking=false"]),
 }
+PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
-          "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)"}
+          "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)",
+          "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only"}
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -53,6 +59,25 @@ def suite_names() -> list[str]:
 def done(run: Path) -> bool:
     m = metrics_of(run)
     return m is not None and "n_frames" in m  # written by the evaluation, the last step of a run
+
+
+def needs_refined_eval(run: Path, args) -> bool:
+    m = metrics_of(run)
+    return args.refine_poses > 0 and m is not None and "n_frames" in m and m.get("psnr_pose_refined") is None
+
+
+def refined_eval(run: Path, args, deadline: float) -> str:
+    """`motiongs eval RUN --refine-poses N` on a finished run (adds psnr/ssim_pose_refined to its metrics)."""
+    cmd = [sys.executable, "-m", "motiongs.cli", "eval", str(run), "--refine-poses", str(args.refine_poses),
+           "--device", args.device, "--json"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"} if args.jobs > 1 else None
+    with open(run / "eval.log", "w") as log:
+        try:
+            proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=log, env=env,
+                                  timeout=max(1.0, deadline - time.time()))
+        except subprocess.TimeoutExpired:
+            return "pose-refined eval stopped at the time budget"
+    return "" if proc.returncode == 0 else f"pose-refined eval failed (exit {proc.returncode}, see {run / 'eval.log'})"
 
 
 def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
@@ -74,7 +99,8 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
             return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
     if proc.returncode != 0:
         return f"failed (exit {proc.returncode}, see {run / 'suite.log'})"
-    return f"done in {time.perf_counter() - started:.0f} s"
+    note = refined_eval(run, args, deadline) if args.refine_poses > 0 else ""
+    return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 
 
 def blurred_row(seq: Path, out: Path, device: str) -> dict:
@@ -135,24 +161,25 @@ def report(names: list[str], args, status: dict) -> str:
     per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
-        lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail | frames/s | status |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | PSNR, poses refined [dB] | SSIM | LPIPS | fail "
+                  "| frames/s | status |", "|---|---|---|---|---|---|---|---|---|"]
         b = blurred_rows.get(name)
         if b:
             per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
-            lines.append(f"| {LABELS['blurred']} | – | {fmt(b.get('psnr'), '.2f')} | {fmt(b.get('ssim'), '.3f')} | "
+            lines.append(f"| {LABELS['blurred']} | – | {fmt(b.get('psnr'), '.2f')} | – | {fmt(b.get('ssim'), '.3f')} | "
                          f"{fmt(b.get('lpips'), '.3f')} | – | – | |")
         for v in args.variants:
             m = metrics_of(args.out / name / v)
             st = status.get((name, v), "")
             if not m or "n_frames" not in m:
-                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             per_variant[v].append(m)
             finished[v][name] = m
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
-                         f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('ssim'), '.3f')} | "
+                         f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "
+                         f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
                          f"{m.get('n_tracking_failures', '–')} | {fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
@@ -202,7 +229,10 @@ def main(argv=None) -> int:
     p.add_argument("--suite-dir", type=Path, required=True, help="folder with the suite's sequences")
     p.add_argument("--out", type=Path, default=Path("runs/suite"), help="run folders go to OUT/<seq>/<variant>")
     p.add_argument("--device", default="auto", help="auto|cpu|cuda")
-    p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma list of {', '.join(VARIANTS)}")
+    p.add_argument("--variants", default=",".join(PAPER_ROWS),
+                   help=f"comma list of {', '.join(VARIANTS)} (default: {', '.join(PAPER_ROWS)})")
+    p.add_argument("--refine-poses", type=int, default=0, metavar="N",
+                   help="also `motiongs eval --refine-poses N` on each finished run (the map's error alone)")
     p.add_argument("--sequences", default=None, help="comma list (default: configs/benchmark/suite.yaml)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every run")
     p.add_argument("--max-frames", type=int, default=0, help="only the first N frames of each sequence")
@@ -233,13 +263,17 @@ def main(argv=None) -> int:
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
         blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
-        todo += [(name, seq, v) for v in args.variants if not (args.report_only or done(args.out / name / v))]
+        runs = {v: args.out / name / v for v in args.variants}
+        todo += [(name, seq, v) for v, run in runs.items()
+                 if not args.report_only and (not done(run) or needs_refined_eval(run, args))]
     lock = threading.Lock()
 
     def work(item) -> None:
         name, seq, v = item
         if time.time() >= deadline:
             result = "not started: time budget spent"
+        elif done(args.out / name / v):  # only the pose-refined evaluation is missing
+            result = refined_eval(args.out / name / v, args, deadline) or "pose-refined eval done"
         else:
             result = run_one(seq, args.out / name / v, v, args, deadline)
         with lock:
