@@ -139,7 +139,9 @@ def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device):
     cfg = Config()
     cfg.method.spatial_modulation = cfg.method.temporal_modulation = False  # A2: blur model + L_LI
     cfg.blur.n0 = 5
-    cfg.tracking.iters = 60
+    # the split of the exposure keeps opening for a while: at 60 iterations the span stayed under 3 cm
+    # for 9 of 120 wall draws (seeds 0-119; 1 at 100), at 150 for none of those that failed
+    cfg.tracking.iters = 150
     cfg.tracking.converge_eps = 1e-7
     K = intrinsics(device)
     g = wall(rng, device)
