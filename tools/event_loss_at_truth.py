@@ -28,7 +28,7 @@ from motiongs.sim.generate import build_world
 from motiongs.sim.params import load_params
 from motiongs.slam.config import LI_WINDOWS, EventConfig
 
-LOG_EPS = 1e-3  # EventConfig's default, as the simulator's
+LOG_EPS = EventConfig.log_eps  # as the simulator's
 CONTRAST_SCALES = (0.5, 0.8, 1.25, 1.6, 2.0)
 BLUR_SIGMAS_PX = (0.5, 1.0)  # at the working resolution
 SHARPEN_AMOUNT = 0.7  # unsharp mask: x + amount (x - blur_1px(x))

@@ -62,22 +62,29 @@ def done(run: Path) -> bool:
 
 
 def needs_refined_eval(run: Path, args) -> bool:
-    m = metrics_of(run)
-    return args.refine_poses > 0 and m is not None and "n_frames" in m and m.get("psnr_pose_refined") is None
+    return args.refine_poses > 0 and done(run) and metrics_of(run).get("psnr_pose_refined") is None
+
+
+def _launch(cmd: list[str], log_path: Path, args, deadline: float) -> int | None:
+    """Run a `motiongs` subprocess with its output in ``log_path``; its exit code, None if stopped at the
+    deadline. Parallel runs get one CPU thread each, or torch's per-process pools oversubscribe the cores."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"} if args.jobs > 1 else None
+    with open(log_path, "w") as log:
+        try:
+            return subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                  timeout=max(1.0, deadline - time.time())).returncode
+        except subprocess.TimeoutExpired:
+            return None
 
 
 def refined_eval(run: Path, args, deadline: float) -> str:
     """`motiongs eval RUN --refine-poses N` on a finished run (adds psnr/ssim_pose_refined to its metrics)."""
     cmd = [sys.executable, "-m", "motiongs.cli", "eval", str(run), "--refine-poses", str(args.refine_poses),
-           "--device", args.device, "--json"]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"} if args.jobs > 1 else None
-    with open(run / "eval.log", "w") as log:
-        try:
-            proc = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=log, env=env,
-                                  timeout=max(1.0, deadline - time.time()))
-        except subprocess.TimeoutExpired:
-            return "pose-refined eval stopped at the time budget"
-    return "" if proc.returncode == 0 else f"pose-refined eval failed (exit {proc.returncode}, see {run / 'eval.log'})"
+           "--device", args.device]
+    rc = _launch(cmd, run / "eval.log", args, deadline)
+    if rc is None:
+        return "pose-refined eval stopped at the time budget"
+    return "" if rc == 0 else f"pose-refined eval failed (exit {rc}, see {run / 'eval.log'})"
 
 
 def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
@@ -88,17 +95,12 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
     for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []):
         cmd += ["--set", kv]
     run.mkdir(parents=True, exist_ok=True)
-    # parallel runs: one CPU thread each, or torch's per-process thread pools oversubscribe the cores
-    env = {**os.environ, "OMP_NUM_THREADS": "1"} if args.jobs > 1 else None
     started = time.perf_counter()
-    with open(run / "suite.log", "w") as log:
-        try:
-            proc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                  timeout=max(1.0, deadline - time.time()))
-        except subprocess.TimeoutExpired:
-            return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
-    if proc.returncode != 0:
-        return f"failed (exit {proc.returncode}, see {run / 'suite.log'})"
+    rc = _launch(cmd, run / "suite.log", args, deadline)
+    if rc is None:
+        return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
+    if rc != 0:
+        return f"failed (exit {rc}, see {run / 'suite.log'})"
     note = refined_eval(run, args, deadline) if args.refine_poses > 0 else ""
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 

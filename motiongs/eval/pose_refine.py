@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -24,6 +23,7 @@ from motiongs.data.sequence import load_sharp_image
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
+from motiongs.eval.protocol import frame_rows, to_working_resolution
 
 
 @dataclass
@@ -31,11 +31,6 @@ class PoseRefineConfig:
     iters: int = 100
     lr_rot: float = 0.003  # the tracker's learning rates (MonoGS)
     lr_trans: float = 0.001
-
-
-def _area(img: np.ndarray, s: int) -> np.ndarray:
-    h, w = img.shape[:2]
-    return cv2.resize(img, (max(1, w // s), max(1, h // s)), interpolation=cv2.INTER_AREA) if s > 1 else img
 
 
 def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: PoseRefineConfig) -> torch.Tensor:
@@ -50,7 +45,7 @@ def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: Pos
         loss.backward()
         opt.step()
     with torch.no_grad():
-        return lie.apply_delta(viewmat, torch.cat([rho, omega])).detach()
+        return lie.apply_delta(viewmat, torch.cat([rho, omega]))
 
 
 def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale: int, device: torch.device,
@@ -79,18 +74,15 @@ def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale:
         out, _, _ = rasterization(*args, viewmat.to(device=device, dtype=torch.float32)[None], K, width, height)
         return out[0, ..., :3]
 
+    traj_rows = frame_rows(est, seq)
     rows = []
     for i in frames:
         f = seq.frames[i]
-        if f.sharp_path is None:
+        if f.sharp_path is None or traj_rows[i] < 0:
             continue
-        match = np.nonzero(np.abs(est.t - f.t) < 1e-6)[0]
-        if len(match) == 0:
-            match = np.nonzero(np.abs(est.t - f.t_mid) < 1e-6)[0]
-        if len(match) == 0:
-            continue
-        gt = torch.from_numpy(np.ascontiguousarray(_area(load_sharp_image(seq, f), s))).float().to(device)
-        viewmat = torch.linalg.inv(torch.from_numpy(est.c2w[match[0]]).double())
+        gt = to_working_resolution(load_sharp_image(seq, f), s)
+        gt = torch.from_numpy(np.ascontiguousarray(gt)).float().to(device)
+        viewmat = torch.linalg.inv(torch.from_numpy(est.c2w[traj_rows[i]]).double())
         refined = refine_pose(render_fn, viewmat, gt, cfg)
         with torch.no_grad():
             img = render_fn(refined).clamp(0, 1).double().cpu()

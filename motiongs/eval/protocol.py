@@ -75,6 +75,13 @@ def _rows_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
     return rows
 
 
+def frame_rows(traj: Trajectory, seq) -> np.ndarray:
+    """[n] trajectory row of each frame of ``seq``, matched at its timestamp or else at its mid-exposure
+    time (a run may stamp either); -1 where neither matches."""
+    rows = _rows_at(traj, np.array([f.t for f in seq.frames]))
+    return np.where(rows >= 0, rows, _rows_at(traj, np.array([f.t_mid for f in seq.frames])))
+
+
 def _subset(traj: Trajectory, rows: np.ndarray) -> Trajectory:
     return Trajectory(t=traj.t[rows].copy(), c2w=traj.c2w[rows].copy())
 
@@ -169,6 +176,12 @@ def run_downscale(run_dir: Path) -> int:
     return value
 
 
+def to_working_resolution(img: np.ndarray, s: int) -> np.ndarray:
+    """[H, W, C] area-averaged to 1/s, as SLAM.image reduces the input frames."""
+    h, w = img.shape[:2]
+    return cv2.resize(img, (max(1, w // s), max(1, h // s)), interpolation=cv2.INTER_AREA) if s > 1 else img
+
+
 def working_resolution_metrics(pairs: list[tuple[np.ndarray, np.ndarray]], s: int) -> dict:
     """PSNR/SSIM at 1/s of the resolution and the resolution ceiling (module docstring), mean per image,
     of (render [H, W, 3], ground truth [H, W, 3]) pairs (at least one)."""
@@ -177,8 +190,7 @@ def working_resolution_metrics(pairs: list[tuple[np.ndarray, np.ndarray]], s: in
     for render, gt in pairs:
         render, gt = (np.clip(x, 0.0, 1.0).astype(np.float64) for x in (render, gt))
         h, w = gt.shape[:2]
-        small = (max(1, w // s), max(1, h // s))
-        r_s, g_s = (cv2.resize(x, small, interpolation=cv2.INTER_AREA) for x in (render, gt))  # as SLAM.image
+        r_s, g_s = (to_working_resolution(x, s) for x in (render, gt))
         back = cv2.resize(g_s, (w, h), interpolation=cv2.INTER_LINEAR)
         rows.append((float(psnr_per_image(t(r_s), t(g_s))[0]), float(ssim_per_image(t(r_s), t(g_s))[0]),
                      float(psnr_per_image(t(back), t(gt))[0])))
@@ -223,9 +235,7 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
     metrics: dict = {"run": str(run_dir), "sequence": str(sequence_dir), "n_frames": n,
                      "n_keyframes": len(keyframes)}
 
-    rows = _rows_at(est, np.array([f.t for f in seq.frames]))  # [n] trajectory row of each frame
-    at_mid = _rows_at(est, np.array([f.t_mid for f in seq.frames]))  # a run may stamp mid-exposure
-    rows = np.where(rows >= 0, rows, at_mid)
+    rows = frame_rows(est, seq)  # [n] trajectory row of each frame
     if not (rows >= 0).any():
         raise DataError(run_dir / "trajectory.txt", f"no timestamp matches a frame of {sequence_dir} "
                                                     "(a run of another sequence?)")

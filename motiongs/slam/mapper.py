@@ -284,7 +284,7 @@ class Mapper:
             return None
         means2d.retain_grad()
         # a second backward pass only where another term reaches the image (L_LI)
-        if self.cfg.mapping.densify_on_photometric and self.cfg.method.uses_events:
+        if self.cfg.mapping.densify_on_photometric and self.cfg.method.uses_events and self.cfg.loss.event_in_mapping:
             photo.backward(retain_graph=True)
             grad2d = means2d.grad.clone()
             rest.backward()
