@@ -30,6 +30,8 @@ def test_report_shows_pose_refined_psnr_and_asks_only_for_the_missing_eval(tmp_p
     run.mkdir(parents=True)
     (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": 20.0}))
     args = Namespace(out=tmp_path, variants=["A0", "A2-map"], set=[], max_frames=0, device="cpu", refine_poses=100)
+    assert not tool.needs_refined_eval(run, args)  # no map: a packed record, nothing to evaluate
+    (run / "map.ply").write_bytes(b"")
     assert tool.needs_refined_eval(run, args)
     assert not tool.needs_refined_eval(run, Namespace(**{**vars(args), "refine_poses": 0}))
     (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": 20.0,

@@ -62,7 +62,9 @@ def done(run: Path) -> bool:
 
 
 def needs_refined_eval(run: Path, args) -> bool:
-    return args.refine_poses > 0 and done(run) and metrics_of(run).get("psnr_pose_refined") is None
+    # a run unpacked from a record (SEED_RUNS: metrics without the map) cannot be re-evaluated
+    return (args.refine_poses > 0 and done(run) and metrics_of(run).get("psnr_pose_refined") is None
+            and (run / "map.ply").is_file())
 
 
 def _launch(cmd: list[str], log_path: Path, args, deadline: float) -> int | None:
