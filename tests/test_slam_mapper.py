@@ -155,7 +155,7 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
         return float(mapper._keyframe_loss(kf, renders[0])[1].detach())
 
     def tracking_loss():
-        vs, ve = kf.viewmats()
+        vs, ve = kf.viewmats(mapper.cfg)
         ctx = exposure.prepare_exposure(mapper.gmap, vs, ve, slam.K, slam.width, slam.height, slam.events(1),
                                         f.t_start, f.t_end, slam.cfg)
         mask = torch.ones(slam.height, slam.width, device=device)
@@ -172,3 +172,19 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     slam.cfg.loss.lambda_evt = 0.0
     slam.cfg.loss.event_in_tracking = True
     assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term
+
+
+@pytest.mark.parametrize("params", ["start_end", "mid_span"])
+def test_the_first_keyframe_keeps_its_exposure_start_through_the_deltas_and_the_fold(params, device):
+    cfg = load_config("a1", [f"tracking.exposure_params={params}"])
+    base = torch.eye(4, device=device).expand(2, 4, 4).clone()
+    kf = Keyframe(0, torch.zeros(12, 16, 3, device=device), None, 0.0, 0.0, base.clone(),
+                  torch.zeros(2, device=device), torch.ones(1, dtype=torch.bool, device=device), fixed_start=True)
+    with torch.no_grad():
+        kf.rho.copy_(torch.tensor([[0.01, 0.0, 0.0], [0.0, 0.02, 0.0]]))
+    vs, ve = kf.viewmats(cfg)
+    assert torch.equal(vs, base[0]) and not torch.allclose(ve, base[1])
+    kf.fold(cfg)
+    assert torch.equal(kf.base[0], base[0]) and torch.allclose(kf.base[1], ve.detach())
+    assert float(kf.rho.detach().abs().sum()) == 0.0
+

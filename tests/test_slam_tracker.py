@@ -6,7 +6,7 @@ import torch
 
 from motiongs import blur, lie
 from motiongs.gaussians import GaussianMap
-from motiongs.slam import losses
+from motiongs.slam import exposure, losses
 from motiongs.slam.config import Config
 from motiongs.slam.tracker import Tracker, predict
 
@@ -38,10 +38,11 @@ def position_error(a, b):  # camera centres of two viewmats
     return (lie.se3_inverse(a)[:3, 3] - lie.se3_inverse(b)[:3, 3]).norm().item()
 
 
-@pytest.mark.parametrize("blur_model", [False, True])
-def test_tracker_recovers_perturbed_pose(rng, device, blur_model):
+@pytest.mark.parametrize("blur_model,params", [(False, "start_end"), (True, "start_end"), (True, "mid_span")])
+def test_tracker_recovers_perturbed_pose(rng, device, blur_model, params):
     cfg = Config()
     cfg.method.blur_model = blur_model
+    cfg.tracking.exposure_params = params
     cfg.method.event_loss = False
     cfg.blur.n0 = 3
     # the default budget (100, as MonoGS): at 60 iterations the slowest of 32 seeded draws had only
@@ -88,6 +89,37 @@ def test_midpoint_convergence_stops_no_later_and_still_places_the_exposure(rng, 
     r = results["mid"]
     err = position_error(lie.interpolate(r.viewmat_start, r.viewmat_end, 0.5), mid_true)
     assert err < 0.5 * position_error(mid_start, mid_true) + 2e-3
+
+
+def test_exposure_deltas_map_the_common_and_span_parts_to_start_and_end():
+    cfg = Config()
+    params = torch.randn(2, 6, dtype=torch.float64)
+    assert torch.equal(exposure.exposure_deltas(params, cfg), params)  # "start_end": the deltas themselves
+    cfg.tracking.exposure_params, cfg.tracking.span_lr_scale = "mid_span", 0.25
+    d = exposure.exposure_deltas(params, cfg)
+    assert torch.allclose(d[0], params[0] - 0.25 * params[1]) and torch.allclose(d[1], params[0] + 0.25 * params[1])
+    cfg.method.blur_model = False  # one pose: the span part has no say
+    d = exposure.exposure_deltas(params, cfg)
+    assert torch.equal(d[0], params[0]) and torch.equal(d[1], params[0])
+
+
+def test_a_frozen_span_moves_both_exposure_poses_by_the_same_delta(rng, device):
+    """mid_span with span_lr_scale 0: the tracker may move the exposure, not change its motion."""
+    cfg = Config()
+    cfg.method.event_loss = False
+    cfg.blur.n0, cfg.tracking.iters = 3, 20
+    cfg.tracking.exposure_params, cfg.tracking.span_lr_scale = "mid_span", 0.0
+    K, g = intrinsics(device), wall(rng, device)
+    T0, T1 = pose([0.0] * 6, device), pose([0.06, 0.01, 0.0, 0.0, 0.02, 0.0], device)
+    with torch.no_grad():
+        target = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, cfg.blur.n0).image
+    dx = ((torch.rand(6, generator=rng) - 0.5) * torch.tensor([0.06, 0.06, 0.06, 0.03, 0.03, 0.03])).to(device)
+    s0, s1 = lie.apply_delta(T0, dx), lie.apply_delta(T0, -dx)  # a wrong span (of -2 dx) it must keep
+    res = Tracker(cfg, K, W, H).track(g, target, s0, s1, None, 0.0, 0.01)
+    d0 = res.viewmat_start.double() @ lie.se3_inverse(s0.double())
+    d1 = res.viewmat_end.double() @ lie.se3_inverse(s1.double())
+    assert not torch.allclose(d0, torch.eye(4, dtype=torch.float64, device=d0.device), atol=1e-4)  # it moved
+    assert torch.allclose(d0, d1, atol=1e-5)
 
 
 def test_tracker_flags_failure_on_unrelated_image(rng, device):

@@ -101,6 +101,13 @@ class TrackingConfig:
     # the 12-vector); "mid" = the mean of the start and end updates, i.e. where the exposure lies, not
     # how long its motion is (the weakly constrained part, which keeps drifting: docs/results.md)
     converge_on: str = "all"
+    # how the exposure poses are optimised (tracker and window BA): "start_end" = a left delta on each of
+    # T_start and T_end (eq. 10 as written); "mid_span" = a common delta m and a span delta u with
+    # T_start = Exp(m - s u) T_start, T_end = Exp(m + s u) T_end, s = span_lr_scale. The same poses,
+    # differently conditioned: Adam steps each coordinate by about its lr even where the loss is nearly
+    # flat, and the span (the intra-exposure motion) is that flat part (docs/results.md section 5)
+    exposure_params: str = "start_end"
+    span_lr_scale: float = 1.0  # "mid_span": the span's steps are this fraction of the pose lr
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
@@ -320,6 +327,9 @@ def validate(cfg: Config) -> None:
         (cfg.system.input in ("blurred", "sharp"), "system.input must be 'blurred' or 'sharp'"),
         (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
+        (cfg.tracking.exposure_params in ("start_end", "mid_span"),
+         "tracking.exposure_params must be 'start_end' or 'mid_span'"),
+        (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),

@@ -99,6 +99,17 @@ def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Te
     return lie.interpolate(viewmat_start, viewmat_end, 0.5)
 
 
+def exposure_deltas(params: torch.Tensor, cfg: Config) -> torch.Tensor:
+    """Left deltas of (T_start, T_end) from the optimised parameters, both [2, 6] (rho, omega).
+    "start_end": the parameters are the deltas. "mid_span": rows (m, u), deltas (m - s u, m + s u) with
+    s = tracking.span_lr_scale, or (m, m) without the blur model (one pose)."""
+    if cfg.tracking.exposure_params == "start_end":
+        return params
+    s = cfg.tracking.span_lr_scale if cfg.method.blur_model else 0.0
+    mid, span = params[0], s * params[1]
+    return torch.stack([mid - span, mid + span])
+
+
 def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
                      width: int, height: int, events: EventStream | None, t_start: float, t_end: float,
                      cfg: Config) -> ExposureContext:

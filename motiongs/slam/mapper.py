@@ -38,22 +38,25 @@ class Keyframe:
     ctx_version: int = -1
     weight: torch.Tensor | None = None  # [H, W] photometric mask of ``image`` (not dark), built once
     seen: torch.Tensor | None = None  # [N] bool, Gaussians its last BA render blended (None: stale)
+    fixed_start: bool = False  # the first keyframe: its exposure start fixes the monocular gauge
 
     def __post_init__(self):
         self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
         self.omega = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
         self.brightness = self.brightness.detach().clone().requires_grad_(True)
 
-    def viewmats(self) -> tuple[torch.Tensor, torch.Tensor]:
-        T = lie.apply_delta(self.base, torch.cat([self.rho, self.omega], -1))
+    def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
+        T = lie.apply_delta(self.base, exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg))
+        if self.fixed_start:  # gauge: the first exposure start stays where it is
+            return self.base[0], T[1]
         return T[0], T[1]
 
-    def fold(self, blur_model: bool) -> None:
+    def fold(self, cfg: Config) -> None:
         """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
         Without the blur model the exposure has one pose: the end follows the start."""
         with torch.no_grad():
-            T = torch.stack(self.viewmats())
-            self.base = (T if blur_model else T[:1].expand(2, 4, 4)).detach().clone()
+            T = torch.stack(self.viewmats(cfg))
+            self.base = (T if cfg.method.blur_model else T[:1].expand(2, 4, 4)).detach().clone()
             self.rho.zero_()
             self.omega.zero_()
 
@@ -104,7 +107,7 @@ class Mapper:
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
-                                                                          device=self.device))
+                                                                          device=self.device), fixed_start=True)
             self.keyframes.append(kf)
             self.window.add(0, kf.visible)
         self.optimise(m.init_iters if iters is None else iters)
@@ -208,7 +211,7 @@ class Mapper:
                     self.densify()
         with self.lock:
             for kf in pose_kfs:
-                kf.fold(cfg.method.blur_model)
+                kf.fold(cfg)
             if self._prune_due and not refine:
                 self._prune_due = False
                 self._prune_unconfirmed()
@@ -263,9 +266,7 @@ class Mapper:
     def _exposure(self, kf: Keyframe) -> tuple[torch.Tensor, torch.Tensor, exposure.ExposureContext]:
         """(viewmat_start, viewmat_end, event context) of a keyframe as the BA renders it."""
         cfg = self.cfg
-        vs, ve = kf.viewmats()
-        if kf.frame_index == self.keyframes[0].frame_index:
-            vs = kf.base[0]  # gauge: the first exposure start stays where it is
+        vs, ve = kf.viewmats(self.cfg)
         if not cfg.method.blur_model:
             ve = vs
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
@@ -350,7 +351,7 @@ class Mapper:
         return {
             "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "window": list(self.window.ids),
             "window_filled": self._window_filled,
-            "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats()).detach().cpu(),
+            "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats(self.cfg)).detach().cpu(),
                            "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
                            "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
         }
@@ -365,10 +366,11 @@ class Mapper:
             self.iteration = int(state["iteration"])
             self._window_filled = bool(state.get("window_filled", False))
             self.keyframes = []
-            for k in state["keyframes"]:
+            for j, k in enumerate(state["keyframes"]):
                 image, events = load_keyframe(k["frame_index"])
                 self.keyframes.append(Keyframe(k["frame_index"], image, events, k["t_start"], k["t_end"],
-                                               k["base"], k["brightness"].to(dev), k["visible"].to(dev)))
+                                               k["base"], k["brightness"].to(dev), k["visible"].to(dev),
+                                               fixed_start=j == 0))
             self.window = KeyframeWindow(self.cfg.keyframes)
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}

@@ -193,7 +193,7 @@ class SLAM:
             for kf in self.mapper.keyframes:
                 rec = self.state.records.get(kf.frame_index)
                 if rec is not None:
-                    rec.viewmat_start, rec.viewmat_end = (v.detach().clone() for v in kf.viewmats())
+                    rec.viewmat_start, rec.viewmat_end = (v.detach().clone() for v in kf.viewmats(self.cfg))
 
     # ------------------------------------------------------------------ checkpoints
     def _save_checkpoint(self, path: Path, next_frame: int) -> None:

@@ -2,7 +2,8 @@
 the frozen map so that the exposure-integral render matches the blurred image and the events.
 
 Parameters are left perturbations Exp(xi) T0 of the constant-velocity prediction T0, one 6-vector for
-T_start and one for T_end (A0: a single sharp pose, T_start = T_end), plus a per-frame affine
+T_start and one for T_end (or a common and a span delta: ``tracking.exposure_params``, one home in
+``exposure.exposure_deltas``; A0: a single sharp pose, T_start = T_end), plus a per-frame affine
 brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
 ``converge_eps``. The result carries a quality signal (final loss, inlier ratio) for failure detection.
 """
@@ -91,8 +92,12 @@ class Tracker:
                                 {"params": [ab], "lr": tc.lr_exposure}])
         init = torch.stack([init_start, init_end])[:n_poses]  # [P, 4, 4]
 
+        def deltas():  # [P, 6] left deltas of (T_start, T_end), or of the one pose
+            params = torch.cat([rho, omega], -1)
+            return exposure.exposure_deltas(params, cfg) if blur_model else params
+
         def poses():
-            T = lie.apply_delta(init, torch.cat([rho, omega], -1))  # [P, 4, 4]
+            T = lie.apply_delta(init, deltas())  # [P, 4, 4]
             return T[0], T[-1]
 
         converged, done = False, 0
@@ -101,9 +106,10 @@ class Tracker:
             opt.zero_grad(set_to_none=True)
             total, _, _ = self._loss(gmap, *poses(), ab, image, mask, ctx, residual=False)
             total.backward()
-            before = torch.cat([rho, omega], -1).detach()  # cat copies: opt.step() does not touch it
-            opt.step()
-            step = torch.cat([rho, omega], -1).detach() - before  # [P, 6]
+            with torch.no_grad():
+                before = deltas()  # a new tensor: opt.step() does not touch it
+                opt.step()
+                step = deltas() - before  # [P, 6], of the poses whatever the parameters
             if (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
