@@ -45,6 +45,9 @@ def check_run(run, seq):
     np.testing.assert_allclose(est.t, [f.t for f in seq.frames])
     ply = PlyData.read(str(run / "map.ply"))
     assert len(ply["vertex"]) > 50 and "f_dc_0" in ply["vertex"].data.dtype.names
+    for name in ("exposure_start.txt", "exposure_end.txt"):  # the poses at each exposure's start and end
+        ends = read_tum(run / name)
+        np.testing.assert_allclose(ends.t, [f.t_start if name.endswith("start.txt") else f.t_end for f in seq.frames])
     for name in ("config.yaml", "keyframes.txt", "trajectory.png", "side_by_side.png"):
         assert (run / name).is_file(), name
     assert not (run / "checkpoint.pt").exists()
@@ -66,6 +69,12 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     assert ate_cm < 0.5 * spread_cm(seq), (ate_cm, spread_cm(seq))
     assert metrics["psnr"] is not None and metrics["psnr"] > 12.0
     assert metrics["n_tracking_failures"] <= 2
+    motion = metrics["exposure_motion"]  # the blur the run estimated, against the truth
+    assert motion["n_frames"] == len(seq.frames) and motion["rot_gt_deg_median"] > 0
+    if config == "a0":  # one sharp pose per frame: no motion inside the exposure
+        assert motion["rot_ratio_median"] == 0.0 and motion["trans_ratio_median"] == 0.0
+    else:
+        assert motion["rot_ratio_median"] > 0.0
 
 
 def test_full_system_map_then_track(tmp_path, tiny_sequence, device):

@@ -148,6 +148,14 @@ def work(m: dict) -> str:
     return f" [{fmt(m['psnr_working'], '.2f')} / {fmt(m.get('psnr_resolution_ceiling'), '.2f')}]"
 
 
+def blur(m: dict) -> str:
+    """"rotation / translation" of the estimated motion inside the exposures against the truth (medians)."""
+    em = m.get("exposure_motion") or {}
+    if not em:
+        return "–"
+    return f"{fmt(em.get('rot_ratio_median'), '.2f')} / {fmt(em.get('trans_ratio_median'), '.2f')}"
+
+
 def report(names: list[str], args, status: dict) -> str:
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
@@ -156,7 +164,9 @@ def report(names: list[str], args, status: dict) -> str:
              "brackets); PSNR/SSIM/LPIPS of the final map at the estimated poses on every 5th non-keyframe "
              "frame against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
-             "`fail` = frames flagged by the tracking-quality test. "
+             "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
+             "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
+             "model). "
              "Runs are sequential (deterministic), one seed.",
              ""]
     if args.set or args.max_frames:
@@ -166,17 +176,17 @@ def report(names: list[str], args, status: dict) -> str:
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
         lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | PSNR, poses refined [dB] | SSIM | LPIPS | fail "
-                  "| frames/s | status |", "|---|---|---|---|---|---|---|---|---|"]
+                  "| blur / truth | frames/s | status |", "|---|---|---|---|---|---|---|---|---|---|"]
         b = blurred_rows.get(name)
         if b:
             per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
             lines.append(f"| {LABELS['blurred']} | – | {fmt(b.get('psnr'), '.2f')} | – | {fmt(b.get('ssim'), '.3f')} | "
-                         f"{fmt(b.get('lpips'), '.3f')} | – | – | |")
+                         f"{fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
             m = metrics_of(args.out / name / v)
             st = status.get((name, v), "")
             if not m or "n_frames" not in m:
-                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             per_variant[v].append(m)
             finished[v][name] = m
@@ -185,7 +195,7 @@ def report(names: list[str], args, status: dict) -> str:
                          f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
-                         f"{m.get('n_tracking_failures', '–')} | {fmt(m.get('fps'), '.2f')} | {st} |")
+                         f"{m.get('n_tracking_failures', '–')} | {blur(m)} | {fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
     lines += ["## Average over the sequences that completed", "",
               "| variant | sequences | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail |", "|---|---|---|---|---|---|---|"]

@@ -56,6 +56,14 @@ def print_table(m: dict) -> None:
     table.add_row("ATE mean / median / max, cm",
                   " / ".join(_fmt(allf.get(k), ".3f") for k in ("mean_cm", "median_cm", "max_cm")), "frames")
     table.add_row("alignment scale", _fmt(allf.get("scale"), ".4f"), "frames")
+    em = m.get("exposure_motion")
+    if em:  # the blur the run estimated: 1 = right, > 1 = longer than it was
+        table.add_row("exposure motion / truth: rotation, translation",
+                      f"{_fmt(em.get('rot_ratio_median'), '.2f')}, {_fmt(em.get('trans_ratio_median'), '.2f')}",
+                      f"median of {em['n_frames']} frames")
+        table.add_row("true exposure motion: rotation deg, translation cm",
+                      f"{_fmt(em.get('rot_gt_deg_median'), '.3f')}, {_fmt(em.get('trans_gt_cm_median'), '.3f')}",
+                      "median")
     n_img = f"{m.get('n_eval_frames') or 0} eval frames"
     table.add_row("PSNR, dB", _fmt(m.get("psnr"), ".2f"), n_img)
     table.add_row("PSNR over gt > 0, dB", _fmt(m.get("psnr_gt_positive"), ".2f"), n_img)

@@ -3,6 +3,8 @@
 - ATE: RMSE in cm of camera positions after Umeyama Sim(3) alignment (monocular; SE(3) on request),
   estimated poses matched to ground truth by nearest timestamp within `MAX_DT` seconds. Reported on
   keyframes (`ate_rmse_cm`, the headline number, as MonoGS reports it) and on all frames.
+- Exposure motion (`exposure_motion`, motiongs/eval/exposure_motion.py): the estimated motion inside
+  each exposure (the blur the model renders) against the truth, aligned as the ATE on all frames.
 - Images: PSNR / SSIM / LPIPS of the final map's render at each eval frame's estimated mid-exposure
   pose against the sharp ground-truth image, on frames 0, 5, 10, ... that are not keyframes (MonoGS's
   `range(0, n, 5)` minus the keyframes), averaged per image. PSNR over all pixels (`psnr`) and over
@@ -35,6 +37,7 @@ from motiongs.data.images import load_image
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory, read_tum
 from motiongs.errors import DataError
+from motiongs.eval import exposure_motion
 from motiongs.eval import lpips as lpips_mod
 from motiongs.eval.ate import ALIGNMENTS, AlignmentError, associate, ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
@@ -93,6 +96,21 @@ def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, association: str
         return {**res.summary(), "alignment": alignment, "association": association}
     except AlignmentError as e:
         messages.append(f"ATE on {what} skipped: {e}")
+        return None
+
+
+def _exposure_entry(run_dir: Path, est: Trajectory, gt: Trajectory, alignment: str, association: str,
+                    messages: list[str]) -> dict | None:
+    """The intra-exposure motion against the truth (motiongs/eval/exposure_motion.py), aligned as the ATE
+    on all frames; None for runs without the exposure files (older runs, other systems)."""
+    start, end = run_dir / exposure_motion.START_NAME, run_dir / exposure_motion.END_NAME
+    if not (start.is_file() and end.is_file()):
+        return None
+    try:
+        align = ate(est, gt, alignment=alignment, association=association, max_dt=MAX_DT)
+        return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, align)
+    except AlignmentError as e:
+        messages.append(f"exposure motion skipped: {e}")
         return None
 
 
@@ -254,6 +272,7 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         metrics["ate_keyframes"] = _ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
                                               association, messages, "keyframes")
         metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
+        metrics["exposure_motion"] = _exposure_entry(run_dir, est, seq.groundtruth, alignment, association, messages)
 
     frames = eval_frame_indices(n_run, keyframes)
     metrics["eval_frames"] = frames

@@ -1,4 +1,5 @@
-"""A run folder (DESIGN section 6): config.yaml, trajectory.txt, keyframes.txt, map.ply, renders/,
+"""A run folder (DESIGN section 6): config.yaml, trajectory.txt (+ exposure_start.txt, exposure_end.txt:
+the poses at each exposure's start and end), keyframes.txt, map.ply, renders/,
 metrics.json, trajectory.png (estimate vs ground truth, Sim(3)-aligned) and side_by_side.png
 (blurred input | our render | sharp ground truth)."""
 
@@ -15,7 +16,7 @@ from motiongs.data.images import save_image
 from motiongs.data.sequence import load_frame_image, load_sharp_image
 from motiongs.data.tum import Trajectory, write_tum
 from motiongs.errors import MotionGSError
-from motiongs.eval import protocol
+from motiongs.eval import exposure_motion, protocol
 from motiongs.slam import exposure
 from motiongs.slam.config import Config, save_config
 
@@ -35,6 +36,15 @@ def trajectory(slam) -> Trajectory:
     return Trajectory(t=np.array([f.t for f in frames]), c2w=c2w)
 
 
+def exposure_trajectories(slam) -> tuple[Trajectory, Trajectory]:
+    """The estimated poses at each frame's exposure start and end (camera-to-world), one row per frame."""
+    idx = sorted(slam.state.records)
+    recs, frames = [slam.state.records[i] for i in idx], [slam.seq.frames[i] for i in idx]
+    c2w = lambda V: lie.se3_inverse(V.double()).cpu().numpy()  # noqa: E731
+    return (Trajectory(t=np.array([f.t_start for f in frames]), c2w=np.stack([c2w(r.viewmat_start) for r in recs])),
+            Trajectory(t=np.array([f.t_end for f in frames]), c2w=np.stack([c2w(r.viewmat_end) for r in recs])))
+
+
 def render_frame(slam, i: int) -> np.ndarray:
     """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1], at the
     sequence's full resolution (also when the run worked at a lower one)."""
@@ -52,6 +62,8 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     save_config(cfg, run_dir / "config.yaml")
     est = trajectory(slam)
     write_tum(run_dir / "trajectory.txt", est)
+    for name, traj in zip((exposure_motion.START_NAME, exposure_motion.END_NAME), exposure_trajectories(slam)):
+        write_tum(run_dir / name, traj)
     keyframes = sorted(slam.state.keyframes)
     (run_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in keyframes))
     slam.mapper.gmap.save_ply(run_dir / "map.ply")

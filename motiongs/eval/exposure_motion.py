@@ -1,0 +1,74 @@
+"""How well a run estimated the motion inside each exposure: the blur its model renders (eq. 1-2).
+
+ATE scores where each exposure lies (its mid pose); a blur-aware tracker also estimates how far the
+camera moved while the shutter was open (T_start -> T_end), which sets the blur of every render and
+of every keyframe the map is fitted to. Against a ground truth sampled densely enough to resolve the
+exposure, per frame:
+
+- rotation: the angle of R_start^T R_end, estimate against truth (scale-free);
+- translation: |p_end - p_start|, the estimate scaled by the ATE's Sim(3) scale, against truth, and the
+  cosine between the two directions after the alignment's rotation.
+
+Reported as medians over the frames whose true motion is measurable (ratios 1 = right, > 1 = the run
+thinks the blur is longer than it was). A run without a blur model has no intra-exposure motion: its
+ratios are 0. Inputs: RUN/exposure_start.txt and RUN/exposure_end.txt (TUM, one row per frame at the
+exposure start and end times), written by `motiongs map`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from motiongs.data.tum import Trajectory
+from motiongs.eval.ate import AlignmentError, ATEResult, interpolate_poses
+
+START_NAME, END_NAME = "exposure_start.txt", "exposure_end.txt"
+MIN_ROT_RAD = 1e-4  # true rotation below this is not measured (ratio undefined)
+MIN_TRANS_M = 1e-4  # true translation below this: idem
+MAX_GT_STEP = 0.5  # the ground truth must be sampled at least twice per exposure
+
+
+def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """[F] angle in radians of Ra^T Rb for rotation stacks [F, 3, 3]."""
+    cos = (np.einsum("fij,fij->f", Ra, Rb) - 1.0) / 2.0  # trace(Ra^T Rb) = sum Ra * Rb
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, alignment: ATEResult) -> dict:
+    """Intra-exposure motion of ``start``/``end`` (row k of each = frame k) against ``gt``; the
+    alignment (an ATE result) gives the scale and rotation of the estimate's frame."""
+    if len(start.t) != len(end.t) or len(start.t) == 0:
+        raise AlignmentError(f"exposure start and end poses differ in number ({len(start.t)} vs {len(end.t)}) "
+                             "or are empty")
+    spans = end.t - start.t
+    if np.any(spans < 0):
+        raise AlignmentError("an exposure ends before it starts")
+    steps = np.diff(gt.t)
+    if len(steps) == 0 or np.median(steps) > MAX_GT_STEP * max(float(np.median(spans)), 1e-12):
+        raise AlignmentError(f"the ground truth (median step {np.median(steps) if len(steps) else 0:.4f} s) does "
+                             f"not resolve exposures of {np.median(spans):.4f} s")
+    keep_s, gs = interpolate_poses(gt, start.t)
+    keep_e, ge = interpolate_poses(gt, end.t)
+    both = np.intersect1d(keep_s, keep_e)
+    if len(both) == 0:
+        raise AlignmentError("no exposure lies inside the ground truth's time span")
+    gs = gs[np.searchsorted(keep_s, both)]
+    ge = ge[np.searchsorted(keep_e, both)]
+    es, ee = start.c2w[both], end.c2w[both]
+
+    rot_gt, rot_est = _angle(gs[:, :3, :3], ge[:, :3, :3]), _angle(es[:, :3, :3], ee[:, :3, :3])
+    d_gt = ge[:, :3, 3] - gs[:, :3, 3]  # [F, 3]
+    d_est = (ee[:, :3, 3] - es[:, :3, 3]) @ (alignment.scale * alignment.rotation).T
+    n_gt, n_est = np.linalg.norm(d_gt, axis=1), np.linalg.norm(d_est, axis=1)
+    rot_ok, trans_ok = rot_gt > MIN_ROT_RAD, n_gt > MIN_TRANS_M
+    cos = (d_gt * d_est).sum(1) / np.maximum(n_gt * n_est, 1e-12)
+    med = lambda x: float(np.median(x)) if len(x) else None  # noqa: E731
+    return {
+        "n_frames": int(len(both)),
+        "rot_ratio_median": med(rot_est[rot_ok] / rot_gt[rot_ok]),
+        "rot_err_deg_median": med(np.degrees(np.abs(rot_est - rot_gt))),
+        "rot_gt_deg_median": med(np.degrees(rot_gt)),
+        "trans_ratio_median": med(n_est[trans_ok] / n_gt[trans_ok]),
+        "trans_cos_median": med(cos[trans_ok & (n_est > 0)]),
+        "trans_gt_cm_median": med(100.0 * n_gt),
+    }
