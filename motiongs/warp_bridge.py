@@ -7,6 +7,7 @@ Every wrapper that launches a kernel goes through here, so devices always follow
 from __future__ import annotations
 
 import contextlib
+import os
 
 import torch
 import warp as wp
@@ -14,10 +15,16 @@ import warp as wp
 _initialised = False
 
 
+DEBUG_ENV = "MOTIONGS_WARP_DEBUG"  # =1: kernels compiled in Warp's debug mode (array bounds asserted)
+
+
 def init() -> None:
-    """Initialise Warp once, quietly."""
+    """Initialise Warp once, quietly; in debug mode when MOTIONGS_WARP_DEBUG=1 (every array access
+    checked against its shape, on the CPU and on CUDA: for out-of-bounds crashes; slow)."""
     global _initialised
     if not _initialised:
+        if os.environ.get(DEBUG_ENV, "") == "1":
+            wp.config.mode = "debug"
         wp.config.log_level = wp.LOG_WARNING  # no banner or module-load chatter on stdout
         wp.init()
         _initialised = True
