@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DEVICE
+from conftest import DEVICE, load_tool
 from plyfile import PlyData
 
 from motiongs.cli import main
@@ -75,6 +75,11 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
         assert motion["rot_ratio_median"] == 0.0 and motion["trans_ratio_median"] == 0.0
     else:
         assert motion["rot_ratio_median"] > 0.0
+        # tools/span_scan.py on the run: both scans share the mid pose at alpha 0
+        (row,) = load_tool("span_scan").scan(run, [3], alphas=(0.0, 1.0), device=str(device))
+        assert row["est"][0][1] == pytest.approx(row["gt"][0][1], rel=1e-6)
+        assert all(np.isfinite(c[1]) and c[1] > 0 and c[2] is None for c in row["est"] + row["gt"])
+        assert row["rot_gt_deg"] > 0
 
 
 def test_full_system_map_then_track(tmp_path, tiny_sequence, device):
