@@ -8,6 +8,8 @@ from motiongs.kernels import binning, project, rasterize
 
 @pytest.mark.parametrize("channels", [1, 4])
 def test_kernels_compile_for_sm90(tmp_path, channels):
+    if wp.config.mode == "debug":  # MOTIONGS_WARP_DEBUG=1: debug code spills to local memory by design
+        pytest.skip("the no-local-memory check is for release builds")
     modules = [project, binning]
     for variant, block in (("simple", 0), ("tiled", 0), ("tiled", 32)):
         fwd, bwd, _ = rasterize.kernels(channels, variant, 16, block)
