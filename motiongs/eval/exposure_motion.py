@@ -29,9 +29,12 @@ MAX_GT_STEP = 0.5  # the ground truth must be sampled at least twice per exposur
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """[F] angle in radians of Ra^T Rb for rotation stacks [F, 3, 3]."""
-    cos = (np.einsum("fij,fij->f", Ra, Rb) - 1.0) / 2.0  # trace(Ra^T Rb) = sum Ra * Rb
-    return np.arccos(np.clip(cos, -1.0, 1.0))
+    """[F] angle in radians of R = Ra^T Rb for rotation stacks [F, 3, 3], as atan2(|R - R^T| / 2,
+    (trace R - 1) / 2): exact near 0 (Ra = Rb gives a symmetric R, so exactly 0), where arccos of the
+    trace alone loses half the digits."""
+    R = np.einsum("fki,fkj->fij", Ra, Rb)
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    return np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
 
 
 def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, alignment: ATEResult) -> dict:
