@@ -37,7 +37,7 @@ def test_a_run_that_stretches_each_exposure_k_times_scores_k(rng, blur_factor):
     start = Trajectory(t=starts, c2w=est_at(mids - half))
     end = Trajectory(t=starts + 0.04, c2w=est_at(mids + half))
     mid = Trajectory(t=mids, c2w=est_at(mids))
-    m = exposure_motion(start, end, gt, ate(mid, gt, max_dt=0.003))
+    m = exposure_motion(start, end, gt, ate(mid, gt, max_dt=0.003).scale)
     assert m["n_frames"] == len(starts)
     assert m["rot_ratio_median"] == pytest.approx(blur_factor, rel=1e-3)
     assert m["trans_ratio_median"] == pytest.approx(blur_factor, rel=2e-2)  # chord vs arc of the helix
@@ -53,4 +53,4 @@ def test_a_ground_truth_too_sparse_for_the_exposure_is_refused():
     est = Trajectory(t=gt_t[2:10], c2w=gt.c2w[2:10])
     end = Trajectory(t=gt_t[2:10] + 0.04, c2w=gt.c2w[2:10])
     with pytest.raises(AlignmentError, match="does not resolve"):
-        exposure_motion(est, end, gt, ate(est, gt))
+        exposure_motion(est, end, gt, 1.0)

@@ -1,7 +1,8 @@
 """Which blur does the tracker's loss prefer at a run's final map? For a few frames of a finished
 `motiongs map` run, the mid-exposure pose is held at the estimate and the motion inside the exposure
-is scaled: along the run's own span (T_start -> T_end) by alpha, and along the true span (the ground
-truth taken into the estimate's frame by the Sim(3) of the ATE) by alpha. Printed per frame: the
+is scaled: along the run's own span (T_start -> T_end) by alpha, and along the true span (the true motion from
+exposure start to end, in the camera's frame, its translation divided by the ATE's Sim(3) scale) by
+alpha. Printed per frame: the
 photometric term (brightness fitted by least squares at each alpha) and L_LI (runs with events).
 
 A loss whose minimum along the true span lies near alpha = 1 can tell the blur; one that keeps falling
@@ -39,12 +40,13 @@ def viewmat(c2w: np.ndarray) -> torch.Tensor:  # [4, 4] camera-to-world -> world
     return torch.linalg.inv(torch.from_numpy(c2w)).float()
 
 
-def true_span_in_estimate(c2w_gt: np.ndarray, align) -> np.ndarray:
-    """A ground-truth camera-to-world [4, 4] expressed in the estimate's frame (inverse Sim(3))."""
-    c = np.eye(4)
-    c[:3, :3] = align.rotation.T @ c2w_gt[:3, :3]
-    c[:3, 3] = align.rotation.T @ (c2w_gt[:3, 3] - align.translation) / align.scale
-    return c
+def true_span_twist(c2w_start: np.ndarray, c2w_end: np.ndarray, scale: float) -> torch.Tensor:
+    """[6] left twist of the true motion from exposure start to end, V_end V_start^-1 (camera frames:
+    needs no world alignment, only the translation in the estimate's units, divided by the Sim(3) scale;
+    the Sim(3) rotation, fitted to camera centres alone, leaves orientation free on a straight path)."""
+    M = np.linalg.inv(c2w_end) @ c2w_start  # start-camera coordinates -> end-camera coordinates
+    M[:3, 3] /= scale
+    return lie.se3_log(torch.from_numpy(M))
 
 
 def losses_at(slam: SLAM, gmap, mid: torch.Tensor, twist: torch.Tensor, a: float, image: torch.Tensor,
@@ -85,7 +87,6 @@ def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu") -> li
         vs, ve = viewmat(starts.c2w[i]), viewmat(ends.c2w[i])
         mid = exposure.mid_pose(vs, ve)
         _, gt = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
-        gs, ge = (viewmat(true_span_in_estimate(c, align)) for c in gt)
         image, events = slam.image(i), slam.events(i)
         mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
                                        tc.grad_min).float()
@@ -93,7 +94,7 @@ def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu") -> li
                                         f.t_end, cfg)
 
         twist_est = lie.se3_log(ve.double() @ lie.se3_inverse(vs.double()))  # [6] (rho, omega)
-        twist_gt = lie.se3_log(ge.double() @ lie.se3_inverse(gs.double()))
+        twist_gt = true_span_twist(gt[0], gt[1], align.scale)
         out.append({"frame": i, "rot_deg": math.degrees(float(twist_est[3:].norm())),
                     "rot_gt_deg": math.degrees(float(twist_gt[3:].norm())),
                     **{k: [(a, *losses_at(slam, gmap, mid, t, a, image, mask, ctx)) for a in alphas]

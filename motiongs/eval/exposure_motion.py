@@ -7,7 +7,9 @@ exposure, per frame:
 
 - rotation: the angle of R_start^T R_end, estimate against truth (scale-free);
 - translation: |p_end - p_start|, the estimate scaled by the ATE's Sim(3) scale, against truth, and the
-  cosine between the two directions after the alignment's rotation.
+  cosine between the two directions, each in its own exposure-start camera frame (the same sensor
+  axes; the Sim(3) rotation, fitted to camera centres alone, leaves orientation free on a straight
+  path, so it is not used).
 
 Reported as medians over the frames whose true motion is measurable (ratios 1 = right, > 1 = the run
 thinks the blur is longer than it was). A run without a blur model has no intra-exposure motion: its
@@ -20,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from motiongs.data.tum import Trajectory
-from motiongs.eval.ate import AlignmentError, ATEResult, interpolate_poses
+from motiongs.eval.ate import AlignmentError, interpolate_poses
 
 START_NAME, END_NAME = "exposure_start.txt", "exposure_end.txt"
 MIN_ROT_RAD = 1e-4  # true rotation below this is not measured (ratio undefined)
@@ -37,9 +39,9 @@ def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     return np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
 
 
-def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, alignment: ATEResult) -> dict:
-    """Intra-exposure motion of ``start``/``end`` (row k of each = frame k) against ``gt``; the
-    alignment (an ATE result) gives the scale and rotation of the estimate's frame."""
+def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, scale: float) -> dict:
+    """Intra-exposure motion of ``start``/``end`` (row k of each = frame k) against ``gt``; ``scale``
+    takes the estimate's translations to metres (the ATE's Sim(3) scale; 1 for metric runs)."""
     if len(start.t) != len(end.t) or len(start.t) == 0:
         raise AlignmentError(f"exposure start and end poses differ in number ({len(start.t)} vs {len(end.t)}) "
                              "or are empty")
@@ -60,8 +62,9 @@ def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, alignmen
     es, ee = start.c2w[both], end.c2w[both]
 
     rot_gt, rot_est = _angle(gs[:, :3, :3], ge[:, :3, :3]), _angle(es[:, :3, :3], ee[:, :3, :3])
-    d_gt = ge[:, :3, 3] - gs[:, :3, 3]  # [F, 3]
-    d_est = (ee[:, :3, 3] - es[:, :3, 3]) @ (alignment.scale * alignment.rotation).T
+    # [F, 3] displacements in the exposure-start camera frame: R_start^T (p_end - p_start)
+    d_gt = np.einsum("fji,fj->fi", gs[:, :3, :3], ge[:, :3, 3] - gs[:, :3, 3])
+    d_est = scale * np.einsum("fji,fj->fi", es[:, :3, :3], ee[:, :3, 3] - es[:, :3, 3])
     n_gt, n_est = np.linalg.norm(d_gt, axis=1), np.linalg.norm(d_est, axis=1)
     rot_ok, trans_ok = rot_gt > MIN_ROT_RAD, n_gt > MIN_TRANS_M
     cos = (d_gt * d_est).sum(1) / np.maximum(n_gt * n_est, 1e-12)

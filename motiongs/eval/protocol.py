@@ -4,7 +4,7 @@
   estimated poses matched to ground truth by nearest timestamp within `MAX_DT` seconds. Reported on
   keyframes (`ate_rmse_cm`, the headline number, as MonoGS reports it) and on all frames.
 - Exposure motion (`exposure_motion`, motiongs/eval/exposure_motion.py): the estimated motion inside
-  each exposure (the blur the model renders) against the truth, aligned as the ATE on all frames.
+  each exposure (the blur the model renders) against the truth, scaled as the ATE on all frames.
 - Images: PSNR / SSIM / LPIPS of the final map's render at each eval frame's estimated mid-exposure
   pose against the sharp ground-truth image, on frames 0, 5, 10, ... that are not keyframes (MonoGS's
   `range(0, n, 5)` minus the keyframes), averaged per image. PSNR over all pixels (`psnr`) and over
@@ -101,14 +101,14 @@ def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, association: str
 
 def _exposure_entry(run_dir: Path, est: Trajectory, gt: Trajectory, alignment: str, association: str,
                     messages: list[str]) -> dict | None:
-    """The intra-exposure motion against the truth (motiongs/eval/exposure_motion.py), aligned as the ATE
+    """The intra-exposure motion against the truth (motiongs/eval/exposure_motion.py), scaled as the ATE
     on all frames; None for runs without the exposure files (older runs, other systems)."""
     start, end = run_dir / exposure_motion.START_NAME, run_dir / exposure_motion.END_NAME
     if not (start.is_file() and end.is_file()):
         return None
     try:
         align = ate(est, gt, alignment=alignment, association=association, max_dt=MAX_DT)
-        return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, align)
+        return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, align.scale)
     except AlignmentError as e:
         messages.append(f"exposure motion skipped: {e}")
         return None
