@@ -8,11 +8,17 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 
 import torch
 import warp as wp
 
 _initialised = False
+# Warp's CPU kernels are not safe to run from two threads at once: the tile storage of block kernels is
+# a static pointer ("ideally thread_local", warp/native/tile.h; NVIDIA/warp#224), and a concurrent
+# front-end and back-end (the SLAM's default mode) crashed in Warp's debug build. CPU launches are
+# serialised by this lock (re-entrant: wrappers nest); CUDA launches are not.
+_CPU_LAUNCH_LOCK = threading.RLock()
 
 
 DEBUG_ENV = "MOTIONGS_WARP_DEBUG"  # =1: kernels compiled in Warp's debug mode (array bounds asserted)
@@ -38,14 +44,15 @@ def device_of(t: torch.Tensor) -> str:
 
 @contextlib.contextmanager
 def scoped(t: torch.Tensor):
-    """Run Warp launches on the device of ``t`` and, on CUDA, on torch's current stream."""
+    """Run Warp launches on the device of ``t``: on CUDA on torch's current stream, on the CPU one
+    thread at a time (``_CPU_LAUNCH_LOCK``)."""
     init()
     dev = wp.device_from_torch(t.device)
     if dev.is_cuda:
         with wp.ScopedDevice(dev), wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(t.device))):
             yield dev
     else:
-        with wp.ScopedDevice(dev):
+        with _CPU_LAUNCH_LOCK, wp.ScopedDevice(dev):
             yield dev
 
 
