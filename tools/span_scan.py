@@ -1,9 +1,9 @@
 """Which blur does the tracker's loss prefer at a run's final map? For a few frames of a finished
 `motiongs map` run, the mid-exposure pose is held at the estimate and the motion inside the exposure
-is scaled: along the run's own span (T_start -> T_end) by alpha, and along the true span (the true motion from
-exposure start to end, in the camera's frame, its translation divided by the ATE's Sim(3) scale) by
-alpha. Printed per frame: the
-photometric term (brightness fitted by least squares at each alpha) and L_LI (runs with events).
+is scaled: along the run's own span (T_start -> T_end) by alpha, and along the true span (the true
+motion from exposure start to end, in the camera's frame, its translation divided by the ATE's Sim(3)
+scale) by alpha. Printed per frame: the photometric term (brightness fitted by least squares at each
+alpha) and L_LI (runs with events).
 
 A loss whose minimum along the true span lies near alpha = 1 can tell the blur; one that keeps falling
 past it prefers a longer blur than the camera's (a map sharper than the scene explains a blurred image
