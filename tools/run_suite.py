@@ -56,15 +56,20 @@ def suite_names() -> list[str]:
     return [str(n) for n in (yaml.safe_load(path.read_text()) or {}).get("sequences", [])]
 
 
-def done(run: Path) -> bool:
-    m = metrics_of(run)
+def is_finished(m: dict | None) -> bool:
     return m is not None and "n_frames" in m  # written by the evaluation, the last step of a run
+
+
+def done(run: Path) -> bool:
+    return is_finished(metrics_of(run))
 
 
 def needs_refined_eval(run: Path, args) -> bool:
     # a run unpacked from a record (SEED_RUNS: metrics without the map) cannot be re-evaluated
-    return (args.refine_poses > 0 and done(run) and metrics_of(run).get("psnr_pose_refined") is None
-            and (run / "map.ply").is_file())
+    if args.refine_poses <= 0 or not (run / "map.ply").is_file():
+        return False
+    m = metrics_of(run)
+    return is_finished(m) and m.get("psnr_pose_refined") is None
 
 
 def _launch(cmd: list[str], log_path: Path, args, deadline: float) -> int | None:
@@ -185,7 +190,7 @@ def report(names: list[str], args, status: dict) -> str:
         for v in args.variants:
             m = metrics_of(args.out / name / v)
             st = status.get((name, v), "")
-            if not m or "n_frames" not in m:
+            if not is_finished(m):
                 lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             per_variant[v].append(m)

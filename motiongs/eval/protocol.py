@@ -99,16 +99,17 @@ def _ate_entry(est: Trajectory, gt: Trajectory, alignment: str, association: str
         return None
 
 
-def _exposure_entry(run_dir: Path, est: Trajectory, gt: Trajectory, alignment: str, association: str,
-                    messages: list[str]) -> dict | None:
+def _exposure_entry(run_dir: Path, gt: Trajectory, ate_all_frames: dict | None, messages: list[str]) -> dict | None:
     """The intra-exposure motion against the truth (motiongs/eval/exposure_motion.py), scaled as the ATE
-    on all frames; None for runs without the exposure files (older runs, other systems)."""
+    on all frames (its entry); None for runs without the exposure files (older runs, other systems)."""
     start, end = run_dir / exposure_motion.START_NAME, run_dir / exposure_motion.END_NAME
     if not (start.is_file() and end.is_file()):
         return None
+    if ate_all_frames is None:  # its reason is in the messages already
+        messages.append("exposure motion skipped: no alignment of the trajectory")
+        return None
     try:
-        align = ate(est, gt, alignment=alignment, association=association, max_dt=MAX_DT)
-        return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, align.scale)
+        return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, ate_all_frames["scale"])
     except AlignmentError as e:
         messages.append(f"exposure motion skipped: {e}")
         return None
@@ -272,7 +273,7 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         metrics["ate_keyframes"] = _ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
                                               association, messages, "keyframes")
         metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
-        metrics["exposure_motion"] = _exposure_entry(run_dir, est, seq.groundtruth, alignment, association, messages)
+        metrics["exposure_motion"] = _exposure_entry(run_dir, seq.groundtruth, metrics["ate_all_frames"], messages)
 
     frames = eval_frame_indices(n_run, keyframes)
     metrics["eval_frames"] = frames
