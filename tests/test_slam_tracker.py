@@ -158,10 +158,9 @@ def test_information_mask_drops_dark_and_flat(device):
     assert not m[:8].any()  # dark pixels carry no information, even at the band's border
 
 
-def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device):
-    """A blurred image is the same whichever way the camera moved during the exposure; the events are
-    not. From a start with no intra-exposure motion (T_start = T_end = the mid pose), the tracker with
-    L_LI must split the poses the right way round: T_start towards the true start, T_end towards the end."""
+def event_case(rng, device):
+    """A2 config, a wall, a true exposure T0 -> T1 (8 cm sideways), its dense sub-frames [33, H, W, 3] and
+    their ESIM event stream."""
     import numpy as np
 
     from motiongs.events.stream import EventStream
@@ -171,31 +170,76 @@ def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device):
     cfg = Config()
     cfg.method.spatial_modulation = cfg.method.temporal_modulation = False  # A2: blur model + L_LI
     cfg.blur.n0 = 5
-    # the split of the exposure keeps opening for a while: at 60 iterations the span stayed under 3 cm
-    # for 9 of 120 wall draws (seeds 0-119; 1 at 100), at 150 for none of those that failed
-    cfg.tracking.iters = 150
-    cfg.tracking.converge_eps = 1e-7
     K = intrinsics(device)
     g = wall(rng, device)
     T0 = pose([0.0] * 6, device)
     T1 = pose([0.08, 0.0, 0.0, 0.0, 0.0, 0.0], device)
-    t_start, t_end = 0.0, 0.01
     with torch.no_grad():  # dense sub-frames: the blurred target and an ESIM event stream
         sub = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, 33).subframes[..., :3]
     params = EventParams(threshold_sigma=0.0, refractory_s=0.0)
     esim = EventSimulator(params, W, H, "cpu", np.random.default_rng(0))
-    times = np.linspace(t_start, t_end, 33)
+    times = np.linspace(0.0, 0.01, 33)
     esim.reset(log_luminance(sub[0].cpu(), params.log_eps), times[0])
     cols = [esim.step(log_luminance(s.cpu(), params.log_eps), t) for s, t in zip(sub[1:], times[1:])]
     pix, t_ev, p = (torch.cat(c).numpy() for c in zip(*cols))
     order = np.argsort(t_ev, kind="stable")
     events = EventStream.from_arrays(pix[order] % W, pix[order] // W, t_ev[order], p[order], W, H)
     assert len(events) > 100
+    return cfg, K, g, T0, T1, sub, events
+
+
+@pytest.mark.parametrize("event_moves", ["exposure", "span"])
+def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device, event_moves):
+    """A blurred image is the same whichever way the camera moved during the exposure; the events are
+    not. From a start with no intra-exposure motion (T_start = T_end = the mid pose), the tracker with
+    L_LI must split the poses the right way round: T_start towards the true start, T_end towards the end.
+    With ``event_moves: span`` L_LI moves only the span, which is where this information lies."""
+    cfg, K, g, T0, T1, sub, events = event_case(rng, device)
+    cfg.tracking.event_moves = event_moves
+    # the split of the exposure keeps opening for a while: at 60 iterations the span stayed under 3 cm
+    # for 9 of 120 wall draws (seeds 0-119; 1 at 100), at 150 for none of those that failed
+    cfg.tracking.iters = 150
+    cfg.tracking.converge_eps = 1e-7
     mid = lie.interpolate(T0, T1, 0.5)
-    res = Tracker(cfg, K, W, H).track(g, sub.mean(0), mid, mid, events, t_start, t_end)
+    res = Tracker(cfg, K, W, H).track(g, sub.mean(0), mid, mid, events, 0.0, 0.01)
     d = lambda a, b: position_error(a, b)
     assert d(res.viewmat_start, T0) < d(res.viewmat_start, T1), "T_start moved towards the end"
     assert d(res.viewmat_end, T1) < d(res.viewmat_end, T0), "T_end moved towards the start"
     # and the intra-exposure motion is recovered to a fair part of its 8 cm
     span = d(res.viewmat_start, res.viewmat_end)
     assert 0.03 < span < 0.13, span
+
+
+def test_without_common_motion_keeps_only_what_changes_the_span():
+    cfg = Config()
+    g = torch.randn(2, 3, dtype=torch.float64)
+    out = exposure.without_common_motion(g, cfg)  # "start_end": no part along (c, c)
+    assert torch.allclose(out.sum(0), torch.zeros(3, dtype=torch.float64))
+    assert torch.allclose(out, 0.5 * torch.stack([g[0] - g[1], g[1] - g[0]]))
+    anti = torch.stack([g[0], -g[0]])
+    assert torch.allclose(exposure.without_common_motion(anti, cfg), anti)  # a pure span change stays
+    cfg.tracking.exposure_params = "mid_span"
+    out = exposure.without_common_motion(g, cfg)
+    assert torch.equal(out[0], torch.zeros(3, dtype=torch.float64)) and torch.equal(out[1], g[1])
+
+
+@pytest.mark.parametrize("params", ["start_end", "mid_span"])
+def test_span_only_event_term_leaves_where_the_exposure_lies_to_the_image(rng, device, params):
+    """L_LI alone (lambda_photo 0): with ``event_moves: span`` the start and end poses move by opposite
+    deltas (the exposure opens about a fixed middle); with "exposure" they do not."""
+    cfg, K, g, T0, T1, sub, events = event_case(rng, device)
+    cfg.loss.lambda_photo = 0.0
+    cfg.tracking.exposure_params = params
+    cfg.tracking.iters, cfg.tracking.converge_eps = 30, 0.0
+    s0, s1 = lie.interpolate(T0, T1, 0.4), lie.interpolate(T0, T1, 0.6)  # a short span, off the truth
+
+    def deltas(moves):  # [2, 6] left deltas of the tracked start and end from where they began
+        cfg.tracking.event_moves = moves
+        res = Tracker(cfg, K, W, H).track(g, sub.mean(0), s0, s1, events, 0.0, 0.01)
+        return torch.stack([lie.se3_log(res.viewmat_start.double() @ lie.se3_inverse(s0.double())),
+                            lie.se3_log(res.viewmat_end.double() @ lie.se3_inverse(s1.double()))])
+
+    span_only, free = deltas("span"), deltas("exposure")
+    assert span_only.norm() > 1e-3  # L_LI moved the poses
+    assert span_only.sum(0).norm() < 1e-3 * span_only.norm()
+    assert free.sum(0).norm() > 0.05 * free.norm()

@@ -108,6 +108,10 @@ class TrackingConfig:
     # flat, and the span (the intra-exposure motion) is that flat part (docs/results.md section 5)
     exposure_params: str = "start_end"
     span_lr_scale: float = 1.0  # "mid_span": the span's steps are this fraction of the pose lr
+    # what lambda_evt L_LI may move in the tracker: "exposure" = both poses (eq. 10 as written); "span" =
+    # only the motion inside the exposure, the photometric term alone placing it (L_LI's common-motion
+    # gradient removed): at a good map L_LI has no minimum near the right mid pose (docs/results.md)
+    event_moves: str = "exposure"
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
@@ -329,6 +333,7 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),
+        (cfg.tracking.event_moves in ("exposure", "span"), "tracking.event_moves must be 'exposure' or 'span'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),

@@ -110,6 +110,16 @@ def exposure_deltas(params: torch.Tensor, cfg: Config) -> torch.Tensor:
     return torch.stack([mid - span, mid + span])
 
 
+def without_common_motion(grad: torch.Tensor, cfg: Config) -> torch.Tensor:
+    """A gradient w.r.t. the exposure parameters [2, 3] (rows as in ``exposure_deltas``) with the part
+    that moves both exposure poses together removed, so that it changes only the motion between them.
+    "start_end": minus the rows' mean (a common delta c moves both rows, d/dc = row sum); "mid_span":
+    the mid row zeroed."""
+    if cfg.tracking.exposure_params == "start_end":
+        return grad - grad.mean(0, keepdim=True)
+    return torch.stack([torch.zeros_like(grad[0]), grad[1]])
+
+
 def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
                      width: int, height: int, events: EventStream | None, t_start: float, t_end: float,
                      cfg: Config) -> ExposureContext:

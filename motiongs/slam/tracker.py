@@ -100,12 +100,20 @@ class Tracker:
             T = lie.apply_delta(init, deltas())  # [P, 4, 4]
             return T[0], T[-1]
 
+        span_only = blur_model and tc.event_moves == "span"
         converged, done = False, 0
         for _ in range(tc.iters):
             done += 1
             opt.zero_grad(set_to_none=True)
-            total, _, _ = self._loss(gmap, *poses(), ab, image, mask, ctx, residual=False)
-            total.backward()
+            photo, event, _ = self._terms(gmap, *poses(), ab, image, mask, ctx)
+            if event is None or not span_only:
+                (photo if event is None else photo + cfg.loss.lambda_evt * event).backward()
+            else:  # L_LI moves only the motion inside the exposure; the photometric term places it
+                photo.backward(retain_graph=True)
+                g_rho, g_omega = torch.autograd.grad(cfg.loss.lambda_evt * event, [rho, omega])
+                for p, g in ((rho, g_rho), (omega, g_omega)):
+                    g = exposure.without_common_motion(g, cfg)
+                    p.grad = g if p.grad is None else p.grad + g
             with torch.no_grad():
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
@@ -128,17 +136,21 @@ class Tracker:
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
                            ratio < tc.min_inlier_ratio, visible, mean_depth, ctx.n_samples)
 
-    def _loss(self, gmap, vs, ve, ab, image, mask, ctx, residual: bool = True):
+    def _terms(self, gmap, vs, ve, ab, image, mask, ctx):
+        """(lambda_photo L_photo, L_LI or None, the exposure render) at the poses vs, ve [4, 4]."""
         cfg = self.cfg
         result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], ab)
         # rendered opacity weights the residual (no map, no evidence); detached so that the pose cannot
         # lower the loss by looking away from the map
         weight = mask * result.alpha[..., 0].detach()
-        total = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
+        photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
         terms = exposure.event_terms(result, ctx, cfg, image, shape=False, event=cfg.loss.event_in_tracking)
-        if "event" in terms:
-            total = total + cfg.loss.lambda_evt * terms["event"]
-        if not residual:  # only the final evaluation reads it
-            return total, result, None
-        return total, result, (pred - image).abs().mean(-1)  # [H, W]
+        return photo, terms.get("event"), result
+
+    def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
+        """(total loss of eq. 10, the exposure render, |residual| [H, W] of the brightness-corrected render)."""
+        photo, event, result = self._terms(gmap, vs, ve, ab, image, mask, ctx)
+        total = photo if event is None else photo + self.cfg.loss.lambda_evt * event
+        pred = losses.apply_brightness(result.image[..., :3], ab)
+        return total, result, (pred - image).abs().mean(-1)
