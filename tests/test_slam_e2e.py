@@ -82,7 +82,7 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
         assert row["rot_gt_deg"] > 0
 
 
-def test_full_system_map_then_track(tmp_path, tiny_sequence, device):
+def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):
     """A5 (events, both modulations) end to end, then `track` against its frozen map. With these tiny
     iteration counts the event term does not yet help (docs/method.md, Tracking): asserted here is
     that both runs complete, write readable outputs and do not lose the camera (ATE below that of
@@ -94,8 +94,11 @@ def test_full_system_map_then_track(tmp_path, tiny_sequence, device):
     metrics = check_run(run, seq)
     assert metrics["ate_all_frames"]["rmse_cm"] < spread_cm(seq)
     assert metrics["subframes_mean"] >= 3
+    capsys.readouterr()
     assert main(["track", str(tiny_sequence), "--map", str(run), "--out", str(out), "--device", str(device),
                  *TINY]) == 0
+    printed = capsys.readouterr().out  # no keyframes: the ATE over all frames is the one shown
+    assert "cm all frames" in printed and "keyframes" not in printed.split("ATE RMSE")[1].split("\n")[0]
     est2 = read_tum(out / "trajectory.txt")
     assert len(est2) == len(seq.frames)
     assert json.loads((out / "metrics.json").read_text())["ate_all_frames"]["rmse_cm"] < spread_cm(seq)

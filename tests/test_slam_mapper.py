@@ -169,8 +169,10 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     slam.cfg.loss.event_in_mapping, slam.cfg.loss.event_in_tracking = True, False
     without = tracking_loss()
     assert ba_rest() == both_ba and without < both_track
-    slam.cfg.loss.lambda_evt = 0.0
-    slam.cfg.loss.event_in_tracking = True
+    slam.cfg.loss.event_in_tracking, slam.cfg.loss.event_tracking_scale = True, 0.25  # a quarter of L_LI
+    assert tracking_loss() == pytest.approx(without + 0.25 * (both_track - without), rel=1e-5)
+    assert ba_rest() == both_ba  # the window BA keeps the whole weight
+    slam.cfg.loss.event_tracking_scale, slam.cfg.loss.lambda_evt = 1.0, 0.0
     assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term
 
 

@@ -270,8 +270,9 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         missing = [k for k, r in zip(keyframes, kf_rows) if r < 0]
         if missing:
             messages.append(f"{len(missing)} keyframes (first: frame {missing[0]}) have no pose in trajectory.txt")
-        metrics["ate_keyframes"] = _ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
-                                              association, messages, "keyframes")
+        # a track run (`motiongs track`) has no keyframes: its ATE is the all-frames one
+        metrics["ate_keyframes"] = (_ate_entry(_subset(est, kf_rows[kf_rows >= 0]), seq.groundtruth, alignment,
+                                               association, messages, "keyframes") if keyframes else None)
         metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
         metrics["exposure_motion"] = _exposure_entry(run_dir, seq.groundtruth, metrics["ate_all_frames"], messages)
 

@@ -58,7 +58,12 @@ def _report(metrics: dict, run_dir: Path) -> None:
     print(f"  frames {metrics.get('n_tracked_frames', '?')}, keyframes {metrics.get('n_keyframes', '?')}, "
           f"Gaussians {metrics.get('n_gaussians')}, {metrics.get('fps', 0):.2f} frames/s on {metrics.get('device')}, "
           f"tracking failures {metrics.get('n_tracking_failures')}")
-    print(f"  ATE RMSE {fmt(metrics.get('ate_rmse_cm'), '.2f')} cm (keyframes, Sim(3))  "
+    allf = (metrics.get("ate_all_frames") or {}).get("rmse_cm")
+    if metrics.get("n_keyframes"):  # a map run: the keyframes' ATE is the headline (as MonoGS reports it)
+        ate_text = f"{fmt(metrics.get('ate_rmse_cm'), '.2f')} cm keyframes, {fmt(allf, '.2f')} cm all frames"
+    else:  # a track run has no keyframes
+        ate_text = f"{fmt(allf, '.2f')} cm all frames"
+    print(f"  ATE RMSE {ate_text} (Sim(3))  "
           f"PSNR {fmt(metrics.get('psnr'), '.2f')} dB  SSIM {fmt(metrics.get('ssim'), '.3f')}  "
           f"LPIPS {fmt(metrics.get('lpips'), '.3f')}")
     for m in metrics.get("messages", []):

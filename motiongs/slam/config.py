@@ -87,6 +87,10 @@ class LossConfig:
     # (eq. 13); one of them off separates what the event term does to the poses from what it does to the map
     event_in_tracking: bool = True
     event_in_mapping: bool = True
+    # the tracker's weight of L_LI is this x lambda_evt (1: the paper's one weight for eqs. 10 and 13).
+    # Our L_LI is a mean over pixels and bins, not the paper's sum over events, so the balance against
+    # L_photo that lambda_evt = 2 struck there is not known here (docs/results.md section 5)
+    event_tracking_scale: float = 1.0
     charbonnier_eps: float = 1e-3  # robust rho of L_photo
 
 
@@ -335,6 +339,7 @@ def validate(cfg: Config) -> None:
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),
         (cfg.tracking.event_moves in ("exposure", "span"), "tracking.event_moves must be 'exposure' or 'span'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
+        (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),

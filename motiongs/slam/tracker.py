@@ -101,16 +101,17 @@ class Tracker:
             return T[0], T[-1]
 
         span_only = blur_model and tc.event_moves == "span"
+        lam = self._event_weight()
         converged, done = False, 0
         for _ in range(tc.iters):
             done += 1
             opt.zero_grad(set_to_none=True)
-            photo, event, _ = self._terms(gmap, *poses(), ab, image, mask, ctx)
+            photo, event, _, _ = self._terms(gmap, *poses(), ab, image, mask, ctx)
             if event is None or not span_only:
-                (photo if event is None else photo + cfg.loss.lambda_evt * event).backward()
+                (photo if event is None else photo + lam * event).backward()
             else:  # L_LI moves only the motion inside the exposure; the photometric term places it
                 photo.backward(retain_graph=True)
-                g_rho, g_omega = torch.autograd.grad(cfg.loss.lambda_evt * event, [rho, omega])
+                g_rho, g_omega = torch.autograd.grad(lam * event, [rho, omega])
                 for p, g in ((rho, g_rho), (omega, g_omega)):
                     g = exposure.without_common_motion(g, cfg)
                     p.grad = g if p.grad is None else p.grad + g
@@ -136,8 +137,12 @@ class Tracker:
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
                            ratio < tc.min_inlier_ratio, visible, mean_depth, ctx.n_samples)
 
+    def _event_weight(self) -> float:  # of L_LI in eq. 10
+        return self.cfg.loss.lambda_evt * self.cfg.loss.event_tracking_scale
+
     def _terms(self, gmap, vs, ve, ab, image, mask, ctx):
-        """(lambda_photo L_photo, L_LI or None, the exposure render) at the poses vs, ve [4, 4]."""
+        """(lambda_photo L_photo, L_LI or None, the exposure render, its brightness-corrected image
+        [H, W, 3]) at the poses vs, ve [4, 4]."""
         cfg = self.cfg
         result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], ab)
@@ -146,11 +151,10 @@ class Tracker:
         weight = mask * result.alpha[..., 0].detach()
         photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
         terms = exposure.event_terms(result, ctx, cfg, image, shape=False, event=cfg.loss.event_in_tracking)
-        return photo, terms.get("event"), result
+        return photo, terms.get("event"), result, pred
 
     def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
         """(total loss of eq. 10, the exposure render, |residual| [H, W] of the brightness-corrected render)."""
-        photo, event, result = self._terms(gmap, vs, ve, ab, image, mask, ctx)
-        total = photo if event is None else photo + self.cfg.loss.lambda_evt * event
-        pred = losses.apply_brightness(result.image[..., :3], ab)
+        photo, event, result, pred = self._terms(gmap, vs, ve, ab, image, mask, ctx)
+        total = photo if event is None else photo + self._event_weight() * event
         return total, result, (pred - image).abs().mean(-1)
