@@ -42,12 +42,16 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # (docs/results.md section 5: on the CPU the tracker's event term cost ATE and PSNR)
     "A2-map": ("ablation/a2.yaml", ["loss.event_in_tracking=false"]),
     "A5-map": ("ablation/a5.yaml", ["loss.event_in_tracking=false"]),
+    # L_LI in the tracker moves only the motion inside the exposure (tracking.event_moves, section 5)
+    "A2-span": ("ablation/a2.yaml", ["tracking.event_moves=span"]),
+    "A5-span": ("ablation/a5.yaml", ["tracking.event_moves=span"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
           "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)",
-          "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only"}
+          "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
+          "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only"}
 REPO = Path(__file__).resolve().parents[1]
 
 
