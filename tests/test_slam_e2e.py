@@ -76,9 +76,11 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     else:
         assert motion["rot_ratio_median"] > 0.0
         # tools/span_scan.py on the run: both scans share the mid pose at alpha 0
-        (row,) = load_tool("span_scan").scan(run, [3], alphas=(0.0, 1.0), device=str(device))
+        (row,) = load_tool("span_scan").scan(run, [3], alphas=(0.0, 1.0), device=str(device), betas=(0.0, 0.5))
         assert row["est"][0][1] == pytest.approx(row["gt"][0][1], rel=1e-6)
-        assert all(np.isfinite(c[1]) and c[1] > 0 and c[2] is None for c in row["est"] + row["gt"])
+        assert row["path"][0][1] == pytest.approx(row["est"][1][1], rel=1e-6)  # beta 0 = alpha 1: the run's exposure
+        assert row["path"][1][1] != row["path"][0][1]
+        assert all(np.isfinite(c[1]) and c[1] > 0 and c[2] is None for c in row["est"] + row["gt"] + row["path"])
         assert row["rot_gt_deg"] > 0
 
 

@@ -9,6 +9,11 @@ A loss whose minimum along the true span lies near alpha = 1 can tell the blur; 
 past it prefers a longer blur than the camera's (a map sharper than the scene explains a blurred image
 as well as the right map does: docs/results.md section 5).
 
+The third scan ("path") holds the run's span and shifts the whole exposure along the camera's path by
+beta frame steps (a step: half the motion from the previous frame's mid pose to the next's; so frames
+need neighbours on both sides): a loss with no minimum near beta = 0 at a good map would misplace the
+exposure in the tracker.
+
     python tools/span_scan.py RUN --frames 3,7,10,14
 """
 
@@ -34,6 +39,7 @@ from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
 
 ALPHAS = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+BETAS = (-0.6, -0.4, -0.2, -0.1, 0.0, 0.1, 0.2, 0.4, 0.6)
 
 
 def viewmat(c2w: np.ndarray) -> torch.Tensor:  # [4, 4] camera-to-world -> world-to-camera float32
@@ -68,8 +74,9 @@ def losses_at(slam: SLAM, gmap, mid: torch.Tensor, twist: torch.Tensor, a: float
     return float(photo), (float(terms["event"]) if "event" in terms else None)
 
 
-def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu") -> list[dict]:
-    """Per frame {"frame", "est"/"gt": [(alpha, photo, event or None)], "rot_deg", "rot_gt_deg"}."""
+def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu", betas=BETAS) -> list[dict]:
+    """Per frame {"frame", "est"/"gt": [(alpha, photo, event or None)], "path": [(beta, photo, event or
+    None)], "rot_deg", "rot_gt_deg"}."""
     cfg = load_config(str(run / "config.yaml"))
     seq = read_sequence(Path(cfg.system.sequence), load_events=cfg.method.uses_events)
     if seq.groundtruth is None:
@@ -79,10 +86,12 @@ def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu") -> li
     gmap = exposure.CachedArgs(GaussianMap.load_ply(run / "map.ply", dev).detached())
     starts, ends = read_tum(run / START_NAME), read_tum(run / END_NAME)
     align = ate(read_tum(run / "trajectory.txt"), seq.groundtruth)
+    mids = [exposure.mid_pose(viewmat(a), viewmat(b)) for a, b in zip(starts.c2w, ends.c2w)]
     tc, out = cfg.tracking, []
     for i in frames:
-        if not 0 <= i < len(starts.t):
-            raise MotionGSError(f"{run / START_NAME}: frame {i} not in the run's {len(starts.t)} frames")
+        if not 1 <= i < len(starts.t) - 1:
+            raise MotionGSError(f"{run / START_NAME}: frame {i} needs a frame on each side "
+                                f"(1..{len(starts.t) - 2} of the run's {len(starts.t)})")
         f = seq.frames[i]
         vs, ve = viewmat(starts.c2w[i]), viewmat(ends.c2w[i])
         mid = exposure.mid_pose(vs, ve)
@@ -95,8 +104,11 @@ def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu") -> li
 
         twist_est = lie.se3_log(ve.double() @ lie.se3_inverse(vs.double()))  # [6] (rho, omega)
         twist_gt = true_span_twist(gt[0], gt[1], align.scale)
+        step = 0.5 * lie.se3_log(mids[i + 1].double() @ lie.se3_inverse(mids[i - 1].double()))  # [6]
+        path = [(b, *losses_at(slam, gmap, lie.se3_exp((b * step).float()) @ mid, twist_est, 1.0, image, mask,
+                               ctx)) for b in betas]
         out.append({"frame": i, "rot_deg": math.degrees(float(twist_est[3:].norm())),
-                    "rot_gt_deg": math.degrees(float(twist_gt[3:].norm())),
+                    "rot_gt_deg": math.degrees(float(twist_gt[3:].norm())), "path": path,
                     **{k: [(a, *losses_at(slam, gmap, mid, t, a, image, mask, ctx)) for a in alphas]
                        for k, t in (("est", twist_est), ("gt", twist_gt))}})
     return out
@@ -116,11 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(f"frame {r['frame']}: the run's span rotates {r['rot_deg']:.3f} deg, "
               f"the truth's {r['rot_gt_deg']:.3f} deg")
-        for k in ("est", "gt"):
+        for k, label in (("est", "run span x alpha"), ("gt", "true span x alpha"), ("path", "shift x beta")):
             cells = "  ".join(f"{a:g}: {ph:.5f}" + (f" / {ev:.4f}" if ev is not None else "") for a, ph, ev in r[k])
-            best = min(r[k], key=lambda c: c[1])[0]
-            label = "run" if k == "est" else "true"
-            print(f"  {label} span x alpha, photo [/ L_LI]: {cells}   (photo lowest at {best:g})")
+            best = f"photo lowest at {min(r[k], key=lambda c: c[1])[0]:g}"
+            if r[k][0][2] is not None:
+                best += f", L_LI at {min(r[k], key=lambda c: c[2])[0]:g}"
+            print(f"  {label}, photo [/ L_LI]: {cells}   ({best})")
     return 0
 
 
