@@ -6,6 +6,8 @@ T_start and one for T_end (or a common and a span delta: ``tracking.exposure_par
 ``exposure.exposure_deltas``; A0: a single sharp pose, T_start = T_end), plus a per-frame affine
 brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
 ``converge_eps``. The result carries a quality signal (final loss, inlier ratio) for failure detection.
+``tracking.event_moves: span`` keeps L_LI from moving the exposure as a whole: its gradient then
+changes only the motion inside it (a second backward pass; docs/method.md).
 """
 
 from __future__ import annotations
