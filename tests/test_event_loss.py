@@ -200,3 +200,26 @@ def test_loss_gradient_matches_finite_differences(device, rng, window):
 def test_luminance_weights():
     rgb = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
     torch.testing.assert_close(luminance(rgb), torch.tensor([0.2126, 0.7152, 0.0722, 1.0]))
+
+
+@pytest.mark.parametrize("s", [2, 4])
+def test_renders_are_sampled_where_the_kept_events_were_seen(rng, s):
+    """A smooth image at full resolution, block-averaged by s (the SLAM's downscale): sampled by
+    at_event_pixels it gives, inside the image, the full-resolution values at the source pixels that
+    EventStream.downscaled keeps (bilinear sampling of a plane is exact)."""
+    from motiongs.events.loss import at_event_pixels
+
+    h, w = 6 * s, 8 * s
+    a, b, c = (float(v) for v in torch.rand(3, generator=rng))
+    y, x = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij")
+    full = (c + a * x + b * y)[None, :, :, None]  # [1, H, W, 1], a plane of pixel-centre values
+    low = full.reshape(1, h // s, s, w // s, s, 1).mean((2, 4))  # [1, H/s, W/s, 1] block means
+    stream = EventStream.from_arrays(np.arange(w), np.zeros(w, dtype=np.int64), np.linspace(0, 1, w),
+                                     np.ones(w, dtype=np.int8), w, h).downscaled(s, w // s, h // s)
+    kept_x = np.arange(w)[(np.arange(w) % s == 0)]  # the source columns whose events survive
+    assert np.array_equal(stream.x * s, kept_x)
+    sampled = at_event_pixels(low, s)
+    kept = full[:, ::s, ::s]  # the top-left source pixel of each block
+    torch.testing.assert_close(sampled[:, 1:, 1:], kept[:, 1:, 1:], rtol=0, atol=1e-12)
+    assert not torch.allclose(low[:, 1:, 1:], kept[:, 1:, 1:])  # the block centre is elsewhere
+    assert at_event_pixels(low, 1) is low

@@ -1,7 +1,8 @@
 """Is the event loss L_LI lowest at the truth? On a sequence made by `motiongs simulate`, the
 simulator's own sharp renders at the sub-frame times of a few exposures (block means at the SLAM's
 working resolution) are scored by L_LI against the sequence's events, beside perturbed renders:
-log-contrast change scaled, spatially blurred, sharpened, exposure span stretched, no motion. A
+log-contrast change scaled, spatially blurred, sharpened, exposure span stretched, the exposure
+shifted in time (the same motion, placed earlier or later on the path), no motion. A
 calibrated loss ranks the truth first (or within a few per cent of the best); a candidate that beats
 the truth clearly is what the event term pulls a map toward.
 
@@ -22,7 +23,7 @@ import torch.nn.functional as F
 
 from motiongs.data.sequence import read_sequence
 from motiongs.errors import DataError
-from motiongs.events.loss import event_loss, exposure_frames
+from motiongs.events.loss import at_event_pixels, event_loss, exposure_frames
 from motiongs.events.stream import EventStream
 from motiongs.sim.generate import build_world
 from motiongs.sim.params import load_params
@@ -33,6 +34,7 @@ CONTRAST_SCALES = (0.5, 0.8, 1.25, 1.6, 2.0)
 BLUR_SIGMAS_PX = (0.5, 1.0)  # at the working resolution
 SHARPEN_AMOUNT = 0.7  # unsharp mask: x + amount (x - blur_1px(x))
 SPAN_SCALES = (0.6, 1.4)
+TIME_SHIFTS = (-0.5, -0.25, -0.125, 0.125, 0.25, 0.5)  # in exposure lengths
 
 
 def block_mean(rgb: torch.Tensor, s: int) -> torch.Tensor:
@@ -66,6 +68,8 @@ def candidates(render_at, t0: float, t1: float, n: int, s: int) -> dict[str, tor
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     for k in SPAN_SCALES:
         out[f"exposure span x{k}"] = block_mean(render_at(np.linspace(mid - k * half, mid + k * half, n)), s)
+    for d in TIME_SHIFTS:  # where the exposure lies on the path: what the tracker's mid pose sets
+        out[f"shifted {d:+g} exposure"] = block_mean(render_at(np.linspace(t0, t1, n) + d * (t1 - t0)), s)
     out["no motion"] = block_mean(render_at(np.full(n, mid)), s)
     return out
 
@@ -109,6 +113,8 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         for window in LI_WINDOWS:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
+                if events == "slam":  # sampled where the kept events were seen, as the SLAM's L_LI does
+                    img = at_event_pixels(img, s)
                 v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts))
                 losses[window].setdefault(name, []).append(float(v))
         log(f"frame {i}: {len(stream.slice(f.t_start, f.t_end))} events at {w}x{h}")

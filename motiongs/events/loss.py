@@ -68,6 +68,22 @@ def luminance(images: torch.Tensor) -> torch.Tensor:
     return (images * images.new_tensor(LUMA)).sum(-1)
 
 
+def at_event_pixels(images: torch.Tensor, downscale: int) -> torch.Tensor:
+    """Renders [..., H, W, C] at working resolution sampled (bilinear) where the events of
+    ``EventStream.downscaled(downscale)`` were seen: the kept source pixel's centre, o =
+    ``kept_pixel_offset`` pixels up and left of each working pixel's centre (edges replicated).
+    Without it L_LI compares each event with the log-intensity change a fraction of a pixel away,
+    which moves its minimum along the image motion: at the simulator's true renders of living_lowlight
+    at 160x120 it preferred renders 6 ms later than the truth by 23 % (docs/results.md section 5)."""
+    if downscale <= 1:
+        return images
+    o = EventStream.kept_pixel_offset(downscale)
+    up = torch.cat([images[..., :1, :, :], images[..., :-1, :, :]], -3)  # row above (replicated at the top)
+    rows = (1.0 - o) * images + o * up
+    left = torch.cat([rows[..., :, :1, :], rows[..., :, :-1, :]], -2)  # column to the left
+    return (1.0 - o) * rows + o * left
+
+
 def charbonnier(r: torch.Tensor, eps: float) -> torch.Tensor:
     """sqrt(r^2 + eps^2) - eps: quadratic near 0, linear in the tails, 0 at 0."""
     return torch.sqrt(r * r + eps * eps) - eps

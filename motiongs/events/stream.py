@@ -145,12 +145,20 @@ class EventStream:
         s x s block. L_LI compares a pixel's event count with its log-intensity change, and a downscaled
         pixel's change is about the mean of its s^2 sources': summing them would count s^2 times too many,
         and their mean (fractional counts) fitted a lower contrast than the truth's on the suite
-        (docs/results.md, "L_LI at the true renders")."""
+        (docs/results.md, "L_LI at the true renders"). The kept pixel is the block's top-left one, whose
+        centre lies ``kept_pixel_offset(s)`` working pixels up and left of the block's centre: renders
+        compared with these events are sampled there (``events.loss.at_event_pixels``)."""
         if s == 1 and (width, height) == (self.width, self.height):
             return self
         keep = (self.x % s == 0) & (self.y % s == 0) & (self.x // s < width) & (self.y // s < height)
         return EventStream((self.x[keep] // s).astype(np.int32), (self.y[keep] // s).astype(np.int32),
                            self.t[keep], self.p[keep], width, height)
+
+    @staticmethod
+    def kept_pixel_offset(s: int) -> float:
+        """How far (working pixels, in x and in y) the centre of the source pixel ``downscaled(s)`` keeps
+        lies before the centre of its block: (s - 1) / (2 s), e.g. 0.25 at s = 2."""
+        return (s - 1) / (2 * s)
 
     def to_torch(self, device: torch.device | str, t_ref: float | None = None) -> dict[str, torch.Tensor]:
         """Columns as tensors on ``device``. Times become float32 seconds relative to ``t_ref``

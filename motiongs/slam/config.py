@@ -75,6 +75,10 @@ class EventConfig:
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
     li_window: str = "interval"  # L_LI per sub-frame bin, or "cumulative": from the exposure start (events/loss.py)
+    # downscaled runs keep one source pixel per block, off the block's centre: sample the renders there
+    # for L_LI (events.loss.at_event_pixels; bilinear, so slightly smoothed). Off: compared at the block
+    # centre, a sub-pixel offset that moved L_LI's minimum along the motion (docs/results.md section 5)
+    align_event_pixels: bool = False
 
 
 @dataclass

@@ -190,6 +190,8 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
         from motiongs.events import loss as event_loss_mod
 
         completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
+        if cfg.events.align_event_pixels:
+            completed = event_loss_mod.at_event_pixels(completed, cfg.system.downscale)
         n, h, w = completed.shape[:3]
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
             ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
