@@ -23,6 +23,9 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
         assert rows["truth"] < rows["no motion"], window
         assert rows["truth"] < rows["contrast x2.0"], window
         assert "shifted +0.5 exposure" in rows and rows["shifted +0.5 exposure"] != rows["truth"]
+    aligned = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
+                                   align=True)
+    assert aligned["interval"]["truth"] != result["interval"]["truth"]  # the renders were resampled
     with pytest.raises(DataError, match="outside"):
         tool.losses_at_truth(seq, [7], log=lambda m: None)
     (seq_dir / "meta.yaml").write_text("name: elsewhere\n")

@@ -82,7 +82,7 @@ def block_sum_events(e: EventStream, s: int, width: int, height: int) -> EventSt
 
 
 def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: int = 9, events: str = "slam",
-                    device: str = "cpu", log=print) -> dict[str, dict[str, float]]:
+                    device: str = "cpu", log=print, align: bool = False) -> dict[str, dict[str, float]]:
     """{li_window: {candidate: L_LI averaged over ``frames``}} for a simulated sequence (module docstring)."""
     if seq.meta.get("generator") != "motiongs simulate" or "params" not in seq.meta:
         raise DataError(seq.root / "meta.yaml", "not written by `motiongs simulate` (no simulator params): "
@@ -113,7 +113,7 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         for window in LI_WINDOWS:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
-                if events == "slam":  # sampled where the kept events were seen, as the SLAM's L_LI does
+                if align and events == "slam":  # sampled where the kept events were seen (events.align_event_pixels)
                     img = at_event_pixels(img, s)
                 v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts))
                 losses[window].setdefault(name, []).append(float(v))
@@ -129,12 +129,15 @@ def main(argv=None) -> int:
     p.add_argument("--subframes", type=int, default=9, help="sub-frames per exposure (blur.n0)")
     p.add_argument("--events", choices=("slam", "mean"), default="slam",
                    help="slam: one source pixel per block (what the SLAM does); mean: every event, block sums / s^2")
+    p.add_argument("--align-event-pixels", action="store_true",
+                   help="sample the renders where the kept events were seen (the SLAM's events.align_event_pixels)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
         frames = [int(v) for v in args.frames.split(",")]
         result = losses_at_truth(read_sequence(args.sequence), frames, downscale=args.downscale,
                                  subframes=args.subframes, events=args.events, device=args.device,
+                                 align=args.align_event_pixels,
                                  log=lambda m: print(m, flush=True))
     except (DataError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
