@@ -176,6 +176,30 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term
 
 
+def test_align_event_pixels_resamples_the_renders_that_l_li_reads(tmp_path, device):
+    from motiongs import lie
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f = seq.frames[1]
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    vs = torch.eye(4)
+    ve = lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))  # motion inside the exposure
+    ctx = exposure.prepare_exposure(slam.mapper.gmap, vs, ve, slam.K, slam.width, slam.height, slam.events(1),
+                                    f.t_start, f.t_end, slam.cfg)
+    res = exposure.render_exposure(slam.mapper.gmap, vs, ve, slam.K, slam.width, slam.height, ctx, slam.cfg)
+    l_li = lambda: float(exposure.event_terms(res, ctx, slam.cfg, slam.image(1), shape=False)["event"].detach())
+    plain = l_li()
+    slam.cfg.events.align_event_pixels = True
+    assert l_li() == plain  # at full resolution the kept pixel is the pixel: nothing to resample
+    slam.cfg.system.downscale = 2  # (read here only for the kept pixel's offset)
+    assert l_li() != pytest.approx(plain, rel=1e-4)
+
+
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])
 def test_the_first_keyframe_keeps_its_exposure_start_through_the_deltas_and_the_fold(params, device):
     cfg = load_config("a1", [f"tracking.exposure_params={params}"])
