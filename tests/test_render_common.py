@@ -128,28 +128,34 @@ def compare(rng, scene, width, height, grad_keys, max_flagged=0.03, **kw):
     """Render with the Warp path and the float64 reference; compare outputs, meta and gradients.
 
     The loss weights every output (renders, alphas, meta means2d/covars2d/depths) with fresh random
-    weights, so each backward path is exercised. Returns the two (renders, alphas, meta) triples.
+    weights, so each backward path is exercised; threshold pixels (`threshold_pixels`) get weight 0,
+    since where float32 and float64 decide a Gaussian's inclusion differently the image model jumps and
+    has no gradient to agree on (one such pixel moved means2d's gradient by 1.3e-3 relative, seed
+    3663121119; without it 1.0e-6). Returns the two (renders, alphas, meta) triples.
     """
-    results, grads = [], []
-    weights = None
+    results, leaves_of = [], []
     for fn in (render.rasterization, reference.rasterization):
         leaves = {k: v.detach().clone().requires_grad_(k in grad_keys) for k, v in scene.items()}
         renders, alphas, meta = call(fn, leaves, width, height, **kw)
         meta["means2d"].retain_grad()
-        if weights is None:
-            draw = lambda t: torch.rand(t.shape, generator=rng, dtype=torch.float64).to(t.device)
-            weights = [draw(renders), draw(alphas), draw(meta["covars2d"]), draw(meta["depths"])]
+        results.append((renders, alphas, meta))
+        leaves_of.append(leaves)
+    (r1, a1, m1), (r0, a0, m0) = results
+    assert r1.shape == r0.shape and a1.shape == a0.shape
+    flagged = threshold_pixels(m0, scene["opacities"], width, height)  # [C, H, W]
+    draw = lambda t: torch.rand(t.shape, generator=rng, dtype=torch.float64).to(t.device)
+    weights = [draw(r0), draw(a0), draw(m0["covars2d"]), draw(m0["depths"])]
+    for w in weights[:2]:
+        w[flagged] = 0.0
+    grads = []
+    for (renders, alphas, meta), leaves in zip(results, leaves_of):
         loss = (
             (renders.double() * weights[0]).sum() + (alphas.double() * weights[1]).sum()
             + 1e-3 * (meta["covars2d"].double() * weights[2]).sum()
             + 0.1 * (meta["depths"].double() * weights[3]).sum()
         )
         loss.backward()
-        results.append((renders, alphas, meta))
         grads.append({k: leaves[k].grad for k in grad_keys} | {"means2d": meta["means2d"].grad})
-    (r1, a1, m1), (r0, a0, m0) = results
-    assert r1.shape == r0.shape and a1.shape == a0.shape
-    flagged = threshold_pixels(m0, scene["opacities"], width, height)
     mode = kw.get("render_mode", "RGB")
     depth_channels = 1 if "D" in mode else 0
     zmax = max(m0["depths"].abs().max().item(), 1.0) if m0["depths"].numel() else 1.0
