@@ -109,7 +109,7 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
     for i in frames:
         f = seq.frames[i]
         cands = candidates(render_at, f.t_start, f.t_end, n, s)
-        sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w)
+        sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
         for window in LI_WINDOWS:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
