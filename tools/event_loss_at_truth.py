@@ -109,12 +109,12 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
     for i in frames:
         f = seq.frames[i]
         cands = candidates(render_at, f.t_start, f.t_end, n, s)
+        if align and events == "slam":  # sampled where the kept events were seen (events.align_event_pixels)
+            cands = {name: at_event_pixels(img, s) for name, img in cands.items()}
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
         for window in LI_WINDOWS:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
-                if align and events == "slam":  # sampled where the kept events were seen (events.align_event_pixels)
-                    img = at_event_pixels(img, s)
                 v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts))
                 losses[window].setdefault(name, []).append(float(v))
         log(f"frame {i}: {len(stream.slice(f.t_start, f.t_end))} events at {w}x{h}")
