@@ -56,6 +56,10 @@ class BlurredRender:
     meta: dict  # the rasterizer's meta for the n cameras (means2d [n, N, 2], radii [n, N, 2], ...)
     times: torch.Tensor  # [n] normalised sample times in [0, 1]
     viewmats: torch.Tensor  # [n, 4, 4] world-to-camera poses of the sub-frames (on the Gaussians' device)
+    # the sub-frames again as a downscaled event stream's pixels see them (principal point moved by its
+    # pixel_offset; slam.exposure, events.pixel_alignment = "render"), or None
+    event_subframes: torch.Tensor | None = None  # [n, H, W, X]
+    event_alphas: torch.Tensor | None = None  # [n, H, W, 1]
 
     @property
     def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity
@@ -129,7 +133,7 @@ def render_exposures(
     opacities: torch.Tensor,  # [N]
     colors: torch.Tensor,  # [N, X] or SH coefficients [N, K, 3] (with sh_degree=)
     exposures: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]],
-    K: torch.Tensor,  # [3, 3] shared by all exposures
+    K: torch.Tensor,  # [3, 3] shared by all exposures, or [E, 3, 3] one per exposure
     width: int,
     height: int,
     *,
@@ -146,10 +150,14 @@ def render_exposures(
     back the same way. Returns one BlurredRender per exposure (its meta sliced to its sub-frames)
     and the rasterizer's meta for all C = sum n_k cameras (the mapper reads the means2d gradients
     from it)."""
-    if K.shape != (3, 3):
-        raise ValueError(f"render_exposures: K must be [3, 3], got {list(K.shape)}")
     counts = [int(v.shape[0]) for v, _, _ in exposures]
     n_cams, n_gauss = sum(counts), means.shape[0]
+    if K.shape == (3, 3):
+        Ks = K.to(means.device)[None].expand(n_cams, 3, 3)
+    elif K.shape == (len(exposures), 3, 3):
+        Ks = torch.repeat_interleave(K.to(means.device), torch.tensor(counts, device=means.device), dim=0)
+    else:
+        raise ValueError(f"render_exposures: K must be [3, 3] or [{len(exposures)}, 3, 3], got {list(K.shape)}")
     # non_blocking: a host-to-device copy from pageable memory is staged at once and waits for nothing
     viewmats = torch.cat([v for v, _, _ in exposures]).to(means.device, non_blocking=True)  # [C, 4, 4]
     adds = [_per_subframe(a, n, "covars2d_add", (n_gauss, 2, 2)) for (_, _, a), n in zip(exposures, counts)]
@@ -159,8 +167,8 @@ def render_exposures(
                                   for a, n in zip(adds, counts)])  # [C, N, 2, 2]
     rasterize = render.rasterization if rasterizer is None else rasterizer
     subframes, alphas, meta = rasterize(
-        means, quats, scales, opacities, colors, viewmats, K.to(means.device)[None].expand(n_cams, 3, 3), width,
-        height, covars2d_add=covars2d_add, backgrounds=backgrounds, **raster_kwargs,
+        means, quats, scales, opacities, colors, viewmats, Ks, width, height, covars2d_add=covars2d_add,
+        backgrounds=backgrounds, **raster_kwargs,
     )
     renders, a = [], 0
     for (_, times, _), n in zip(exposures, counts):

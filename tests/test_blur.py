@@ -296,14 +296,21 @@ def test_poses_on_host_gaussians_on_device(rng, device):
     assert xi.grad is not None and xi.grad.abs().max() > 0
 
 
-def test_several_exposures_in_one_call_equal_separate_renders(rng, device, raster):
+@pytest.mark.parametrize("own_K", [False, True], ids=["shared K", "K per exposure"])
+def test_several_exposures_in_one_call_equal_separate_renders(rng, device, raster, own_K):
     """`render_exposures` (the window BA's batched call): each exposure's render, its meta slice and the
     gradients to the Gaussians, the poses and the addend equal those of one `render_blurred` per exposure,
-    with sub-frame counts that differ and an addend on only one of them."""
+    with sub-frame counts that differ and an addend on only one of them; with one K for all or one each
+    (the event view of events.pixel_alignment = render moves the principal point)."""
     rasterize, dtype, tol = raster
     g, K = scene(rng, dtype=dtype, device=device)
     N = g["means"].shape[0]
     counts = (3, 1, 5)
+    Ks = [K.clone() for _ in counts]
+    if own_K:
+        for k in Ks[1:]:
+            k[:2, 2] += torch.rand(2, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
+    K_arg = torch.stack(Ks) if own_K else K
     poses = [exposure_poses(rng, dtype=dtype, device=device) for _ in counts]
     a = torch.randn(N, 2, 2, generator=rng, dtype=torch.float64).to(dtype=dtype, device=device)
     adds = [None, None, (0.5 * a @ a.transpose(-1, -2)).requires_grad_()]  # [N, 2, 2] PSD on the last
@@ -317,12 +324,13 @@ def test_several_exposures_in_one_call_equal_separate_renders(rng, device, raste
         if batched:
             parts = [(blur.subframe_viewmats(s, T1, t), t, add)
                      for s, (_, T1), t, add in zip(starts, poses, times, adds)]
-            renders, meta = blur.render_exposures(**gg, exposures=parts, K=K, width=W, height=H, rasterizer=rasterize)
+            renders, meta = blur.render_exposures(**gg, exposures=parts, K=K_arg, width=W, height=H,
+                                                  rasterizer=rasterize)
             assert meta["means2d"].shape[0] == sum(counts)
         else:
-            renders = [blur.render_blurred(**gg, viewmat_start=s, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+            renders = [blur.render_blurred(**gg, viewmat_start=s, viewmat_end=T1, K=k, width=W, height=H, n_samples=n,
                                            covars2d_add=add, rasterizer=rasterize)
-                       for s, (_, T1), n, add in zip(starts, poses, counts, adds)]
+                       for s, (_, T1), n, add, k in zip(starts, poses, counts, adds, Ks)]
         loss = sum((w * r.image).sum() for w, r in zip(weights, renders))
         if adds[2].grad is not None:
             adds[2].grad = None
@@ -340,3 +348,7 @@ def test_several_exposures_in_one_call_equal_separate_renders(rng, device, raste
     for gb, gs in zip(grads_b, grads_s):
         scale = gs.abs().max().item()
         assert scale > 0 and (gb - gs).abs().max().item() <= 1e-4 * scale + tol
+    parts = [(blur.subframe_viewmats(T0, T1, blur.sample_times(n, dtype=dtype, device=device)),
+              blur.sample_times(n, dtype=dtype, device=device), None) for (T0, T1), n in zip(poses, counts)]
+    with pytest.raises(ValueError, match="K must be"):  # neither shared nor one per exposure
+        blur.render_exposures(**g, exposures=parts, K=torch.stack(Ks[:2]), width=W, height=H, rasterizer=rasterize)

@@ -218,8 +218,42 @@ def test_renders_are_sampled_where_the_kept_events_were_seen(rng, s):
                                      np.ones(w, dtype=np.int8), w, h).downscaled(s, w // s, h // s)
     kept_x = np.arange(w)[(np.arange(w) % s == 0)]  # the source columns whose events survive
     assert np.array_equal(stream.x * s, kept_x)
-    sampled = at_event_pixels(low, s)
+    assert stream.pixel_offset == (s - 1) / (2 * s)
+    sampled = at_event_pixels(low, stream.pixel_offset)
     kept = full[:, ::s, ::s]  # the top-left source pixel of each block
     torch.testing.assert_close(sampled[:, 1:, 1:], kept[:, 1:, 1:], rtol=0, atol=1e-12)
     assert not torch.allclose(low[:, 1:, 1:], kept[:, 1:, 1:])  # the block centre is elsewhere
-    assert at_event_pixels(low, 1) is low
+    assert at_event_pixels(low, 0.0) is low
+    with pytest.raises(ValueError, match="offset"):
+        at_event_pixels(low, 1.0)
+
+
+@pytest.mark.parametrize("s", [2, 4])
+def test_the_event_camera_sees_what_the_kept_source_pixels_see(rng, device, s):
+    """events.pixel_alignment = render: a working-resolution render through slam.exposure.event_camera
+    (principal point moved by the downscaled stream's pixel_offset) shows at each pixel what the
+    full-resolution render shows at the source pixel whose events downscaled keeps. Both are point
+    samples of the same Gaussians (eps2d = 0: no footprint dilation), so they agree to float32; the
+    ordinary working render (block-centred) does not."""
+    from motiongs.render import rasterization
+    from motiongs.slam.exposure import event_camera
+
+    n, (w, h) = 6, (8 * s, 6 * s)
+    K_full = torch.tensor([[1.2 * w, 0.0, 0.5 * w], [0.0, 1.2 * w, 0.5 * h], [0.0, 0.0, 1.0]])
+    K_work = K_full * torch.tensor([1.0 / s, 1.0 / s, 1.0])[:, None]  # as SLAM scales it
+    means = torch.cat([torch.rand(n, 2, generator=rng) - 0.5, 3.0 + torch.rand(n, 1, generator=rng)], 1)
+    quats = torch.nn.functional.normalize(torch.randn(n, 4, generator=rng), dim=1)
+    scales = 0.15 + 0.2 * torch.rand(n, 3, generator=rng)  # 2-5 working px: no culling decides here
+    colors, opac = torch.rand(n, 3, generator=rng), 0.3 + 0.6 * torch.rand(n, generator=rng)
+    stream = EventStream.empty(w, h).downscaled(s, w // s, h // s)
+
+    def render(K, width, height):
+        out, _, _ = rasterization(*(v.to(device) for v in (means, quats, scales, opac, colors)),
+                                  torch.eye(4, device=device)[None], K.to(device)[None], width, height, eps2d=0.0)
+        return out[0].cpu()
+
+    kept = render(K_full, w, h)[::s, ::s]  # the top-left source pixel of each block
+    seen = render(event_camera(K_work, stream.pixel_offset), w // s, h // s)
+    plain = render(K_work, w // s, h // s)
+    torch.testing.assert_close(seen, kept, rtol=0, atol=2e-5)
+    assert (plain - kept).abs().max() > 100 * (seen - kept).abs().max()

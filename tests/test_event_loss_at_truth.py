@@ -23,11 +23,30 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
         assert rows["truth"] < rows["no motion"], window
         assert rows["truth"] < rows["contrast x2.0"], window
         assert "shifted +0.5 exposure" in rows and rows["shifted +0.5 exposure"] != rows["truth"]
-    aligned = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
-                                   align=True)
-    assert aligned["interval"]["truth"] != result["interval"]["truth"]  # the renders were resampled
+    for align in ("sample", "render"):  # the renders resampled at the kept event pixels, two ways
+        aligned = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
+                                       align=align)
+        assert aligned["interval"]["truth"] != result["interval"]["truth"], align
     with pytest.raises(DataError, match="outside"):
         tool.losses_at_truth(seq, [7], log=lambda m: None)
     (seq_dir / "meta.yaml").write_text("name: elsewhere\n")
     assert tool.main([str(seq_dir), "--frames", "1"]) == 2
     assert "motiongs simulate" in capsys.readouterr().err
+
+
+def test_kept_pixel_boxes_are_centred_on_the_kept_source_pixels():
+    """On a plane the box mean is the value at the box's centre: the kept (top-left) source pixel of
+    each block, away from the replicated borders; the block mean is the block centre's value."""
+    import torch
+
+    tool = _tool()
+    for s in (2, 3, 4):
+        h, w = 5 * s, 6 * s
+        y, x = torch.meshgrid(torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64),
+                              indexing="ij")
+        full = torch.stack([0.3 + 0.02 * x + 0.01 * y] * 3, -1)[None]  # [1, H, W, 3]
+        boxes = tool.kept_pixel_box_mean(full, s)
+        assert boxes.shape == (1, h // s, w // s, 3)
+        torch.testing.assert_close(boxes[:, 1:-1, 1:-1], full[:, ::s, ::s][:, 1:-1, 1:-1], rtol=0, atol=1e-12)
+        centre = full[:, ::s, ::s] + (s - 1) / 2 * (0.02 + 0.01)
+        torch.testing.assert_close(tool.block_mean(full, s), centre, rtol=0, atol=1e-12)

@@ -55,6 +55,23 @@ def test_window_includes_both_ends():
     assert len(ev.slice(-1, 0.0)) == 1
 
 
+def test_downscaled_events_carry_where_their_pixels_were_seen():
+    """downscaled keeps one source pixel per block and records its offset from the block's centre;
+    twice by 2 is once by 4 (same events, same offset), and slices keep it."""
+    m, rng = 400, np.random.default_rng()
+    e = EventStream.from_arrays(rng.integers(0, 16, m), rng.integers(0, 12, m), np.sort(rng.random(m)),
+                                rng.integers(0, 2, m), 16, 12)
+    assert e.pixel_offset == 0.0
+    half = e.downscaled(2, 8, 6)
+    assert half.pixel_offset == 0.25 and half.slice(0.2, 0.6).pixel_offset == 0.25
+    quarter, twice = e.downscaled(4, 4, 3), half.downscaled(2, 4, 3)
+    assert quarter.pixel_offset == twice.pixel_offset == 3 / 8
+    for col in ("x", "y", "t", "p"):
+        assert np.array_equal(getattr(quarter, col), getattr(twice, col))
+    # the kept source pixel's centre (4 u + 1/2 in source pixels) is at u + 1/2 - o in working pixels
+    assert (4 * 0 + 0.5) / 4 == 0 + 0.5 - quarter.pixel_offset
+
+
 def test_to_torch_on_device_relative_times(rng, device):
     ev = random_events(rng)
     ev = EventStream(ev.x, ev.y, ev.t + 1.6e9, ev.p, ev.width, ev.height)  # epoch seconds

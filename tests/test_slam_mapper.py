@@ -176,7 +176,11 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term
 
 
-def test_align_event_pixels_resamples_the_renders_that_l_li_reads(tmp_path, device):
+@pytest.mark.parametrize("downscale", [1, 2])
+def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
+    """events.pixel_alignment: at full resolution (offset 0) every mode reads the ordinary sub-frames;
+    downscaled, "render" reads an event view rendered through slam.exposure.event_camera (the same as
+    an ordinary render with that K) and "sample" the ordinary sub-frames resampled: three different L_LI."""
     from motiongs import lie
     from motiongs.data.sequence import read_sequence
     from motiongs.sim.demo import demo_sequence
@@ -184,20 +188,33 @@ def test_align_event_pixels_resamples_the_renders_that_l_li_reads(tmp_path, devi
     from motiongs.slam.system import SLAM
 
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
-    f = seq.frames[1]
-    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", f"system.downscale={downscale}"]), device)
+    f, events = seq.frames[1], slam.events(1)
+    assert events.pixel_offset == (0.25 if downscale == 2 else 0.0)
+    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
     vs = torch.eye(4)
     ve = lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))  # motion inside the exposure
-    ctx = exposure.prepare_exposure(slam.mapper.gmap, vs, ve, slam.K, slam.width, slam.height, slam.events(1),
-                                    f.t_start, f.t_end, slam.cfg)
-    res = exposure.render_exposure(slam.mapper.gmap, vs, ve, slam.K, slam.width, slam.height, ctx, slam.cfg)
-    l_li = lambda: float(exposure.event_terms(res, ctx, slam.cfg, slam.image(1), shape=False)["event"].detach())
-    plain = l_li()
-    slam.cfg.events.align_event_pixels = True
-    assert l_li() == plain  # at full resolution the kept pixel is the pixel: nothing to resample
-    slam.cfg.system.downscale = 2  # (read here only for the kept pixel's offset)
-    assert l_li() != pytest.approx(plain, rel=1e-4)
+    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+
+    def l_li(mode):
+        cfg.events.pixel_alignment = mode
+        ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
+        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+        loss = float(exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"].detach())
+        return loss, res, ctx
+
+    plain, res, _ = l_li("none")
+    assert res.event_subframes is None
+    rendered, res, ctx = l_li("render")
+    sampled, _, _ = l_li("sample")
+    if downscale == 1:
+        assert res.event_subframes is None and rendered == plain and sampled == plain
+        return
+    cfg.events.pixel_alignment = "none"
+    moved = exposure.render_exposure(gmap, vs, ve, exposure.event_camera(slam.K, 0.25), *size, ctx, cfg)
+    torch.testing.assert_close(res.event_subframes, moved.subframes)
+    assert not torch.allclose(res.event_subframes, res.subframes)
+    assert len({round(v, 6) for v in (plain, rendered, sampled)}) == 3
 
 
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])

@@ -27,7 +27,7 @@ from motiongs.events.loss import at_event_pixels, event_loss, exposure_frames
 from motiongs.events.stream import EventStream
 from motiongs.sim.generate import build_world
 from motiongs.sim.params import load_params
-from motiongs.slam.config import LI_WINDOWS, EventConfig
+from motiongs.slam.config import LI_WINDOWS, PIXEL_ALIGNMENTS, EventConfig
 
 LOG_EPS = EventConfig.log_eps  # as the simulator's
 CONTRAST_SCALES = (0.5, 0.8, 1.25, 1.6, 2.0)
@@ -44,6 +44,19 @@ def block_mean(rgb: torch.Tensor, s: int) -> torch.Tensor:
     return F.avg_pool2d(rgb.permute(0, 3, 1, 2), s).permute(0, 2, 3, 1)
 
 
+def kept_pixel_box_mean(rgb: torch.Tensor, s: int) -> torch.Tensor:
+    """[C, H, W, 3] -> [C, H // s, W // s, 3]: the mean over an s x s box centred on each block's KEPT
+    source pixel (the top-left one, whose events ``EventStream.downscaled`` keeps) instead of on the
+    block's centre: what a working-resolution render with the principal point moved by
+    ``kept_pixel_offset`` sees (events.pixel_alignment = render). Borders replicated."""
+    if s == 1:
+        return rgb
+    h, w = rgb.shape[1] // s, rgb.shape[2] // s
+    x = rgb.permute(0, 3, 1, 2).repeat_interleave(2, -1).repeat_interleave(2, -2)  # half-pixel grid
+    x = F.pad(x, (s - 1, s + 1, s - 1, s + 1), mode="replicate")  # box k starts at half-pixel 2sk + 1 - s
+    return F.avg_pool2d(x, 2 * s)[:, :, :h, :w].permute(0, 2, 3, 1)
+
+
 def gaussian_blur(img: torch.Tensor, sigma: float) -> torch.Tensor:
     """[C, H, W, 3] separable Gaussian blur (replicated borders)."""
     r = int(math.ceil(3 * sigma))
@@ -55,9 +68,10 @@ def gaussian_blur(img: torch.Tensor, sigma: float) -> torch.Tensor:
     return x.reshape(img.shape[0], 3, *img.shape[1:3]).permute(0, 2, 3, 1)
 
 
-def candidates(render_at, t0: float, t1: float, n: int, s: int) -> dict[str, torch.Tensor]:
-    """Sub-frame renders [n, h, w, 3] at the working resolution: the truth and its perturbations."""
-    truth = block_mean(render_at(np.linspace(t0, t1, n)), s)
+def candidates(render_at, t0: float, t1: float, n: int, s: int, down=block_mean) -> dict[str, torch.Tensor]:
+    """Sub-frame renders [n, h, w, 3] at the working resolution (``down``: full -> working): the truth
+    and its perturbations."""
+    truth = down(render_at(np.linspace(t0, t1, n)), s)
     out = {"truth": truth}
     log_y = torch.log(LOG_EPS + truth)
     for a in CONTRAST_SCALES:  # the log-intensity change since the exposure start, scaled
@@ -67,10 +81,10 @@ def candidates(render_at, t0: float, t1: float, n: int, s: int) -> dict[str, tor
     out["sharpened"] = (truth + SHARPEN_AMOUNT * (truth - gaussian_blur(truth, 1.0))).clamp_min(0)
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     for k in SPAN_SCALES:
-        out[f"exposure span x{k}"] = block_mean(render_at(np.linspace(mid - k * half, mid + k * half, n)), s)
+        out[f"exposure span x{k}"] = down(render_at(np.linspace(mid - k * half, mid + k * half, n)), s)
     for d in TIME_SHIFTS:  # where the exposure lies on the path: what the tracker's mid pose sets
-        out[f"shifted {d:+g} exposure"] = block_mean(render_at(np.linspace(t0, t1, n) + d * (t1 - t0)), s)
-    out["no motion"] = block_mean(render_at(np.full(n, mid)), s)
+        out[f"shifted {d:+g} exposure"] = down(render_at(np.linspace(t0, t1, n) + d * (t1 - t0)), s)
+    out["no motion"] = down(render_at(np.full(n, mid)), s)
     return out
 
 
@@ -82,7 +96,7 @@ def block_sum_events(e: EventStream, s: int, width: int, height: int) -> EventSt
 
 
 def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: int = 9, events: str = "slam",
-                    device: str = "cpu", log=print, align: bool = False) -> dict[str, dict[str, float]]:
+                    device: str = "cpu", log=print, align: str = "none") -> dict[str, dict[str, float]]:
     """{li_window: {candidate: L_LI averaged over ``frames``}} for a simulated sequence (module docstring)."""
     if seq.meta.get("generator") != "motiongs simulate" or "params" not in seq.meta:
         raise DataError(seq.root / "meta.yaml", "not written by `motiongs simulate` (no simulator params): "
@@ -108,9 +122,10 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
     losses: dict[str, dict[str, list[float]]] = {win: {} for win in LI_WINDOWS}
     for i in frames:
         f = seq.frames[i]
-        cands = candidates(render_at, f.t_start, f.t_end, n, s)
-        if align and events == "slam":  # sampled where the kept events were seen (events.align_event_pixels)
-            cands = {name: at_event_pixels(img, s) for name, img in cands.items()}
+        render_mode = align == "render" and events == "slam"
+        cands = candidates(render_at, f.t_start, f.t_end, n, s, kept_pixel_box_mean if render_mode else block_mean)
+        if align == "sample" and events == "slam":  # sampled where the kept events were seen
+            cands = {name: at_event_pixels(img, stream.pixel_offset) for name, img in cands.items()}
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
         for window in LI_WINDOWS:
             cfg = EventConfig(li_window=window)
@@ -129,15 +144,16 @@ def main(argv=None) -> int:
     p.add_argument("--subframes", type=int, default=9, help="sub-frames per exposure (blur.n0)")
     p.add_argument("--events", choices=("slam", "mean"), default="slam",
                    help="slam: one source pixel per block (what the SLAM does); mean: every event, block sums / s^2")
-    p.add_argument("--align-event-pixels", action="store_true",
-                   help="sample the renders where the kept events were seen (the SLAM's events.align_event_pixels)")
+    p.add_argument("--pixel-alignment", choices=PIXEL_ALIGNMENTS, default="none",
+                   help="the SLAM's events.pixel_alignment: none (block-centred renders), sample (bilinear at "
+                        "the kept event pixels), render (boxes centred on the kept event pixels)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
         frames = [int(v) for v in args.frames.split(",")]
         result = losses_at_truth(read_sequence(args.sequence), frames, downscale=args.downscale,
                                  subframes=args.subframes, events=args.events, device=args.device,
-                                 align=args.align_event_pixels,
+                                 align=args.pixel_alignment,
                                  log=lambda m: print(m, flush=True))
     except (DataError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -68,16 +68,18 @@ def luminance(images: torch.Tensor) -> torch.Tensor:
     return (images * images.new_tensor(LUMA)).sum(-1)
 
 
-def at_event_pixels(images: torch.Tensor, downscale: int) -> torch.Tensor:
-    """Renders [..., H, W, C] at working resolution sampled (bilinear) where the events of
-    ``EventStream.downscaled(downscale)`` were seen: the kept source pixel's centre, o =
-    ``kept_pixel_offset`` pixels up and left of each working pixel's centre (edges replicated).
-    Without it L_LI compares each event with the log-intensity change a fraction of a pixel away,
-    which moves its minimum along the image motion: at the simulator's true renders of living_lowlight
-    at 160x120 it preferred renders 6 ms later than the truth by 23 % (docs/results.md section 5)."""
-    if downscale <= 1:
+def at_event_pixels(images: torch.Tensor, offset: float) -> torch.Tensor:
+    """Renders [..., H, W, C] sampled (bilinear) where the events of a stream with ``pixel_offset`` =
+    ``offset`` (in [0, 1)) were seen: ``offset`` pixels up and left of each pixel's centre (edges
+    replicated). events.pixel_alignment = "sample". Without an alignment L_LI compares each event with
+    the log-intensity change a fraction of a pixel away, which moves its minimum along the image
+    motion: at the simulator's true renders of living_lowlight at 160x120 it preferred renders 6 ms
+    later than the truth by 23 % (docs/results.md section 5)."""
+    if not 0.0 <= offset < 1.0:
+        raise ValueError(f"at_event_pixels: offset must be in [0, 1), got {offset}")
+    if offset == 0.0:
         return images
-    o = EventStream.kept_pixel_offset(downscale)
+    o = offset
     up = torch.cat([images[..., :1, :, :], images[..., :-1, :, :]], -3)  # row above (replicated at the top)
     rows = (1.0 - o) * images + o * up
     left = torch.cat([rows[..., :, :1, :], rows[..., :, :-1, :]], -2)  # column to the left

@@ -16,7 +16,9 @@ UNSORTED_POLICIES = ("sort", "error")
 
 @dataclass(frozen=True)
 class EventStream:
-    """Events of one sensor. Pixel (x, y) sits at (x + 0.5, y + 0.5) on the image plane.
+    """Events of one sensor. Pixel (x, y) sits at (x + 0.5 - o, y + 0.5 - o) on the image plane, o =
+    ``pixel_offset``: 0 for a sensor's own pixels, > 0 after ``downscaled`` (the kept source pixel lies
+    up and left of its block's centre).
 
     Invariants (readers guarantee them): t sorted non-decreasing, 0 <= x < width, 0 <= y < height,
     p in {-1, +1}.
@@ -28,6 +30,7 @@ class EventStream:
     p: np.ndarray  # [M] int8 in {-1, +1}
     width: int
     height: int
+    pixel_offset: float = 0.0  # working pixels, in x and in y (class docstring)
 
     def __len__(self) -> int:
         return len(self.t)
@@ -138,7 +141,7 @@ class EventStream:
 
     def slice(self, t0: float, t1: float) -> EventStream:
         s = self.window(t0, t1)
-        return EventStream(self.x[s], self.y[s], self.t[s], self.p[s], self.width, self.height)
+        return EventStream(self.x[s], self.y[s], self.t[s], self.p[s], self.width, self.height, self.pixel_offset)
 
     def downscaled(self, s: int, width: int, height: int) -> EventStream:
         """The events at 1/``s`` of the resolution (a ``width`` x ``height`` sensor): one source pixel per
@@ -146,19 +149,20 @@ class EventStream:
         pixel's change is about the mean of its s^2 sources': summing them would count s^2 times too many,
         and their mean (fractional counts) fitted a lower contrast than the truth's on the suite
         (docs/results.md, "L_LI at the true renders"). The kept pixel is the block's top-left one, whose
-        centre lies ``kept_pixel_offset(s)`` working pixels up and left of the block's centre: renders
-        compared with these events are sampled there (``events.loss.at_event_pixels``)."""
+        centre lies up and left of the block's centre: the result's ``pixel_offset`` says how far
+        (``kept_pixel_offset``), and events.pixel_alignment how the SLAM meets it."""
         if s == 1 and (width, height) == (self.width, self.height):
             return self
         keep = (self.x % s == 0) & (self.y % s == 0) & (self.x // s < width) & (self.y // s < height)
         return EventStream((self.x[keep] // s).astype(np.int32), (self.y[keep] // s).astype(np.int32),
-                           self.t[keep], self.p[keep], width, height)
+                           self.t[keep], self.p[keep], width, height, self.kept_pixel_offset(s, self.pixel_offset))
 
     @staticmethod
-    def kept_pixel_offset(s: int) -> float:
-        """How far (working pixels, in x and in y) the centre of the source pixel ``downscaled(s)`` keeps
-        lies before the centre of its block: (s - 1) / (2 s), e.g. 0.25 at s = 2."""
-        return (s - 1) / (2 * s)
+    def kept_pixel_offset(s: int, source_offset: float = 0.0) -> float:
+        """The ``pixel_offset`` of ``downscaled(s)`` of a stream whose own is ``source_offset``: the kept
+        source pixel's centre s u + 1/2 - o_src lies at u + 1/2 - o with o = 1/2 - (1/2 - o_src) / s,
+        e.g. (s - 1) / (2 s) = 0.25 at s = 2 from a sensor's own pixels."""
+        return 0.5 - (0.5 - source_offset) / s
 
     def to_torch(self, device: torch.device | str, t_ref: float | None = None) -> dict[str, torch.Tensor]:
         """Columns as tensors on ``device``. Times become float32 seconds relative to ``t_ref``

@@ -18,6 +18,7 @@ import yaml
 from motiongs.errors import ConfigError
 
 LI_WINDOWS = ("interval", "cumulative")  # EventConfig.li_window
+PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 
 
 @dataclass
@@ -75,10 +76,14 @@ class EventConfig:
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
     li_window: str = "interval"  # L_LI per sub-frame bin, or "cumulative": from the exposure start (events/loss.py)
-    # downscaled runs keep one source pixel per block, off the block's centre: sample the renders there
-    # for L_LI (events.loss.at_event_pixels; bilinear, so slightly smoothed). Off: compared at the block
-    # centre, a sub-pixel offset that moved L_LI's minimum along the motion (docs/results.md section 5)
-    align_event_pixels: bool = False
+    # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
+    # block's centre where the images and renders are. How L_LI and the association meet that:
+    # "render": the L_LI sub-frames rendered with the principal point moved by the offset (one more
+    # set of cameras in the same rasterizer call) and the association's projected means moved alike;
+    # "sample": the ordinary sub-frames sampled there (bilinear: smooths the render);
+    # "none": compared at the block centre (the sessions before 8: moved L_LI's minimum along the
+    # motion, docs/results.md section 5). No effect at full resolution (offset 0).
+    pixel_alignment: str = "render"
 
 
 @dataclass
@@ -354,6 +359,8 @@ def validate(cfg: Config) -> None:
          "mapping: need min_covisible >= 0 and unconfirmed_keyframes >= 1"),
         (cfg.events.streak_lr >= 0.0, "events.streak_lr must be >= 0"),
         (cfg.events.li_window in LI_WINDOWS, f"events.li_window must be one of {', '.join(LI_WINDOWS)}"),
+        (cfg.events.pixel_alignment in PIXEL_ALIGNMENTS,
+         f"events.pixel_alignment must be one of {', '.join(PIXEL_ALIGNMENTS)}"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]

@@ -5,6 +5,9 @@ the projected Gaussians (eqs. 3-4), builds the spatial prior and the renderer's 
 (eq. 5) when spatial modulation is on, and picks the sub-frame count (eqs. 7-8) when temporal
 modulation is on. ``render_exposure`` is then called at every optimisation step (eq. 1 / 2), and
 ``event_terms`` evaluates L_LI (eq. 12) and L_shape (eq. 6) on that render.
+
+A downscaled event stream's pixels sit ``EventStream.pixel_offset`` px up-left of the image pixels;
+events.pixel_alignment says how the comparisons meet that ("render": ``event_camera``).
 """
 
 from __future__ import annotations
@@ -94,6 +97,24 @@ def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, widt
     return out[0], alpha[0], meta
 
 
+def event_camera(K: torch.Tensor, offset: float) -> torch.Tensor:
+    """K [3, 3] of the view the event pixels have: a point at (u, v) of K's image lies at (u + o, v + o)
+    in this one, so its pixel (x, y) shows what K's image has at (x + 1/2 - o, y + 1/2 - o), where the
+    events of a stream with pixel_offset o = ``offset`` were seen."""
+    moved = K.clone()
+    moved[0, 2] += offset
+    moved[1, 2] += offset
+    return moved
+
+
+def event_pixel_offset(ctx: ExposureContext, cfg: Config) -> float:
+    """How far the exposure's event pixels sit from the image pixels, if the configured alignment
+    corrects for it (0 otherwise, or without events)."""
+    if ctx.events is None or cfg.events.pixel_alignment == "none":
+        return 0.0
+    return float(ctx.events.pixel_offset)
+
+
 def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Tensor:
     """The mid-exposure pose on the geodesic (eq. 2 at t = 1/2). [4, 4] -> [4, 4]."""
     return lie.interpolate(viewmat_start, viewmat_end, 0.5)
@@ -137,7 +158,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
         # displacement measures the motion (about half the travel). At mid-exposure they spread evenly
         # around the Gaussian and v ~ 0 (docs/method.md, "Events"; tests/test_event_modulation.py).
         _, _, meta = render_sharp(gmap, viewmat_start, K, width, height, cfg)
-        means2d = meta["means2d"][0]  # [N, 2]
+        means2d = meta["means2d"][0] + event_pixel_offset(ctx, cfg)  # [N, 2], in the event pixels' view
         eye = torch.eye(2, dtype=meta["covars2d"].dtype, device=meta["covars2d"].device)
         covars2d = meta["covars2d"][0] + cfg.render.eps2d * eye  # [N, 2, 2], the footprint as rendered
         visible = meta["n_touched"][0] > 0
@@ -163,15 +184,31 @@ def render_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end:
 def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torch.Tensor, ExposureContext]],
                      K: torch.Tensor, width: int, height: int, cfg: Config) -> tuple[list[blur.BlurredRender], dict]:
     """`render_exposure` for several (viewmat_start [4, 4], viewmat_end [4, 4], ctx) at once, in one
-    rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames."""
-    parts = []
+    rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames
+    (the exposures' in order; after them the event views of events.pixel_alignment = "render", whose
+    sub-frames each render also holds as ``event_subframes``)."""
+    parts, Ks = [], []
     for vs, ve, ctx in exposures:
         if cfg.method.blur_model:
             times = blur.sample_times(ctx.n_samples, dtype=vs.dtype, device=vs.device)
             parts.append((blur.subframe_viewmats(vs, ve, times), times, ctx.covars2d_add))
         else:
             parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
-    return blur.render_exposures(*gmap.render_args(), parts, K, width, height, **raster_kwargs(cfg))
+        Ks.append(K)
+    viewed = []  # exposures whose L_LI sub-frames are rendered again in the event pixels' view
+    if cfg.events.pixel_alignment == "render":
+        for i, (_, _, ctx) in enumerate(exposures):
+            offset = event_pixel_offset(ctx, cfg)
+            if offset > 0 and parts[i][0].shape[0] > 1:
+                viewed.append(i)
+                parts.append(parts[i])
+                Ks.append(event_camera(K, offset))
+    renders, meta = blur.render_exposures(*gmap.render_args(), parts, torch.stack(Ks) if viewed else K, width,
+                                          height, **raster_kwargs(cfg))
+    n = len(exposures)
+    for j, i in enumerate(viewed):
+        renders[i].event_subframes, renders[i].event_alphas = renders[n + j].subframes, renders[n + j].alphas
+    return renders[:n], meta
 
 
 def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
@@ -189,9 +226,16 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
     if event:
         from motiongs.events import loss as event_loss_mod
 
-        completed = result.subframes[..., :3] + (1.0 - result.alphas) * image.detach()  # [n, H, W, 3]
-        if cfg.events.align_event_pixels:
-            completed = event_loss_mod.at_event_pixels(completed, cfg.system.downscale)
+        subframes, alphas = result.subframes, result.alphas
+        offset = event_pixel_offset(ctx, cfg)
+        if cfg.events.pixel_alignment == "render" and offset > 0 and subframes.shape[0] > 1:
+            if result.event_subframes is None:
+                raise ValueError("events.pixel_alignment=render: this render has no event view "
+                                 "(render it with slam.exposure.render_exposures)")
+            subframes, alphas = result.event_subframes, result.event_alphas
+        completed = subframes[..., :3] + (1.0 - alphas) * image.detach()  # [n, H, W, 3]
+        if cfg.events.pixel_alignment == "sample":
+            completed = event_loss_mod.at_event_pixels(completed, offset)
         n, h, w = completed.shape[:3]
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
             ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
