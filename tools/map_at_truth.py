@@ -1,0 +1,106 @@
+"""Does the window BA's event term help or hurt the MAP when the poses are right? On a sequence made
+by `motiongs simulate`, the mapper alone is run at the true exposure poses (keyframe poses frozen:
+`mapping.pose_window=0`; seeded from the true depth), keyframe after keyframe, with the variant's
+loss (A1: photometric; A2: + lambda_evt L_LI; ...), then scored by PSNR at the true mid-exposure
+poses of frames that are not keyframes, against the sharp ground truth at the working resolution.
+No tracking, so a PSNR difference between variants is the map's alone.
+
+    python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
+        --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
+
+docs/results.md section 5 reports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+import torch
+
+from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.errors import MotionGSError
+from motiongs.eval.ate import interpolate_poses
+from motiongs.eval.image_metrics import psnr_per_image
+from motiongs.eval.protocol import to_working_resolution
+from motiongs.slam import exposure
+from motiongs.slam.config import load_config
+from motiongs.slam.system import SLAM
+from motiongs.warp_bridge import resolve_device
+
+
+def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """World-to-camera [4, 4] at frame i's exposure start and end (the ground truth, interpolated)."""
+    f = seq.frames[i]
+    keep, c2w = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
+    if len(keep) != 2:
+        raise MotionGSError(f"frame {i}: its exposure lies outside the ground truth's time span")
+    vs, ve = (torch.linalg.inv(torch.from_numpy(m)).float() for m in c2w)
+    return vs, ve
+
+
+def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
+                 log=print) -> dict:
+    """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, ...}."""
+    if seq.groundtruth is None:
+        raise MotionGSError(f"{seq.root}: no groundtruth.txt")
+    bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
+    if bad:
+        raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
+    slam = SLAM(seq, cfg, device)
+    mapper, s = slam.mapper, cfg.system.downscale
+    t0 = time.perf_counter()
+    for n, i in enumerate(keyframes):
+        f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
+        if n == 0:
+            mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
+            mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
+        else:
+            visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
+            mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
+                                torch.zeros(2, device=device), visible, depth=slam.depth(i))
+        mapper.optimise(iters)
+        log(f"keyframe {i}: {len(mapper.gmap)} Gaussians, {time.perf_counter() - t0:.0f} s")
+    if cfg.mapping.final_refine_iters > 0:
+        mapper.final_refine(cfg.mapping.final_refine_iters)
+    psnr = {}
+    with torch.no_grad():
+        for i in eval_frames:
+            vs, ve = true_viewmats(seq, i)
+            render, _, _ = exposure.render_sharp(mapper.gmap, exposure.mid_pose(vs, ve), slam.K, slam.width,
+                                                 slam.height, cfg)
+            gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(load_sharp_image(seq, seq.frames[i]), s)))
+            psnr[i] = float(psnr_per_image(render.clamp(0, 1).double().cpu()[None], gt.double()[None])[0])
+    return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
+            "seconds": time.perf_counter() - t0}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("sequence", help="a sequence folder written by `motiongs simulate` (sharp images, depth)")
+    p.add_argument("--config", default="ablation/a2.yaml")
+    p.add_argument("--keyframes", default="0,3,6,9,12,15", help="comma list of keyframe indices (first: gauge)")
+    p.add_argument("--eval-frames", default="1,4,7,10,13", help="comma list of frames scored")
+    p.add_argument("--iters", type=int, default=100, help="BA iterations after each keyframe")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
+    p.add_argument("--device", default="auto")
+    args = p.parse_args(argv)
+    try:
+        cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
+        keyframes = [int(v) for v in args.keyframes.split(",")]
+        eval_frames = [int(v) for v in args.eval_frames.split(",")]
+        result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
+                              eval_frames, args.iters, log=lambda m: print(m, flush=True))
+    except (MotionGSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    per = "  ".join(f"{i}: {v:.2f}" for i, v in result["psnr"].items())
+    print(f"{args.config} {args.set or ''}: PSNR at the true poses {result['mean']:.2f} dB ({per}); "
+          f"{result['gaussians']} Gaussians, {result['seconds']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
