@@ -115,6 +115,12 @@ def event_pixel_offset(ctx: ExposureContext, cfg: Config) -> float:
     return float(ctx.events.pixel_offset)
 
 
+def wants_event_view(ctx: ExposureContext, cfg: Config, n_subframes: int) -> bool:
+    """Whether L_LI reads this exposure's sub-frames from a second render in the event pixels' view
+    (events.pixel_alignment = "render", events off the image pixels, and sub-frames to compare)."""
+    return cfg.events.pixel_alignment == "render" and event_pixel_offset(ctx, cfg) > 0 and n_subframes > 1
+
+
 def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Tensor:
     """The mid-exposure pose on the geodesic (eq. 2 at t = 1/2). [4, 4] -> [4, 4]."""
     return lie.interpolate(viewmat_start, viewmat_end, 0.5)
@@ -196,13 +202,11 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
             parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
         Ks.append(K)
     viewed = []  # exposures whose L_LI sub-frames are rendered again in the event pixels' view
-    if cfg.events.pixel_alignment == "render":
-        for i, (_, _, ctx) in enumerate(exposures):
-            offset = event_pixel_offset(ctx, cfg)
-            if offset > 0 and parts[i][0].shape[0] > 1:
-                viewed.append(i)
-                parts.append(parts[i])
-                Ks.append(event_camera(K, offset))
+    for i, (_, _, ctx) in enumerate(exposures):
+        if wants_event_view(ctx, cfg, parts[i][0].shape[0]):
+            viewed.append(i)
+            parts.append(parts[i])
+            Ks.append(event_camera(K, event_pixel_offset(ctx, cfg)))
     renders, meta = blur.render_exposures(*gmap.render_args(), parts, torch.stack(Ks) if viewed else K, width,
                                           height, **raster_kwargs(cfg))
     n = len(exposures)
@@ -227,15 +231,14 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
         from motiongs.events import loss as event_loss_mod
 
         subframes, alphas = result.subframes, result.alphas
-        offset = event_pixel_offset(ctx, cfg)
-        if cfg.events.pixel_alignment == "render" and offset > 0 and subframes.shape[0] > 1:
+        if wants_event_view(ctx, cfg, subframes.shape[0]):
             if result.event_subframes is None:
                 raise ValueError("events.pixel_alignment=render: this render has no event view "
                                  "(render it with slam.exposure.render_exposures)")
             subframes, alphas = result.event_subframes, result.event_alphas
         completed = subframes[..., :3] + (1.0 - alphas) * image.detach()  # [n, H, W, 3]
         if cfg.events.pixel_alignment == "sample":
-            completed = event_loss_mod.at_event_pixels(completed, offset)
+            completed = event_loss_mod.at_event_pixels(completed, event_pixel_offset(ctx, cfg))
         n, h, w = completed.shape[:3]
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
             ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
