@@ -19,7 +19,8 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
                           "--set", "scene.texture_size=16", "--set", "trajectory.speed=1.0"]) == 0
     tool = _tool()
     seq = read_sequence(seq_dir)
-    result = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None)
+    result = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
+                                  align="none")
     for window, rows in result.items():
         assert rows["truth"] < rows["no motion"], window
         assert rows["truth"] < rows["contrast x2.0"], window

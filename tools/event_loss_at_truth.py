@@ -1,6 +1,7 @@
 """Is the event loss L_LI lowest at the truth? On a sequence made by `motiongs simulate`, the
 simulator's own sharp renders at the sub-frame times of a few exposures (block means at the SLAM's
-working resolution) are scored by L_LI against the sequence's events, beside perturbed renders:
+working resolution; with the SLAM's events.pixel_alignment, default render: box means around the
+kept event pixels) are scored by L_LI against the sequence's events, beside perturbed renders:
 log-contrast change scaled, spatially blurred, sharpened, exposure span stretched, the exposure
 shifted in time (the same motion, placed earlier or later on the path), no motion. A
 calibrated loss ranks the truth first (or within a few per cent of the best); a candidate that beats
@@ -96,7 +97,7 @@ def block_sum_events(e: EventStream, s: int, width: int, height: int) -> EventSt
 
 
 def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: int = 9, events: str = "slam",
-                    device: str = "cpu", log=print, align: str = "none") -> dict[str, dict[str, float]]:
+                    device: str = "cpu", log=print, align: str = "render") -> dict[str, dict[str, float]]:
     """{li_window: {candidate: L_LI averaged over ``frames``}} for a simulated sequence (module docstring)."""
     if seq.meta.get("generator") != "motiongs simulate" or "params" not in seq.meta:
         raise DataError(seq.root / "meta.yaml", "not written by `motiongs simulate` (no simulator params): "
@@ -144,9 +145,9 @@ def main(argv=None) -> int:
     p.add_argument("--subframes", type=int, default=9, help="sub-frames per exposure (blur.n0)")
     p.add_argument("--events", choices=("slam", "mean"), default="slam",
                    help="slam: one source pixel per block (what the SLAM does); mean: every event, block sums / s^2")
-    p.add_argument("--pixel-alignment", choices=PIXEL_ALIGNMENTS, default="none",
+    p.add_argument("--pixel-alignment", choices=PIXEL_ALIGNMENTS, default=EventConfig.pixel_alignment,
                    help="the SLAM's events.pixel_alignment: none (block-centred renders), sample (bilinear at "
-                        "the kept event pixels), render (boxes centred on the kept event pixels)")
+                        "the kept event pixels), render (boxes centred on the kept event pixels; the default, as the SLAM's)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
