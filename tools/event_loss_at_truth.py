@@ -147,7 +147,8 @@ def main(argv=None) -> int:
                    help="slam: one source pixel per block (what the SLAM does); mean: every event, block sums / s^2")
     p.add_argument("--pixel-alignment", choices=PIXEL_ALIGNMENTS, default=EventConfig.pixel_alignment,
                    help="the SLAM's events.pixel_alignment: none (block-centred renders), sample (bilinear at "
-                        "the kept event pixels), render (boxes centred on the kept event pixels; the default, as the SLAM's)")
+                        "the kept event pixels), render (boxes centred on the kept event pixels; the "
+                        "default, as the SLAM's)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
