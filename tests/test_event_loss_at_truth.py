@@ -65,7 +65,12 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
 
     cfg = load_config("ablation/a2.yaml", ["mapping.pose_window=0", "system.depth_input=true",
                                            "mapping.final_refine_iters=5"])
-    result = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None)
+    result = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
+                               out=tmp_path / "frames")
     assert result["mean"] > 15.0 and result["gaussians"] > 0
+    import numpy as np
+
+    saved = np.load(tmp_path / "frames" / "frame_0001.npz")
+    assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2
     assert "outside" in capsys.readouterr().err

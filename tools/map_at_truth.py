@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -42,8 +43,9 @@ def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
-                 log=print) -> dict:
-    """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, ...}."""
+                 log=print, out: Path | None = None) -> dict:
+    """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, ...}.
+    ``out``: a folder for OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame)."""
     if seq.groundtruth is None:
         raise MotionGSError(f"{seq.root}: no groundtruth.txt")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
@@ -73,6 +75,9 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
                                                  slam.height, cfg)
             gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(load_sharp_image(seq, seq.frames[i]), s)))
             psnr[i] = float(psnr_per_image(render.clamp(0, 1).double().cpu()[None], gt.double()[None])[0])
+            if out is not None:
+                out.mkdir(parents=True, exist_ok=True)
+                np.savez(out / f"frame_{i:04d}.npz", render=render[..., :3].float().cpu().numpy(), gt=gt.numpy())
     return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0}
 
@@ -86,13 +91,14 @@ def main(argv=None) -> int:
     p.add_argument("--iters", type=int, default=100, help="BA iterations after each keyframe")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     p.add_argument("--device", default="auto")
+    p.add_argument("--out", type=Path, default=None, help="folder for the scored frames' render and gt (.npz)")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
         keyframes = [int(v) for v in args.keyframes.split(",")]
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
-                              eval_frames, args.iters, log=lambda m: print(m, flush=True))
+                              eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
