@@ -79,8 +79,8 @@ class EventConfig:
     # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
     # block's centre where the images and renders are. How L_LI and the association meet that:
     # "render": the L_LI sub-frames rendered with the principal point moved by the offset (one more
-    # set of cameras in the same rasterizer call) and the association's projected means moved alike;
-    # "sample": the ordinary sub-frames sampled there (bilinear: smooths the render);
+    # set of cameras in the same rasterizer call); "sample": the ordinary sub-frames sampled there
+    # (bilinear: smooths the render). Both move the association's projected means by the offset;
     # "none": compared at the block centre (the sessions before 8: moved L_LI's minimum along the
     # motion, docs/results.md section 5). No effect at full resolution (offset 0).
     pixel_alignment: str = "render"
