@@ -215,6 +215,16 @@ def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
     torch.testing.assert_close(res.event_subframes, moved.subframes)
     assert not torch.allclose(res.event_subframes, res.subframes)
     assert len({round(v, 6) for v in (plain, rendered, sampled)}) == 3
+    # L_LI's screen-space gradient lands on the view's cameras, which the densification reads too
+    cfg.events.pixel_alignment = "render"
+    renders, meta = exposure.render_exposures(gmap, [(vs, ve, ctx), (vs, vs, ctx)], slam.K, *size, cfg)
+    n = len(renders[0].times)
+    views = [[slice(0, n), slice(2 * n, 3 * n)], [slice(n, 2 * n), slice(3 * n, 4 * n)]]
+    assert exposure.camera_blocks(renders) == views
+    means2d = meta["means2d"]
+    means2d.retain_grad()
+    exposure.event_terms(renders[0], ctx, cfg, slam.image(1), shape=False)["event"].backward()
+    assert float(means2d.grad[:n].abs().sum()) == 0.0 and float(means2d.grad[2 * n:3 * n].abs().sum()) > 0.0
 
 
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])

@@ -215,6 +215,23 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
     return renders[:n], meta
 
 
+def camera_blocks(renders: list[blur.BlurredRender]) -> list[list[slice]]:
+    """Where each render of ``render_exposures`` lies among the rasterizer's cameras (its meta): per
+    exposure, the slice of its sub-frames and, when it has an event view, the slice of that view
+    (the views follow all exposures, in exposure order). The densification reads both: L_LI's
+    screen-space gradient reaches the view's cameras."""
+    counts = [len(r.times) for r in renders]
+    a, b, blocks = 0, sum(counts), []
+    for r, n in zip(renders, counts):
+        block = [slice(a, a + n)]
+        if r.event_subframes is not None:
+            block.append(slice(b, b + n))
+            b += n
+        blocks.append(block)
+        a += n
+    return blocks
+
+
 def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
                 image: torch.Tensor, shape: bool = True, event: bool = True) -> dict[str, torch.Tensor]:
     """L_LI on the sub-frames (eq. 12) and L_shape on the projected covariances (eq. 6), where enabled

@@ -204,7 +204,7 @@ class Mapper:
                     pose_opt.step()
                 for kf in selection:
                     kf.ctx.step_streak()
-                self._accumulate_densify_stats(grad2d, meta, [len(r.times) for r in renders])
+                self._accumulate_densify_stats(grad2d, meta, exposure.camera_blocks(renders))
                 self.iteration += 1
                 last = (photo + rest).detach()  # read once after the loop: no host sync per iteration
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
@@ -310,18 +310,16 @@ class Mapper:
             rest = rest + cfg.loss.lambda_shape * terms["shape"]
         return photo, rest
 
-    def _accumulate_densify_stats(self, g: torch.Tensor | None, meta: dict, counts: list[int]) -> None:
+    def _accumulate_densify_stats(self, g: torch.Tensor | None, meta: dict, blocks: list[list[slice]]) -> None:
         """Screen-space mean gradients ``g`` [C, N, 2] in 3DGS' normalisation (pixels scaled by half the
-        image size), one observation per keyframe: ``meta`` of all sub-frames, ``counts`` of them per
-        keyframe in order."""
+        image size), one observation per keyframe: ``meta`` of all cameras, ``blocks`` the cameras of
+        each keyframe in order (its sub-frames and their event view, `exposure.camera_blocks`)."""
         if g is None:
             return
-        a = 0
-        for n in counts:
-            norm = (g[a:a + n] * self._half).sum(0).norm(dim=-1)  # [N] summed over the exposure's sub-frames
-            seen = (meta["radii"][a:a + n] > 0).any(-1).any(0)
+        for block in blocks:
+            norm = (sum(g[c].sum(0) for c in block) * self._half).norm(dim=-1)  # [N] over the exposure
+            seen = torch.stack([(meta["radii"][c] > 0).any(-1).any(0) for c in block]).any(0)
             self.gmap.accumulate_grad(norm, seen)
-            a += n
 
     def densify(self) -> None:
         m = self.cfg.mapping
