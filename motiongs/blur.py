@@ -154,8 +154,8 @@ def render_exposures(
     n_cams, n_gauss = sum(counts), means.shape[0]
     if K.shape == (3, 3):
         Ks = K.to(means.device)[None].expand(n_cams, 3, 3)
-    elif K.shape == (len(exposures), 3, 3):
-        Ks = torch.repeat_interleave(K.to(means.device), torch.tensor(counts, device=means.device), dim=0)
+    elif K.shape == (len(exposures), 3, 3):  # (expand + cat: no counts tensor to copy over each call)
+        Ks = torch.cat([k.expand(n, 3, 3) for k, n in zip(K.to(means.device), counts)])
     else:
         raise ValueError(f"render_exposures: K must be [3, 3] or [{len(exposures)}, 3, 3], got {list(K.shape)}")
     # non_blocking: a host-to-device copy from pageable memory is staged at once and waits for nothing

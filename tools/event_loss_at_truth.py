@@ -121,11 +121,12 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
 
     times = torch.linspace(0, 1, n)
     losses: dict[str, dict[str, list[float]]] = {win: {} for win in LI_WINDOWS}
+    aligned = align if events == "slam" else "none"  # the block sums of "mean" have no offset
+    down = kept_pixel_box_mean if aligned == "render" else block_mean
     for i in frames:
         f = seq.frames[i]
-        render_mode = align == "render" and events == "slam"
-        cands = candidates(render_at, f.t_start, f.t_end, n, s, kept_pixel_box_mean if render_mode else block_mean)
-        if align == "sample" and events == "slam":  # sampled where the kept events were seen
+        cands = candidates(render_at, f.t_start, f.t_end, n, s, down)
+        if aligned == "sample":  # sampled where the kept events were seen
             cands = {name: at_event_pixels(img, stream.pixel_offset) for name, img in cands.items()}
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
         for window in LI_WINDOWS:

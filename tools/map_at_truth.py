@@ -23,7 +23,7 @@ import torch
 
 from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.errors import MotionGSError
-from motiongs.eval.ate import interpolate_poses
+from motiongs.eval.exposure_motion import true_exposure_c2w
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
@@ -34,11 +34,7 @@ from motiongs.warp_bridge import resolve_device
 
 def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     """World-to-camera [4, 4] at frame i's exposure start and end (the ground truth, interpolated)."""
-    f = seq.frames[i]
-    keep, c2w = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
-    if len(keep) != 2:
-        raise MotionGSError(f"frame {i}: its exposure lies outside the ground truth's time span")
-    vs, ve = (torch.linalg.inv(torch.from_numpy(m)).float() for m in c2w)
+    vs, ve = (torch.linalg.inv(torch.from_numpy(m)).float() for m in true_exposure_c2w(seq, i))
     return vs, ve
 
 
@@ -46,8 +42,6 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
                  log=print, out: Path | None = None) -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, ...}.
     ``out``: a folder for OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame)."""
-    if seq.groundtruth is None:
-        raise MotionGSError(f"{seq.root}: no groundtruth.txt")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
     if bad:
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")

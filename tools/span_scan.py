@@ -31,8 +31,8 @@ from motiongs import lie
 from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import MotionGSError
-from motiongs.eval.ate import ate, interpolate_poses
-from motiongs.eval.exposure_motion import END_NAME, START_NAME
+from motiongs.eval.ate import ate
+from motiongs.eval.exposure_motion import END_NAME, START_NAME, true_exposure_c2w
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure, losses
 from motiongs.slam.config import load_config
@@ -95,7 +95,7 @@ def scan(run: Path, frames: list[int], alphas=ALPHAS, device: str = "cpu", betas
         f = seq.frames[i]
         vs, ve = viewmat(starts.c2w[i]), viewmat(ends.c2w[i])
         mid = exposure.mid_pose(vs, ve)
-        _, gt = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
+        gt = true_exposure_c2w(seq, i)
         image, events = slam.image(i), slam.events(i)
         mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
                                        tc.grad_min).float()

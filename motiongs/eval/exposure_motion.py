@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from motiongs.data.tum import Trajectory
+from motiongs.errors import DataError
 from motiongs.eval.ate import AlignmentError, interpolate_poses
 
 START_NAME, END_NAME = "exposure_start.txt", "exposure_end.txt"
@@ -37,6 +38,20 @@ def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     R = np.einsum("fki,fkj->fij", Ra, Rb)
     skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
     return np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+
+
+def true_exposure_c2w(seq, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world [4, 4] of frame ``i`` at its exposure start and end, interpolated in the
+    sequence's ground truth (a DataError naming groundtruth.txt when there is none or it does not
+    cover the exposure)."""
+    gt_file = seq.root / "groundtruth.txt"
+    if seq.groundtruth is None:
+        raise DataError(gt_file, "missing: the true exposure poses need the ground truth")
+    f = seq.frames[i]
+    keep, c2w = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
+    if len(keep) != 2:
+        raise DataError(gt_file, f"frame {i}: its exposure lies outside the ground truth's time span")
+    return c2w[0], c2w[1]
 
 
 def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, scale: float) -> dict:

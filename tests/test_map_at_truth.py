@@ -1,0 +1,28 @@
+"""tools/map_at_truth.py: the mapper alone at a simulated sequence's true exposure poses."""
+
+from conftest import load_tool
+
+from motiongs.cli import main as motiongs_main
+from motiongs.data.sequence import read_sequence
+
+
+def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device, capsys):
+    """tools/map_at_truth.py: a map built at the true exposure poses (seeded from the true depth)
+    renders a frame between its keyframes well above a blank guess; bad frames are named."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "5", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    from motiongs.slam.config import load_config
+
+    cfg = load_config("ablation/a2.yaml", ["mapping.pose_window=0", "system.depth_input=true",
+                                           "mapping.final_refine_iters=5"])
+    result = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
+                               out=tmp_path / "frames")
+    assert result["mean"] > 15.0 and result["gaussians"] > 0
+    import numpy as np
+
+    saved = np.load(tmp_path / "frames" / "frame_0001.npz")
+    assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
+    assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2
+    assert "outside" in capsys.readouterr().err
