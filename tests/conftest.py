@@ -33,8 +33,12 @@ def device() -> torch.device:
 
 @pytest.fixture
 def rng(request) -> torch.Generator:
-    """A generator seeded fresh for every test run (the seed is printed on failure)."""
-    seed = int.from_bytes(os.urandom(4), "little")
+    """A generator seeded fresh for every test run (the seed is printed on failure).
+
+    MOTIONGS_TEST_SEED=N replays a printed seed (or sweeps seeds from a shell loop).
+    """
+    replay = os.environ.get("MOTIONGS_TEST_SEED")
+    seed = int(replay) if replay else int.from_bytes(os.urandom(4), "little")
     request.node.user_properties.append(("seed", seed))
     print(f"seed={seed}")
     return torch.Generator().manual_seed(seed)

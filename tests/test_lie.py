@@ -179,6 +179,10 @@ def test_adam_recovers_pose(rng):
     T_init = lie.apply_delta(T_true, noise)
     pts = torch.randn(20, 4, generator=rng)
     pts[:, 3] = 1
+    # targets spread about the origin of the left perturbation: drawn far from it (|t| ~ 2), a rotation
+    # looks like a translation and Adam's diagonal steps crawl (above 1e-3 after 400 steps: 1 of 300 draws;
+    # centred: none of 1000, the largest 1.4e-5)
+    pts = pts @ lie.se3_inverse(T_true).T
     target = pts @ T_true.T
     xi = torch.zeros(6, requires_grad=True)
     opt = torch.optim.Adam([xi], lr=0.01)
