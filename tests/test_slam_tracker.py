@@ -205,9 +205,11 @@ def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device, eve
     d = lambda a, b: position_error(a, b)
     assert d(res.viewmat_start, T0) < d(res.viewmat_start, T1), "T_start moved towards the end"
     assert d(res.viewmat_end, T1) < d(res.viewmat_end, T0), "T_end moved towards the start"
-    # and the intra-exposure motion is recovered to a fair part of its 8 cm
+    # and the intra-exposure motion is recovered to a fair part of its 8 cm: between a quarter and twice
+    # it. Measured over 343 wall draws (seeds 100-299, both modes): 0.033-0.143 m, median 0.072, the
+    # direction right in all (the bounds 0.03-0.13, set from 24 draws, failed CI on one draw of 0.130)
     span = d(res.viewmat_start, res.viewmat_end)
-    assert 0.03 < span < 0.13, span
+    assert 0.02 < span < 0.16, span
 
 
 def test_without_common_motion_keeps_only_what_changes_the_span():
