@@ -146,7 +146,7 @@ def esim_events(image, n_fine=400, log_eps=1e-3, preroll=0.0):
     return {"x": x.int(), "y": y.int(), "t": t.float(), "p": p.float()}
 
 
-@pytest.mark.parametrize("window", ["interval", "cumulative"])
+@pytest.mark.parametrize("window", ["interval", "cumulative", "events"])
 def test_loss_minimal_at_true_motion(device, window):
     """ESIM events of a moving texture: the loss of renders at the true motion is the smallest, and it
     grows with the error of a constant offset (a wrong pose)."""
@@ -160,26 +160,65 @@ def test_loss_minimal_at_true_motion(device, window):
     assert vals[0.0] < vals[-0.5] < vals[-1.0] < vals[-2.0]
 
 
-def test_cumulative_windows_fit_the_true_contrast_of_a_slow_edge(device):
+@pytest.mark.parametrize("window", ["cumulative", "events"])
+def test_windows_fit_the_true_contrast_of_a_slow_edge(device, window):
     """A texture moving 2 px in the exposure, 17 sub-frames: a bin holds 0 or 1 event where the change
-    is a fraction of theta. Renders whose log change since t_0 is scaled by a: over windows from t_0 the
-    loss is lowest near a = 1 (per bin it is lowest at a = 2, the overshoot the docstring explains)."""
+    is a fraction of theta. Renders whose log change since t_0 is scaled by a: over windows from t_0, or
+    between a pixel's consecutive events, the loss is lowest near a = 1 (per bin it is lowest at a = 2,
+    the overshoot the docstring explains; checked below)."""
     image = sine_scene(0.0, travel=2.0)
     ev = {k: v.to(device) for k, v in esim_events(image, n_fine=800, preroll=1.0).items()}
     times = torch.linspace(0, 1, 17, dtype=torch.float64)
     log0 = torch.log(1e-3 + image(0.0))
     scales = [0.6, 0.8, 0.9, 1.0, 1.1, 1.2, 1.4, 1.7, 2.0]
 
-    def loss(a):
+    def loss(a, win):
         logs = torch.stack([log0 + a * (torch.log(1e-3 + image(t)) - log0) for t in times.tolist()])
         frames = (torch.exp(logs) - 1e-3)[..., None].expand(-1, -1, -1, 3).float().to(device)
-        return event_loss(frames, times.float().to(device), ev, 0.0, 1.0, THETA, EventConfig(li_window="cumulative"))
+        return event_loss(frames, times.float().to(device), ev, 0.0, 1.0, THETA, EventConfig(li_window=win))
 
-    best = min(scales, key=lambda a: loss(a).item())
-    assert 0.9 <= best <= 1.1
+    assert 0.9 <= min(scales, key=lambda a: loss(a, window).item()) <= 1.1
+    assert min(scales, key=lambda a: loss(a, "interval").item()) >= 1.4
 
 
-@pytest.mark.parametrize("window", ["interval", "cumulative"])
+def test_event_pairs_join_consecutive_events_of_a_pixel(device):
+    """exposure_pairs: per pixel, each event with the one before it (times normalised to the exposure),
+    across interleaved pixels; a pixel's single event pairs with nothing; events outside are dropped."""
+    from motiongs.events.loss import exposure_pairs
+
+    t0, t1 = 10.0, 10.5
+    x = np.array([3, 1, 3, 2, 3, 1, 4], dtype=np.int32)
+    y = np.array([0, 2, 0, 1, 0, 2, 0], dtype=np.int32)
+    t = np.array([9.9, 10.1, 10.15, 10.2, 10.3, 10.4, 10.6])
+    p = np.array([1, -1, 1, 1, -1, 1, 1], dtype=np.int8)
+    pairs = exposure_pairs(EventStream.from_arrays(x, y, t, p, W, H), t0, t1, W, device)
+    got = sorted(zip(pairs.pixel.tolist(), pairs.t0.tolist(), pairs.t1.tolist(), pairs.polarity.tolist()))
+    want = sorted([(2 * W + 1, 0.2, 0.8, 1.0), (3, 0.3, 0.6, -1.0)])  # (1, 2): -1 then +1; (3, 0): +1 then -1
+    assert len(got) == len(want)
+    for g, e in zip(got, want):
+        assert g[0] == e[0] and g[3] == e[3]
+        assert g[1] == pytest.approx(e[1], abs=1e-5) and g[2] == pytest.approx(e[2], abs=1e-5)
+
+
+def test_event_pairs_fit_a_log_linear_ramp_exactly(device):
+    """One pixel whose log-luminance rises linearly by 3.5 thresholds in the exposure fires at k/3.5,
+    k = 1..3: the change between consecutive events is one threshold, which the renders (linear in
+    log between sub-frames, so interpolated exactly) reproduce; a ramp 1.5x steeper does not."""
+    times = torch.linspace(0, 1, 5, dtype=torch.float64)
+    t_ev = np.array([1, 2, 3]) / 3.5
+    stream = EventStream.from_arrays(np.full(3, 2, np.int32), np.full(3, 1, np.int32), t_ev, np.ones(3, np.int8), W, H)
+    cfg = EventConfig(li_window="events", no_event_weight=0.0)  # the pairs alone
+
+    def loss(a):
+        log_y = math.log(0.3) + a * 3.5 * THETA * times  # [n]
+        img = torch.full((5, H, W, 1), 0.3, dtype=torch.float64)
+        img[:, 1, 2, 0] = torch.exp(log_y) - cfg.log_eps
+        return event_loss(img.to(device), times.to(device), stream, 0.0, 1.0, THETA, cfg).item()
+
+    assert loss(1.0) < 1e-9 < 1e-4 < loss(1.5)
+
+
+@pytest.mark.parametrize("window", ["interval", "cumulative", "events"])
 def test_loss_gradient_matches_finite_differences(device, rng, window):
     cfg = EventConfig(li_window=window)
     n, h, w = 3, 5, 6

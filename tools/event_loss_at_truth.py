@@ -24,7 +24,7 @@ import torch.nn.functional as F
 
 from motiongs.data.sequence import read_sequence
 from motiongs.errors import DataError
-from motiongs.events.loss import at_event_pixels, event_loss, exposure_frames
+from motiongs.events.loss import at_event_pixels, event_loss, exposure_frames, exposure_pairs
 from motiongs.events.stream import EventStream
 from motiongs.sim.generate import build_world
 from motiongs.sim.params import load_params
@@ -120,7 +120,9 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         return world.renderer.render(world.path.c2w(times))[0].double().cpu()
 
     times = torch.linspace(0, 1, n)
-    losses: dict[str, dict[str, list[float]]] = {win: {} for win in LI_WINDOWS}
+    # "events" pairs a pixel's own events: it has no meaning for block sums
+    windows = LI_WINDOWS if events == "slam" else tuple(w for w in LI_WINDOWS if w != "events")
+    losses: dict[str, dict[str, list[float]]] = {win: {} for win in windows}
     aligned = align if events == "slam" else "none"  # the block sums of "mean" have no offset
     down = kept_pixel_box_mean if aligned == "render" else block_mean
     for i in frames:
@@ -129,10 +131,12 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         if aligned == "sample":  # sampled where the kept events were seen
             cands = {name: at_event_pixels(img, stream.pixel_offset) for name, img in cands.items()}
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
-        for window in LI_WINDOWS:
+        pairs = exposure_pairs(stream, f.t_start, f.t_end, w, device)
+        for window in windows:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
-                v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts))
+                v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts),
+                               pairs=pairs)
                 losses[window].setdefault(name, []).append(float(v))
         log(f"frame {i}: {len(stream.slice(f.t_start, f.t_end))} events at {w}x{h}")
     return {win: {name: float(np.mean(v)) for name, v in rows.items()} for win, rows in losses.items()}

@@ -10,14 +10,14 @@
 # 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
 # only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
-# arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'). Everything lives in /tmp on the machine, which
+# arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
 FRAMES=${FRAMES:-50}
 JOBS=${JOBS:-14}
 SUITE_SET=${SUITE_SET:-system.downscale=2 system.max_frames=30}
 SUITE=/tmp/motiongs-suite
-RUNS=/tmp/motiongs-suite-runs
+RUNS=${RUNS:-/tmp/motiongs-suite-runs}  # another folder keeps runs of other settings apart
 
 start_mps() {
   # Many small SLAM processes share one card: MPS lets their kernels run side by side instead of

@@ -12,14 +12,21 @@ L_LI = mean over intervals and pixels of rho(r) or w0 rho(h), rho the Charbonnie
 A pixel with no event only says that its change stayed below one threshold, hence the hinge.
 
 ``events.li_window``: "interval" compares each bin (t_{k-1}, t_k] as above; "cumulative" compares the
-windows (t_0, t_k] (event sums from the exposure start). Per bin, a slow edge
+windows (t_0, t_k] (event sums from the exposure start); "events" compares, at each pixel, the change
+between consecutive events, which is one threshold of the later event's sign (eq. 12 with Delta the
+time since the pixel's previous event), the renders linearly interpolated in log to the event times;
+the bins without events keep the hinge. Per bin, a slow edge
 gives 0 or 1 event where the change is a fraction of theta: the L1-like rho then fits 1 where one fell
 and the hinge leaves the empty bins free, so the fitted change overshoots (ESIM events of a texture
 moving 1-2 px in the exposure: the loss is lowest for a log-contrast change 1.4-2x the true one at 9-33
-bins). Over windows from t_0 the quantisation error stays within one event and does not pile up.
+bins). Over windows from t_0 the quantisation error stays within one event and does not pile up;
+between two events of a pixel there is none (in the ideal sensor model), which costs the first event
+of each pixel in the exposure (no earlier one to pair with).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 import warp as wp
@@ -91,6 +98,16 @@ def charbonnier(r: torch.Tensor, eps: float) -> torch.Tensor:
     return torch.sqrt(r * r + eps * eps) - eps
 
 
+def _exposure_columns(events, t_start: float, t_end: float, device) -> tuple[dict, float, float]:
+    """The events of one exposure as tensor columns, with the time base and span that normalise them."""
+    if isinstance(events, EventStream):
+        cols = events.slice(t_start, t_end).to_torch(device if device is not None else "cpu", t_ref=t_start)
+        return cols, 0.0, float(t_end) - float(t_start)
+    if device is not None:
+        events = {k: v.to(device) for k, v in events.items()}
+    return events, float(t_start), float(t_end) - float(t_start)
+
+
 def exposure_frames(events, times: torch.Tensor, t_start: float, t_end: float, height: int, width: int,
                     device: torch.device | str | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """Event frames of one exposure for sub-frame ``times`` [n] normalised to it (0 = t_start, 1 = t_end).
@@ -99,25 +116,52 @@ def exposure_frames(events, times: torch.Tensor, t_start: float, t_end: float, h
     The frames depend only on the events and the times: compute them once per exposure and pass them
     to ``event_loss(..., frames=)`` in every optimisation step."""
     # times [n] -> sums [n - 1, H, W], counts [n - 1, H, W]
-    if isinstance(events, EventStream):
-        cols = events.slice(t_start, t_end).to_torch(device if device is not None else "cpu", t_ref=t_start)
-        base, span = 0.0, float(t_end) - float(t_start)
-    else:
-        cols, base, span = events, float(t_start), float(t_end) - float(t_start)
-        if device is not None:
-            cols = {k: v.to(device) for k, v in cols.items()}
+    cols, base, span = _exposure_columns(events, t_start, t_end, device)
     # absolute times in float64 first, so the float32 bin edges are the nearest to the true ones
     abs_times = (base + times.detach().to(torch.float64) * span).to(torch.float32)
     return event_frames(cols, abs_times, height, width)
 
 
+@dataclass(frozen=True)
+class EventPairs:
+    """Consecutive events of one pixel inside one exposure (``li_window: events``)."""
+
+    pixel: torch.Tensor  # [P] int64, y * W + x
+    t0: torch.Tensor  # [P] float32, the earlier event's time normalised to the exposure (0 = start)
+    t1: torch.Tensor  # [P] float32, the later event's
+    polarity: torch.Tensor  # [P] float32, the later event's sign (+-1)
+
+
+def exposure_pairs(events, t_start: float, t_end: float, width: int,
+                   device: torch.device | str | None = None) -> EventPairs:
+    """The pairs of consecutive events of each pixel in [t_start, t_end] (``events`` as in
+    ``exposure_frames``; time-ordered, as every EventStream is). Computed once per exposure, like the
+    frames, and passed to ``event_loss(..., pairs=)``."""
+    cols, base, span = _exposure_columns(events, t_start, t_end, device)
+    pixel = cols["y"].long() * width + cols["x"].long()
+    t = ((cols["t"].double() - base) / span).float()
+    order = torch.argsort(pixel, stable=True)  # by pixel; each pixel's events stay in time order
+    pixel, t, p = pixel[order], t[order], cols["p"].float()[order]
+    same = pixel[1:] == pixel[:-1]
+    return EventPairs(pixel[1:][same], t[:-1][same], t[1:][same], p[1:][same])
+
+
+def _at_times(values: torch.Tensor, times: torch.Tensor, pixel: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """values [n, H * W] at ``times`` [n] (sorted), linearly interpolated to (pixel [P], t [P]) -> [P]."""
+    n = times.numel()
+    k = (torch.searchsorted(times.contiguous(), t.contiguous(), right=True) - 1).clamp(0, n - 2)
+    t_a, t_b = times[k], times[k + 1]
+    f = ((t - t_a) / (t_b - t_a).clamp_min(1e-12)).clamp(0.0, 1.0)
+    return (1.0 - f) * values[k, pixel] + f * values[k + 1, pixel]
+
+
 def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: float, t_end: float,
-               theta: float, cfg: EventConfig, *, frames: tuple[torch.Tensor, torch.Tensor] | None = None
-               ) -> torch.Tensor:
+               theta: float, cfg: EventConfig, *, frames: tuple[torch.Tensor, torch.Tensor] | None = None,
+               pairs: EventPairs | None = None) -> torch.Tensor:
     """L_LI of one exposure. ``subframes`` [n, H, W, 3] linear RGB (or [n, H, W, 1] luminance) are the
     sharp renders at ``times`` [n], NORMALISED to the exposure: 0 = t_start, 1 = t_end (as in eq. 2).
-    ``events`` as in ``exposure_frames``; or pass ``frames`` from it (then ``events`` is not read).
-    Differentiable w.r.t. subframes."""
+    ``events`` as in ``exposure_frames``; or pass ``frames`` from it (and, for ``li_window: events``,
+    ``pairs`` from ``exposure_pairs``; then ``events`` is not read). Differentiable w.r.t. subframes."""
     # subframes [n, H, W, C], times [n]
     n, h, w = subframes.shape[:3]
     if times.shape != (n,):
@@ -134,6 +178,15 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
     sums, counts = sums.to(subframes), counts.to(subframes)
 
     log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
+    if cfg.li_window == "events":  # module docstring
+        if pairs is None:
+            pairs = exposure_pairs(events, t_start, t_end, w, subframes.device)
+        flat, tt = log_y.reshape(n, h * w), times.to(log_y)
+        change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
+        dl = (log_y[1:] - log_y[:-1]) / theta
+        off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)
+        on = charbonnier(pairs.polarity.to(log_y) - change, cfg.charbonnier_eps)
+        return (on.sum() + cfg.no_event_weight * off[counts == 0].sum()) / sums.numel()
     if cfg.li_window == "cumulative":  # windows (t_0, t_k]: module docstring
         sums, counts = sums.cumsum(0), counts.cumsum(0)
         dl = (log_y[1:] - log_y[:1]) / theta  # [n - 1, H, W], in events

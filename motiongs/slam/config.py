@@ -17,7 +17,7 @@ import yaml
 
 from motiongs.errors import ConfigError
 
-LI_WINDOWS = ("interval", "cumulative")  # EventConfig.li_window
+LI_WINDOWS = ("interval", "cumulative", "events")  # EventConfig.li_window
 PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 
 
@@ -75,7 +75,9 @@ class EventConfig:
     charbonnier_eps: float = 1e-3  # robust rho of L_LI
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
-    li_window: str = "interval"  # L_LI per sub-frame bin, or "cumulative": from the exposure start (events/loss.py)
+    # L_LI per sub-frame bin ("interval"), per window from the exposure start ("cumulative"), or between
+    # consecutive events of a pixel ("events"): events/loss.py
+    li_window: str = "interval"
     # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
     # block's centre where the images and renders are. How L_LI and the association meet that:
     # "render": the L_LI sub-frames rendered with the principal point moved by the offset (one more

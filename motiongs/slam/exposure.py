@@ -44,6 +44,7 @@ class ExposureContext:
     event_cfg: object | None = None  # the EventConfig that bounds the addend
     visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
+    pairs: object | None = None  # events.loss.EventPairs of the exposure (li_window: events), built once
     _streak_opt: object | None = None
 
     @property
@@ -260,8 +261,11 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
             ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
                                                         completed.device)
+        if cfg.events.li_window == "events" and ctx.pairs is None:
+            ctx.pairs = event_loss_mod.exposure_pairs(ctx.events, ctx.t_start, ctx.t_end, w, completed.device)
         terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
-                                                   cfg.events.contrast_threshold, cfg.events, frames=ctx.frames)
+                                                   cfg.events.contrast_threshold, cfg.events, frames=ctx.frames,
+                                                   pairs=ctx.pairs)
     if shape and ctx.prior is not None:  # (the tracker has no L_shape: eq. 10 is photo + events)
         from motiongs.events import modulation
 
