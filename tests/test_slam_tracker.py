@@ -207,7 +207,7 @@ def test_events_recover_the_direction_of_motion_in_the_exposure(rng, device, eve
     assert d(res.viewmat_end, T1) < d(res.viewmat_end, T0), "T_end moved towards the start"
     # and the intra-exposure motion is recovered to a fair part of its 8 cm: between a quarter and twice
     # it. Measured over 343 wall draws (seeds 100-299, both modes): 0.033-0.143 m, median 0.072, the
-    # direction right in all (the bounds 0.03-0.13, set from 24 draws, failed CI on one draw of 0.130)
+    # direction right in all (the bounds 0.03-0.13, set from 24 draws, failed a .ci/run at 0.130)
     span = d(res.viewmat_start, res.viewmat_end)
     assert 0.02 < span < 0.16, span
 
