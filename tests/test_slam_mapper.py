@@ -227,6 +227,40 @@ def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
     assert float(means2d.grad[:n].abs().sum()) == 0.0 and float(means2d.grad[2 * n:3 * n].abs().sum()) > 0.0
 
 
+def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
+    """events.li_window = events: event_terms builds the exposure's event pairs once (kept in the
+    context, reused by the next step), and L_LI differs from the per-bin form's; its gradient reaches
+    the map."""
+    from motiongs import lie
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f, events = seq.frames[1], slam.events(1)
+    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
+    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
+    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+
+    def l_li(window, ctx=None):
+        cfg.events.li_window = window
+        ctx = ctx or exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
+        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+        return exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"], ctx
+
+    loss, ctx = l_li("events")
+    pairs = ctx.pairs
+    assert pairs is not None and pairs.pixel.numel() > 0
+    again, _ = l_li("events", ctx)
+    assert ctx.pairs is pairs and float(again.detach()) == float(loss.detach())
+    interval, ctx_i = l_li("interval")
+    assert ctx_i.pairs is None and float(interval.detach()) != float(loss.detach())
+    loss.backward()
+    assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in gmap.params.values())
+
+
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])
 def test_the_first_keyframe_keeps_its_exposure_start_through_the_deltas_and_the_fold(params, device):
     cfg = load_config("a1", [f"tracking.exposure_params={params}"])

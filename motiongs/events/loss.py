@@ -186,7 +186,7 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
         dl = (log_y[1:] - log_y[:-1]) / theta
         off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)
         on = charbonnier(pairs.polarity.to(log_y) - change, cfg.charbonnier_eps)
-        return (on.sum() + cfg.no_event_weight * off[counts == 0].sum()) / sums.numel()
+        return (on.sum() + cfg.no_event_weight * torch.where(counts > 0, 0.0, off).sum()) / sums.numel()
     if cfg.li_window == "cumulative":  # windows (t_0, t_k]: module docstring
         sums, counts = sums.cumsum(0), counts.cumsum(0)
         dl = (log_y[1:] - log_y[:1]) / theta  # [n - 1, H, W], in events
