@@ -191,13 +191,18 @@ def test_event_pairs_join_consecutive_events_of_a_pixel(device):
     y = np.array([0, 2, 0, 1, 0, 2, 0], dtype=np.int32)
     t = np.array([9.9, 10.1, 10.15, 10.2, 10.3, 10.4, 10.6])
     p = np.array([1, -1, 1, 1, -1, 1, 1], dtype=np.int8)
-    pairs = exposure_pairs(EventStream.from_arrays(x, y, t, p, W, H), t0, t1, W, device)
+    pairs = exposure_pairs(EventStream.from_arrays(x, y, t, p, W, H), t0, t1, H, W, device)
     got = sorted(zip(pairs.pixel.tolist(), pairs.t0.tolist(), pairs.t1.tolist(), pairs.polarity.tolist()))
     want = sorted([(2 * W + 1, 0.2, 0.8, 1.0), (3, 0.3, 0.6, -1.0)])  # (1, 2): -1 then +1; (3, 0): +1 then -1
     assert len(got) == len(want)
     for g, e in zip(got, want):
         assert g[0] == e[0] and g[3] == e[3]
         assert g[1] == pytest.approx(e[1], abs=1e-5) and g[2] == pytest.approx(e[2], abs=1e-5)
+    # a dict of columns: events off the sensor (a column past W would alias the next row) are left out
+    cols = {"x": torch.tensor([W, 0, W, 0], dtype=torch.int32), "y": torch.tensor([0, 1, 0, 1], dtype=torch.int32),
+            "t": torch.tensor([0.1, 0.2, 0.3, 0.4]), "p": torch.tensor([1.0, 1.0, 1.0, -1.0])}
+    pairs = exposure_pairs({k: v.to(device) for k, v in cols.items()}, 0.0, 1.0, H, W, device)
+    assert pairs.pixel.tolist() == [W] and pairs.polarity.tolist() == [-1.0]
 
 
 def test_event_pairs_fit_a_log_linear_ramp_exactly(device):

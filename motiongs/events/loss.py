@@ -132,16 +132,19 @@ class EventPairs:
     polarity: torch.Tensor  # [P] float32, the later event's sign (+-1)
 
 
-def exposure_pairs(events, t_start: float, t_end: float, width: int,
+def exposure_pairs(events, t_start: float, t_end: float, height: int, width: int,
                    device: torch.device | str | None = None) -> EventPairs:
     """The pairs of consecutive events of each pixel in [t_start, t_end] (``events`` as in
-    ``exposure_frames``; time-ordered, as every EventStream is). Computed once per exposure, like the
-    frames, and passed to ``event_loss(..., pairs=)``."""
+    ``exposure_frames``; time-ordered, as every EventStream is; events off the sensor or outside the
+    exposure are left out). Computed once per exposure, like the frames, and passed to
+    ``event_loss(..., pairs=)``."""
     cols, base, span = _exposure_columns(events, t_start, t_end, device)
-    pixel = cols["y"].long() * width + cols["x"].long()
+    x, y = cols["x"].long(), cols["y"].long()
     t = ((cols["t"].double() - base) / span).float()
+    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height) & (t >= 0.0) & (t <= 1.0)
+    pixel, t, p = (y * width + x)[inside], t[inside], cols["p"].float()[inside]
     order = torch.argsort(pixel, stable=True)  # by pixel; each pixel's events stay in time order
-    pixel, t, p = pixel[order], t[order], cols["p"].float()[order]
+    pixel, t, p = pixel[order], t[order], p[order]
     same = pixel[1:] == pixel[:-1]
     return EventPairs(pixel[1:][same], t[:-1][same], t[1:][same], p[1:][same])
 
@@ -180,7 +183,7 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
     log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
     if cfg.li_window == "events":  # module docstring
         if pairs is None:
-            pairs = exposure_pairs(events, t_start, t_end, w, subframes.device)
+            pairs = exposure_pairs(events, t_start, t_end, h, w, subframes.device)
         flat, tt = log_y.reshape(n, h * w), times.to(log_y)
         change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
         dl = (log_y[1:] - log_y[:-1]) / theta

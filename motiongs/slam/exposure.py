@@ -262,7 +262,7 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
             ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
                                                         completed.device)
         if cfg.events.li_window == "events" and ctx.pairs is None:
-            ctx.pairs = event_loss_mod.exposure_pairs(ctx.events, ctx.t_start, ctx.t_end, w, completed.device)
+            ctx.pairs = event_loss_mod.exposure_pairs(ctx.events, ctx.t_start, ctx.t_end, h, w, completed.device)
         terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
                                                    cfg.events.contrast_threshold, cfg.events, frames=ctx.frames,
                                                    pairs=ctx.pairs)
