@@ -20,10 +20,17 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
     seq = read_sequence(seq_dir)
     result = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
                                   align="none")
-    for window, rows in result.items():
+    for window in ("interval", "cumulative"):
+        rows = result[window]
         assert rows["truth"] < rows["no motion"], window
         assert rows["truth"] < rows["contrast x2.0"], window
         assert "shifted +0.5 exposure" in rows and rows["shifted +0.5 exposure"] != rows["truth"]
+    # the event pairs read the renders interpolated between sub-frames: on this coarse, fast sequence
+    # they need 17 (at 5 or 9 lower contrasts score better, and at half resolution no motion does:
+    # docs/results.md section 5, ninth session); at full resolution and 17 the truth wins
+    rows = tool.losses_at_truth(seq, [1], downscale=1, subframes=17, device=str(device), log=lambda m: None,
+                                align="none")["events"]
+    assert rows["truth"] < rows["no motion"] and rows["truth"] < rows["contrast x2.0"]
     for align in ("sample", "render"):  # the renders resampled at the kept event pixels, two ways
         aligned = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
                                        align=align)
