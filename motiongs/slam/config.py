@@ -76,7 +76,8 @@ class EventConfig:
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
     # L_LI per sub-frame bin ("interval"), per window from the exposure start ("cumulative"), or between
-    # consecutive events of a pixel ("events"): events/loss.py
+    # consecutive events of a pixel ("events", eq. 12 as written; calibrated at full resolution, not the
+    # default until the GPU suite has run it: docs/results.md section 5): events/loss.py
     li_window: str = "interval"
     # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
     # block's centre where the images and renders are. How L_LI and the association meet that:
