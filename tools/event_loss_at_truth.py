@@ -131,7 +131,7 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         if aligned == "sample":  # sampled where the kept events were seen
             cands = {name: at_event_pixels(img, stream.pixel_offset) for name, img in cands.items()}
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
-        pairs = exposure_pairs(stream, f.t_start, f.t_end, h, w, device)
+        pairs = exposure_pairs(stream, f.t_start, f.t_end, h, w, device) if "events" in windows else None
         for window in windows:
             cfg = EventConfig(li_window=window)
             for name, img in cands.items():
