@@ -181,21 +181,19 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
     sums, counts = sums.to(subframes), counts.to(subframes)
 
     log_y = torch.log(cfg.log_eps + luminance(subframes).clamp_min(0))  # [n, H, W]
-    if cfg.li_window == "events":  # module docstring
-        if pairs is None:
-            pairs = exposure_pairs(events, t_start, t_end, h, w, subframes.device)
-        flat, tt = log_y.reshape(n, h * w), times.to(log_y)
-        change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
-        dl = (log_y[1:] - log_y[:-1]) / theta
-        off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)
-        on = charbonnier(pairs.polarity.to(log_y) - change, cfg.charbonnier_eps)
-        return (on.sum() + cfg.no_event_weight * torch.where(counts > 0, 0.0, off).sum()) / sums.numel()
     if cfg.li_window == "cumulative":  # windows (t_0, t_k]: module docstring
         sums, counts = sums.cumsum(0), counts.cumsum(0)
         dl = (log_y[1:] - log_y[:1]) / theta  # [n - 1, H, W], in events
     else:
         dl = (log_y[1:] - log_y[:-1]) / theta
     with_events = counts > 0
+    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
+    if cfg.li_window == "events":  # pixels' consecutive events instead of the bins with events
+        if pairs is None:
+            pairs = exposure_pairs(events, t_start, t_end, h, w, subframes.device)
+        flat, tt = log_y.reshape(n, h * w), times.to(log_y)
+        change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
+        on = charbonnier(pairs.polarity.to(log_y) - change, cfg.charbonnier_eps)
+        return (on.sum() + cfg.no_event_weight * torch.where(with_events, 0.0, off).sum()) / sums.numel()
     on = charbonnier(sums - dl, cfg.charbonnier_eps)
-    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)
     return torch.where(with_events, on, cfg.no_event_weight * off).mean()

@@ -13,6 +13,7 @@ events.pixel_alignment says how the comparisons meet that ("render": ``event_cam
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import torch
 
@@ -20,6 +21,9 @@ from motiongs import blur, lie, render
 from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam.config import Config
+
+if TYPE_CHECKING:  # (events.loss is imported where L_LI is computed)
+    from motiongs.events.loss import EventPairs
 
 # Where the SLAM system keeps camera poses: on the host. The pose maths (Exp, the geodesic, Adam on
 # twelve numbers) is a few 4x4 products that `lie` computes on the host anyway; poses kept on a GPU
@@ -44,7 +48,7 @@ class ExposureContext:
     event_cfg: object | None = None  # the EventConfig that bounds the addend
     visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
-    pairs: object | None = None  # events.loss.EventPairs of the exposure (li_window: events), built once
+    pairs: EventPairs | None = None  # the exposure's event pairs (li_window: events), built once (event_terms)
     _streak_opt: object | None = None
 
     @property
