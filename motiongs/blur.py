@@ -58,8 +58,10 @@ class BlurredRender:
     viewmats: torch.Tensor  # [n, 4, 4] world-to-camera poses of the sub-frames (on the Gaussians' device)
     # the sub-frames again as a downscaled event stream's pixels see them (principal point moved by its
     # pixel_offset; slam.exposure, events.pixel_alignment = "render"), or None
+    # (or, events.li_resolution = "sensor", at event_scale x the size: [n, s H, s W, X])
     event_subframes: torch.Tensor | None = None  # [n, H, W, X]
     event_alphas: torch.Tensor | None = None  # [n, H, W, 1]
+    event_scale: int = 1
 
     @property
     def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity

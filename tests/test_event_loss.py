@@ -75,7 +75,7 @@ def consistent_scene(rng, n, h=H, w=W):
 
 
 def test_loss_zero_when_consistent_and_grows_with_shift(device, rng):
-    cfg = EventConfig()
+    cfg = EventConfig(li_window="interval")  # the scene steps per bin (the pairs: test_event_pairs_*)
     n = 6
     frames, times, ev = consistent_scene(rng, n)
     t0, t1 = 2.0, 2.05  # exposure in the events' time base
@@ -91,7 +91,7 @@ def test_loss_zero_when_consistent_and_grows_with_shift(device, rng):
 
 
 def test_stream_and_dict_inputs_agree(device, rng):
-    cfg = EventConfig()
+    cfg = EventConfig(li_window="interval")  # the scene steps per bin
     frames, times, ev = consistent_scene(rng, 4)
     t0, t1 = 1000.0, 1000.04  # absolute seconds, late in a recording
     t_abs = t0 + (t1 - t0) * ev["t"]
@@ -101,6 +101,9 @@ def test_stream_and_dict_inputs_agree(device, rng):
     b = event_loss(frames.to(device), times.to(device), cols, 0.0, t1 - t0, THETA, cfg)
     torch.testing.assert_close(a, b)
     assert a.item() < 1e-4
+    pairs = EventConfig(li_window="events")  # the pairs, too, read both inputs alike
+    torch.testing.assert_close(event_loss(frames.to(device), times.to(device), stream, t0, t1, THETA, pairs),
+                               event_loss(frames.to(device), times.to(device), cols, 0.0, t1 - t0, THETA, pairs))
     # frames computed once per exposure give the same loss, for consistent and shifted renders
     frames_once = exposure_frames(stream, times.to(device), t0, t1, H, W, device)
     for f in (frames, torch.roll(frames, 1, dims=1)):

@@ -70,6 +70,12 @@ def test_downscaled_events_carry_where_their_pixels_were_seen():
         assert np.array_equal(getattr(quarter, col), getattr(twice, col))
     # the kept source pixel's centre (4 u + 1/2 in source pixels) is at u + 1/2 - o in working pixels
     assert (4 * 0 + 0.5) / 4 == 0 + 0.5 - quarter.pixel_offset
+    # the sensor's own stream stays reachable (events.li_resolution = sensor), sliced alongside
+    assert e.source is None and e.source_scale == 1
+    assert half.source is e and half.source_scale == 2 and twice.source is e and twice.source_scale == 4
+    part = half.slice(0.2, 0.6)
+    assert part.source_scale == 2 and np.array_equal(part.source.t, e.slice(0.2, 0.6).t)
+    assert len(part.source) > len(part)  # every event of the window, not one source pixel per block
 
 
 def test_to_torch_on_device_relative_times(rng, device):

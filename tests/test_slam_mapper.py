@@ -132,7 +132,7 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
         mapper.cfg.mapping.densify_on_photometric = on
         mapper.opt.zero_grad(set_to_none=True)
         photo, rest, means2d = loss_terms()
-        torch.testing.assert_close(mapper._backward(photo, rest, means2d), expected, **tol)
+        torch.testing.assert_close(mapper._backward(photo, rest, [means2d])[0], expected, **tol)
         for p, g in zip(params, g_params):  # the optimiser steps on the whole loss either way
             torch.testing.assert_close(p.grad, g, **tol)
 
@@ -188,7 +188,10 @@ def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
     from motiongs.slam.system import SLAM
 
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", f"system.downscale={downscale}"]), device)
+    # the per-bin form reads every pixel of every bin, so the three renders' differences show in its value
+    # (the pairs' form reads this tiny exposure's 4 pairs and the hinge: differences of 1e-7)
+    cfg = load_config("a2", ["mapping.init_iters=0", f"system.downscale={downscale}", "events.li_window=interval"])
+    slam = SLAM(seq, cfg, device)
     f, events = seq.frames[1], slam.events(1)
     assert events.pixel_offset == (0.25 if downscale == 2 else 0.0)
     slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
@@ -259,6 +262,59 @@ def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
     assert ctx_i.pairs is None and float(interval.detach()) != float(loss.detach())
     loss.backward()
     assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in gmap.params.values())
+
+
+def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device):
+    """events.li_resolution = sensor, downscaled by 2: L_LI reads a render at the sensor's 32x24 through
+    K scaled by 2 (the same as an ordinary render at that size) against the sensor's own events; its
+    screen-space gradient reaches the densification in working pixels (x 2)."""
+    from motiongs import lie
+    from motiongs.data.sequence import read_sequence
+    from motiongs.events import loss as event_loss
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", "system.downscale=2",
+                                        "events.li_resolution=sensor"]), device)
+    f, events = seq.frames[1], slam.events(1)
+    assert (slam.width, slam.height) == (16, 12) and events.source_scale == 2
+    assert (events.source.width, events.source.height) == (32, 24) and len(events.source) > len(events)
+    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
+    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
+    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+    ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
+    res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+    n = len(res.times)
+    assert res.event_scale == 2 and res.event_subframes.shape == (n, 24, 32, 3)
+    K_sensor = exposure.sensor_camera(slam.K, 2, 0.0)
+    torch.testing.assert_close(K_sensor[:2], 2 * slam.K[:2])
+    full = exposure.render_exposure(gmap, vs, ve, K_sensor, 32, 24, exposure.ExposureContext(n, None, 0, 1), cfg)
+    torch.testing.assert_close(res.event_subframes, full.subframes)
+    # L_LI: the sensor-size render, completed by the observation repeated to that size, against all events
+    image = slam.image(1)
+    got = exposure.event_terms(res, ctx, cfg, image, shape=False)["event"]
+    up = image.repeat_interleave(2, 0).repeat_interleave(2, 1)
+    completed = full.subframes + (1.0 - full.alphas) * up
+    want = event_loss.event_loss(completed, res.times, events.source, f.t_start, f.t_end,
+                                 cfg.events.contrast_threshold, cfg.events)
+    torch.testing.assert_close(got, want)
+    assert ctx.frames[0].shape[1:] == (24, 32)
+    # densification: the sensor views' cameras follow the exposures' in camera_blocks / screen_grads
+    renders, meta = exposure.render_exposures(gmap, [(vs, ve, ctx), (vs, vs, ctx)], slam.K, *size, cfg)
+    views = [[slice(0, n), slice(2 * n, 3 * n)], [slice(n, 2 * n), slice(3 * n, 4 * n)]]
+    assert exposure.camera_blocks(renders) == views
+    means = exposure.screen_means(meta)
+    assert len(means) == 2 and means[1].shape[0] == 2 * n
+    for m in means:
+        m.retain_grad()
+    exposure.event_terms(renders[0], ctx, cfg, image, shape=False)["event"].backward()
+    assert means[0].grad is None and float(means[1].grad[:n].abs().sum()) > 0.0
+    g, radii = exposure.screen_grads(meta, [torch.zeros_like(means[0]), means[1].grad])
+    assert g.shape[0] == radii.shape[0] == 4 * n
+    torch.testing.assert_close(g[2 * n:3 * n], 2 * means[1].grad[:n])
+    assert float(g[:2 * n].abs().sum()) == 0.0
 
 
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,10 @@ class EventStream:
     width: int
     height: int
     pixel_offset: float = 0.0  # working pixels, in x and in y (class docstring)
+    # the stream ``downscaled`` made this one from (the sensor's own pixels) and the factor: L_LI may
+    # compare at the sensor's resolution (events.li_resolution = "sensor"). Sliced alongside.
+    source: EventStream | None = field(default=None, repr=False, compare=False)
+    source_scale: int = 1
 
     def __len__(self) -> int:
         return len(self.t)
@@ -141,7 +145,9 @@ class EventStream:
 
     def slice(self, t0: float, t1: float) -> EventStream:
         s = self.window(t0, t1)
-        return EventStream(self.x[s], self.y[s], self.t[s], self.p[s], self.width, self.height, self.pixel_offset)
+        source = self.source.slice(t0, t1) if self.source is not None else None
+        return EventStream(self.x[s], self.y[s], self.t[s], self.p[s], self.width, self.height, self.pixel_offset,
+                           source, self.source_scale)
 
     def downscaled(self, s: int, width: int, height: int) -> EventStream:
         """The events at 1/``s`` of the resolution (a ``width`` x ``height`` sensor): one source pixel per
@@ -154,8 +160,10 @@ class EventStream:
         if s == 1 and (width, height) == (self.width, self.height):
             return self
         keep = (self.x % s == 0) & (self.y % s == 0) & (self.x // s < width) & (self.y // s < height)
+        source, scale = (self, s) if self.source is None else (self.source, self.source_scale * s)
         return EventStream((self.x[keep] // s).astype(np.int32), (self.y[keep] // s).astype(np.int32),
-                           self.t[keep], self.p[keep], width, height, self.kept_pixel_offset(s, self.pixel_offset))
+                           self.t[keep], self.p[keep], width, height, self.kept_pixel_offset(s, self.pixel_offset),
+                           source, scale)
 
     @staticmethod
     def kept_pixel_offset(s: int, source_offset: float = 0.0) -> float:

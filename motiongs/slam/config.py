@@ -19,6 +19,7 @@ from motiongs.errors import ConfigError
 
 LI_WINDOWS = ("interval", "cumulative", "events")  # EventConfig.li_window
 PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
+LI_RESOLUTIONS = ("working", "sensor")  # EventConfig.li_resolution
 
 
 @dataclass
@@ -75,10 +76,11 @@ class EventConfig:
     charbonnier_eps: float = 1e-3  # robust rho of L_LI
     log_eps: float = 1e-3  # L = log(log_eps + Y), as ESIM
     no_event_weight: float = 1.0  # L_LI weight of pixels without events (hinge: |dL| <= theta costs nothing)
-    # L_LI per sub-frame bin ("interval"), per window from the exposure start ("cumulative"), or between
-    # consecutive events of a pixel ("events", eq. 12 as written; calibrated at full resolution, not the
-    # default until the GPU suite has run it: docs/results.md section 5): events/loss.py
-    li_window: str = "interval"
+    # L_LI between consecutive events of a pixel ("events", eq. 12 as written), per sub-frame bin
+    # ("interval", the default before the tenth session) or per window from the exposure start
+    # ("cumulative"): events/loss.py. "events" ranks the true renders first at full resolution and
+    # beat "interval" on every suite sequence (docs/results.md sections 1 and 5)
+    li_window: str = "events"
     # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
     # block's centre where the images and renders are. How L_LI and the association meet that:
     # "render": the L_LI sub-frames rendered with the principal point moved by the offset (one more
@@ -87,6 +89,14 @@ class EventConfig:
     # "none": compared at the block centre (the sessions before 8: moved L_LI's minimum along the
     # motion, docs/results.md section 5). No effect at full resolution (offset 0).
     pixel_alignment: str = "render"
+    # Where L_LI compares a downscaled run's renders with the events: "working" = at the working
+    # resolution, against the downscaled stream (one source pixel per block, pixel_alignment above);
+    # "sensor" = the L_LI sub-frames rendered at the sensor's resolution (system.downscale x the working
+    # size, K scaled) against all the sensor's events. A block-mean render changes less than the one
+    # source pixel whose events it meets, so every L_LI form fits more contrast at 160x120 than the
+    # scene has (docs/results.md section 5); "sensor" costs s^2 the event view's pixels. The association
+    # (eqs. 3-4) stays at the working resolution. No effect at full resolution.
+    li_resolution: str = "working"
 
 
 @dataclass
@@ -364,6 +374,8 @@ def validate(cfg: Config) -> None:
         (cfg.events.li_window in LI_WINDOWS, f"events.li_window must be one of {', '.join(LI_WINDOWS)}"),
         (cfg.events.pixel_alignment in PIXEL_ALIGNMENTS,
          f"events.pixel_alignment must be one of {', '.join(PIXEL_ALIGNMENTS)}"),
+        (cfg.events.li_resolution in LI_RESOLUTIONS,
+         f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]

@@ -7,7 +7,9 @@ modulation is on. ``render_exposure`` is then called at every optimisation step 
 ``event_terms`` evaluates L_LI (eq. 12) and L_shape (eq. 6) on that render.
 
 A downscaled event stream's pixels sit ``EventStream.pixel_offset`` px up-left of the image pixels;
-events.pixel_alignment says how the comparisons meet that ("render": ``event_camera``).
+events.pixel_alignment says how the comparisons meet that ("render": ``event_camera``). With
+events.li_resolution = "sensor" L_LI reads its sub-frames from a render at the sensor's resolution
+instead (``sensor_scale``), against the stream the downscaled one was made from.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class ExposureContext:
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
     pairs: EventPairs | None = None  # the exposure's event pairs (li_window: events), built once (event_terms)
     _streak_opt: object | None = None
+    _sensor_image: tuple | None = None  # (observation, it at the sensor's resolution), li_resolution: sensor
 
     @property
     def covars2d_add(self) -> torch.Tensor | None:
@@ -120,10 +123,32 @@ def event_pixel_offset(ctx: ExposureContext, cfg: Config) -> float:
     return float(ctx.events.pixel_offset)
 
 
+def sensor_scale(ctx: ExposureContext, cfg: Config) -> int:
+    """s > 1 when L_LI compares this exposure at the sensor's resolution (events.li_resolution =
+    "sensor" and a stream downscaled by s from the sensor's), else 1."""
+    ev = ctx.events
+    if ev is None or cfg.events.li_resolution != "sensor" or ev.source is None:
+        return 1
+    return int(ev.source_scale)
+
+
+def sensor_camera(K: torch.Tensor, scale: int, source_offset: float) -> torch.Tensor:
+    """K [3, 3] of the working image -> K [3, 3] of the sensor's pixels (``scale`` x the size; pixel
+    centres stay at +1/2: u_sensor = scale u_working), the sensor stream's own offset applied."""
+    full = K.clone()
+    full[:2] *= scale
+    return event_camera(full, source_offset)
+
+
 def wants_event_view(ctx: ExposureContext, cfg: Config, n_subframes: int) -> bool:
-    """Whether L_LI reads this exposure's sub-frames from a second render in the event pixels' view
-    (events.pixel_alignment = "render", events off the image pixels, and sub-frames to compare)."""
-    return cfg.events.pixel_alignment == "render" and event_pixel_offset(ctx, cfg) > 0 and n_subframes > 1
+    """Whether L_LI reads this exposure's sub-frames from a second render: in the event pixels' view
+    (events.pixel_alignment = "render", events off the image pixels) or at the sensor's resolution
+    (``sensor_scale``), and only with sub-frames to compare."""
+    if n_subframes < 2:
+        return False
+    if sensor_scale(ctx, cfg) > 1:
+        return True
+    return cfg.events.pixel_alignment == "render" and event_pixel_offset(ctx, cfg) > 0
 
 
 def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Tensor:
@@ -197,7 +222,9 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
     """`render_exposure` for several (viewmat_start [4, 4], viewmat_end [4, 4], ctx) at once, in one
     rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames
     (the exposures' in order; after them the event views of events.pixel_alignment = "render", whose
-    sub-frames each render also holds as ``event_subframes``)."""
+    sub-frames each render also holds as ``event_subframes``). Event views at the sensor's resolution
+    (events.li_resolution = "sensor") take a second call, at that size: its meta is the first's
+    ``meta["sensor_view"]`` (see ``screen_means``)."""
     parts, Ks = [], []
     for vs, ve, ctx in exposures:
         if cfg.method.blur_model:
@@ -206,32 +233,73 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
         else:
             parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
         Ks.append(K)
-    viewed = []  # exposures whose L_LI sub-frames are rendered again in the event pixels' view
+    n = len(exposures)
+    viewed, at_sensor = [], []  # exposures whose L_LI sub-frames are rendered again: same size / sensor's
     for i, (_, _, ctx) in enumerate(exposures):
-        if wants_event_view(ctx, cfg, parts[i][0].shape[0]):
+        if not wants_event_view(ctx, cfg, parts[i][0].shape[0]):
+            continue
+        if sensor_scale(ctx, cfg) > 1:
+            at_sensor.append(i)
+        else:
             viewed.append(i)
             parts.append(parts[i])
             Ks.append(event_camera(K, event_pixel_offset(ctx, cfg)))
     renders, meta = blur.render_exposures(*gmap.render_args(), parts, torch.stack(Ks) if viewed else K, width,
                                           height, **raster_kwargs(cfg))
-    n = len(exposures)
     for j, i in enumerate(viewed):
         renders[i].event_subframes, renders[i].event_alphas = renders[n + j].subframes, renders[n + j].alphas
+    if at_sensor:
+        scales = {sensor_scale(exposures[i][2], cfg) for i in at_sensor}
+        if len(scales) != 1:
+            raise ValueError(f"render_exposures: event streams downscaled by different factors {sorted(scales)}")
+        s = scales.pop()
+        Ks_sensor = torch.stack([sensor_camera(K, s, exposures[i][2].events.source.pixel_offset) for i in at_sensor])
+        views, meta_s = blur.render_exposures(*gmap.render_args(), [parts[i] for i in at_sensor], Ks_sensor,
+                                              s * width, s * height, **raster_kwargs(cfg))
+        for i, view in zip(at_sensor, views):
+            renders[i].event_subframes, renders[i].event_alphas = view.subframes, view.alphas
+            renders[i].event_scale = s
+        meta = {**meta, "sensor_view": (meta_s, s)}
     return renders[:n], meta
 
 
+def screen_means(meta: dict) -> list[torch.Tensor]:
+    """The projected means of every rasterizer call behind ``render_exposures``' meta: [C, N, 2] of the
+    first, then [C', N, 2] of the sensor-resolution views if any (their gradients feed the densification)."""
+    means = [meta["means2d"]]
+    if "sensor_view" in meta:
+        means.append(meta["sensor_view"][0]["means2d"])
+    return means
+
+
+def screen_grads(meta: dict, grads: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """The gradients w.r.t. ``screen_means(meta)`` as one [C_all, N, 2] in working pixels (the sensor
+    views' scaled by s: u_sensor = s u_working) with the radii [C_all, N, 2] of the same cameras, in
+    the order ``camera_blocks`` indexes."""
+    if "sensor_view" not in meta:
+        return grads[0], meta["radii"]
+    meta_s, s = meta["sensor_view"]
+    return torch.cat([grads[0], s * grads[1]]), torch.cat([meta["radii"], meta_s["radii"]])
+
+
 def camera_blocks(renders: list[blur.BlurredRender]) -> list[list[slice]]:
-    """Where each render of ``render_exposures`` lies among the rasterizer's cameras (its meta): per
+    """Where each render of ``render_exposures`` lies among its cameras (``screen_grads``' order): per
     exposure, the slice of its sub-frames and, when it has an event view, the slice of that view
-    (the views follow all exposures, in exposure order). The densification reads both: L_LI's
-    screen-space gradient reaches the view's cameras."""
+    (the same-size views follow all exposures, then the sensor-resolution ones, each in exposure
+    order). The densification reads both: L_LI's screen-space gradient reaches the view's cameras."""
     counts = [len(r.times) for r in renders]
-    a, b, blocks = 0, sum(counts), []
-    for r, n in zip(renders, counts):
+    same = [r.event_subframes is not None and r.event_scale == 1 for r in renders]
+    a, b = 0, sum(counts)
+    c = b + sum(n for n, v in zip(counts, same) if v)  # the sensor views' first camera
+    blocks = []
+    for r, n, v in zip(renders, counts, same):
         block = [slice(a, a + n)]
-        if r.event_subframes is not None:
+        if v:
             block.append(slice(b, b + n))
             b += n
+        elif r.event_subframes is not None:
+            block.append(slice(c, c + n))
+            c += n
         blocks.append(block)
         a += n
     return blocks
@@ -253,21 +321,24 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
         from motiongs.events import loss as event_loss_mod
 
         subframes, alphas = result.subframes, result.alphas
+        scale, events = sensor_scale(ctx, cfg), ctx.events
         if wants_event_view(ctx, cfg, subframes.shape[0]):
             if result.event_subframes is None:
-                raise ValueError("events.pixel_alignment=render: this render has no event view "
-                                 "(render it with slam.exposure.render_exposures)")
+                raise ValueError("events.pixel_alignment=render / li_resolution=sensor: this render has no "
+                                 "event view (render it with slam.exposure.render_exposures)")
             subframes, alphas = result.event_subframes, result.event_alphas
+            if scale > 1:
+                image, events = _at_sensor(ctx, image, scale), ctx.events.source
         completed = subframes[..., :3] + (1.0 - alphas) * image.detach()  # [n, H, W, 3]
-        if cfg.events.pixel_alignment == "sample":
+        if cfg.events.pixel_alignment == "sample" and scale == 1:
             completed = event_loss_mod.at_event_pixels(completed, event_pixel_offset(ctx, cfg))
         n, h, w = completed.shape[:3]
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
-            ctx.frames = event_loss_mod.exposure_frames(ctx.events, result.times, ctx.t_start, ctx.t_end, h, w,
+            ctx.frames = event_loss_mod.exposure_frames(events, result.times, ctx.t_start, ctx.t_end, h, w,
                                                         completed.device)
         if cfg.events.li_window == "events" and ctx.pairs is None:
-            ctx.pairs = event_loss_mod.exposure_pairs(ctx.events, ctx.t_start, ctx.t_end, h, w, completed.device)
-        terms["event"] = event_loss_mod.event_loss(completed, result.times, ctx.events, ctx.t_start, ctx.t_end,
+            ctx.pairs = event_loss_mod.exposure_pairs(events, ctx.t_start, ctx.t_end, h, w, completed.device)
+        terms["event"] = event_loss_mod.event_loss(completed, result.times, events, ctx.t_start, ctx.t_end,
                                                    cfg.events.contrast_threshold, cfg.events, frames=ctx.frames,
                                                    pairs=ctx.pairs)
     if shape and ctx.prior is not None:  # (the tracker has no L_shape: eq. 10 is photo + events)
@@ -286,3 +357,12 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
             kernel = kernel.detach()
         terms["shape"] = modulation.shape_loss(kernel, ctx.prior, ctx.visible)
     return terms
+
+
+def _at_sensor(ctx: ExposureContext, image: torch.Tensor, scale: int) -> torch.Tensor:
+    """The observation [H, W, 3] at the sensor's resolution [s H, s W, 3] (each pixel repeated: it only
+    completes what the map does not cover, where it predicts no change), kept in the context."""
+    if ctx._sensor_image is None or ctx._sensor_image[0] is not image:
+        up = image.detach().repeat_interleave(scale, 0).repeat_interleave(scale, 1)
+        ctx._sensor_image = (image, up)
+    return ctx._sensor_image[1]

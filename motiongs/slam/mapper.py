@@ -198,13 +198,15 @@ class Mapper:
                     photo, rest = photo + p / len(selection), rest + r / len(selection)
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
-                grad2d = self._backward(photo, rest, meta["means2d"])
+                grad2d = self._backward(photo, rest, exposure.screen_means(meta))
                 self.opt.step()
                 if pose_opt is not None:
                     pose_opt.step()
                 for kf in selection:
                     kf.ctx.step_streak()
-                self._accumulate_densify_stats(grad2d, meta, exposure.camera_blocks(renders))
+                if grad2d is not None:
+                    g, radii = exposure.screen_grads(meta, grad2d)
+                    self._accumulate_densify_stats(g, radii, exposure.camera_blocks(renders))
                 self.iteration += 1
                 last = (photo + rest).detach()  # read once after the loop: no host sync per iteration
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
@@ -276,22 +278,25 @@ class Mapper:
             kf.ctx_version = self.version
         return vs, ve, kf.ctx
 
-    def _backward(self, photo: torch.Tensor, rest: torch.Tensor, means2d: torch.Tensor) -> torch.Tensor | None:
-        """Gradients of photo + rest into every parameter; returns the screen-space gradient [C, N, 2] the
-        densification statistic reads: of ``photo`` alone (mapping.densify_on_photometric) or of the
-        sum. ``rest`` holds the terms besides L_photo (L_LI, L_shape, isotropy)."""
-        if not means2d.requires_grad:
+    def _backward(self, photo: torch.Tensor, rest: torch.Tensor,
+                  means2d: list[torch.Tensor]) -> list[torch.Tensor] | None:
+        """Gradients of photo + rest into every parameter; returns the screen-space gradients (one [C, N, 2]
+        per tensor of ``means2d``, `exposure.screen_means`) the densification statistic reads: of
+        ``photo`` alone (mapping.densify_on_photometric) or of the sum. ``rest`` holds the terms besides
+        L_photo (L_LI, L_shape, isotropy)."""
+        if not means2d[0].requires_grad:
             (photo + rest).backward()
             return None
-        means2d.retain_grad()
+        for m in means2d:
+            m.retain_grad()
         # a second backward pass only where another term reaches the image (L_LI)
         if self.cfg.mapping.densify_on_photometric and self.cfg.method.uses_events and self.cfg.loss.event_in_mapping:
             photo.backward(retain_graph=True)
-            grad2d = means2d.grad.clone()
+            grads = [_grad_or_zeros(m).clone() for m in means2d]
             rest.backward()
-            return grad2d
+            return grads
         (photo + rest).backward()
-        return means2d.grad
+        return [_grad_or_zeros(m) for m in means2d]
 
     def _keyframe_loss(self, kf: Keyframe, result) -> tuple[torch.Tensor, torch.Tensor]:
         """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender), as
@@ -310,15 +315,14 @@ class Mapper:
             rest = rest + cfg.loss.lambda_shape * terms["shape"]
         return photo, rest
 
-    def _accumulate_densify_stats(self, g: torch.Tensor | None, meta: dict, blocks: list[list[slice]]) -> None:
-        """Screen-space mean gradients ``g`` [C, N, 2] in 3DGS' normalisation (pixels scaled by half the
-        image size), one observation per keyframe: ``meta`` of all cameras, ``blocks`` the cameras of
-        each keyframe in order (its sub-frames and their event view, `exposure.camera_blocks`)."""
-        if g is None:
-            return
+    def _accumulate_densify_stats(self, g: torch.Tensor, radii: torch.Tensor, blocks: list[list[slice]]) -> None:
+        """Screen-space mean gradients ``g`` [C, N, 2] (working pixels) in 3DGS' normalisation (pixels
+        scaled by half the image size), one observation per keyframe: ``radii`` [C, N, 2] of the same
+        cameras, ``blocks`` the cameras of each keyframe in order (its sub-frames and their event view,
+        `exposure.camera_blocks`)."""
         for block in blocks:
             norm = (sum(g[c].sum(0) for c in block) * self._half).norm(dim=-1)  # [N] over the exposure
-            seen = torch.stack([(meta["radii"][c] > 0).any(-1).any(0) for c in block]).any(0)
+            seen = torch.stack([(radii[c] > 0).any(-1).any(0) for c in block]).any(0)
             self.gmap.accumulate_grad(norm, seen)
 
     def densify(self) -> None:
@@ -384,3 +388,8 @@ def _measured_or(depth: torch.Tensor, pix: torch.Tensor, fallback: torch.Tensor)
 def _padded(mask: torch.Tensor, n: int) -> torch.Tensor:
     """A mask [n0] measured before Gaussians were appended, padded to [n] (the new ones: False)."""
     return torch.cat([mask, mask.new_zeros(n - len(mask))]) if len(mask) < n else mask
+
+
+def _grad_or_zeros(t: torch.Tensor) -> torch.Tensor:
+    """t.grad, or zeros where no loss reached t (a view that only L_LI reads, with L_LI off)."""
+    return t.grad if t.grad is not None else torch.zeros_like(t)
