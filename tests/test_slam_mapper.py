@@ -264,11 +264,12 @@ def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
     assert any(p.grad is not None and float(p.grad.abs().sum()) > 0 for p in gmap.params.values())
 
 
-def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device):
+@pytest.mark.parametrize("variant", ["a2", "a5"])
+def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device, variant):
     """events.li_resolution = sensor, downscaled by 2: L_LI reads a render at the sensor's 32x24 through
-    K scaled by 2 (the same as an ordinary render at that size) against the sensor's own events; its
-    screen-space gradient reaches the densification in working pixels (x 2)."""
-    from motiongs import lie
+    K scaled by 2 (the same as an ordinary render at that size, A5's blur addend in px^2 x 4) against
+    the sensor's own events; its screen-space gradient reaches the densification in working pixels (x 2)."""
+    from motiongs import blur, lie
     from motiongs.data.sequence import read_sequence
     from motiongs.events import loss as event_loss
     from motiongs.sim.demo import demo_sequence
@@ -276,8 +277,8 @@ def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device):
     from motiongs.slam.system import SLAM
 
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", "system.downscale=2",
-                                        "events.li_resolution=sensor"]), device)
+    slam = SLAM(seq, load_config(variant, ["mapping.init_iters=0", "system.downscale=2",
+                                           "events.li_resolution=sensor"]), device)
     f, events = seq.frames[1], slam.events(1)
     assert (slam.width, slam.height) == (16, 12) and events.source_scale == 2
     assert (events.source.width, events.source.height) == (32, 24) and len(events.source) > len(events)
@@ -290,7 +291,11 @@ def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device):
     assert res.event_scale == 2 and res.event_subframes.shape == (n, 24, 32, 3)
     K_sensor = exposure.sensor_camera(slam.K, 2, 0.0)
     torch.testing.assert_close(K_sensor[:2], 2 * slam.K[:2])
-    full = exposure.render_exposure(gmap, vs, ve, K_sensor, 32, 24, exposure.ExposureContext(n, None, 0, 1), cfg)
+    add = ctx.covars2d_add
+    assert (add is not None) == (variant == "a5")
+    sub = (blur.subframe_viewmats(vs, ve, res.times), res.times, None if add is None else 4 * add)
+    full = blur.render_exposures(*gmap.render_args(), [sub], K_sensor, 32, 24,
+                                 **exposure.raster_kwargs(cfg))[0][0]
     torch.testing.assert_close(res.event_subframes, full.subframes)
     # L_LI: the sensor-size render, completed by the observation repeated to that size, against all events
     image = slam.image(1)

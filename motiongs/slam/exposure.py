@@ -254,8 +254,10 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
             raise ValueError(f"render_exposures: event streams downscaled by different factors {sorted(scales)}")
         s = scales.pop()
         Ks_sensor = torch.stack([sensor_camera(K, s, exposures[i][2].events.source.pixel_offset) for i in at_sensor])
-        views, meta_s = blur.render_exposures(*gmap.render_args(), [parts[i] for i in at_sensor], Ks_sensor,
-                                              s * width, s * height, **raster_kwargs(cfg))
+        # the blur addend (spatial modulation) is a covariance in working px^2: s^2 of them at the sensor's
+        at_s = [(v, t, None if add is None else add * (s * s)) for v, t, add in (parts[i] for i in at_sensor)]
+        views, meta_s = blur.render_exposures(*gmap.render_args(), at_s, Ks_sensor, s * width, s * height,
+                                              **raster_kwargs(cfg))
         for i, view in zip(at_sensor, views):
             renders[i].event_subframes, renders[i].event_alphas = view.subframes, view.alphas
             renders[i].event_scale = s
