@@ -7,7 +7,7 @@ blur:
   n0: 5
   n_min: 3
 tracking:
-  iters: 12
+  iters: 10       # 12 took 5 min 11 s with L_LI's event pairs (README); 10: 4 min 29 s
 keyframes:        # MonoGS' TUM thresholds: fewer keyframes (8 vs 16 here, 96 s vs 209 s on the CPU)
   overlap: 0.9
   translation: 0.08
