@@ -54,3 +54,5 @@ def test_every_row_has_a_config_that_loads():
         assert name in tool.LABELS
         load_config(config, overrides)
     assert load_config(*tool.VARIANTS["A2-span"]).tracking.event_moves == "span"
+    assert load_config(*tool.VARIANTS["A5-interval"]).events.li_window == "interval"
+    assert load_config(*tool.VARIANTS["A2-sensor"]).events.li_resolution == "sensor"

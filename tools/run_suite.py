@@ -45,13 +45,21 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # L_LI in the tracker moves only the motion inside the exposure (tracking.event_moves, section 5)
     "A2-span": ("ablation/a2.yaml", ["tracking.event_moves=span"]),
     "A5-span": ("ablation/a5.yaml", ["tracking.event_moves=span"]),
+    # L_LI per sub-frame bin (the default before the tenth session: the eighth session's table)
+    "A2-interval": ("ablation/a2.yaml", ["events.li_window=interval"]),
+    "A5-interval": ("ablation/a5.yaml", ["events.li_window=interval"]),
+    # L_LI at the sensor's resolution in downscaled runs (events.li_resolution, section 1)
+    "A2-sensor": ("ablation/a2.yaml", ["events.li_resolution=sensor"]),
+    "A5-sensor": ("ablation/a5.yaml", ["events.li_resolution=sensor"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
           "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)",
           "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
-          "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only"}
+          "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only",
+          "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
+          "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution"}
 REPO = Path(__file__).resolve().parents[1]
 
 
