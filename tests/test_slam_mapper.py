@@ -320,6 +320,12 @@ def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device, v
     assert g.shape[0] == radii.shape[0] == 4 * n
     torch.testing.assert_close(g[2 * n:3 * n], 2 * means[1].grad[:n])
     assert float(g[:2 * n].abs().sum()) == 0.0
+    # the window BA runs on it, its densification statistic fed by both rasterizer calls
+    gmap.grad_accum.zero_()
+    gmap.grad_count.zero_()
+    slam.mapper.optimise(2)
+    assert exposure.sensor_scale(slam.mapper.keyframes[0].ctx, cfg) == 2
+    assert bool(torch.isfinite(slam.mapper.gmap.grad_accum).all()) and float(slam.mapper.gmap.grad_count.max()) > 0
 
 
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])
