@@ -61,11 +61,17 @@ class BlurredRender:
     # (or, events.li_resolution = "sensor", at event_scale x the size: [n, s H, s W, X])
     event_subframes: torch.Tensor | None = None  # [n, H, W, X]
     event_alphas: torch.Tensor | None = None  # [n, H, W, 1]
-    event_scale: int = 1
 
     @property
     def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity
         return self.alphas.mean(0)
+
+    @property
+    def event_scale(self) -> int:
+        """How many times the sub-frames' size the event view is (1 without one, or at the same size)."""
+        if self.event_subframes is None:
+            return 1
+        return self.event_subframes.shape[-3] // self.subframes.shape[-3]
 
 
 def subframe_viewmats(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor) -> torch.Tensor:

@@ -260,7 +260,6 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
                                               **raster_kwargs(cfg))
         for i, view in zip(at_sensor, views):
             renders[i].event_subframes, renders[i].event_alphas = view.subframes, view.alphas
-            renders[i].event_scale = s
         meta = {**meta, "sensor_view": (meta_s, s)}
     return renders[:n], meta
 
@@ -322,18 +321,17 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
     if event:
         from motiongs.events import loss as event_loss_mod
 
-        subframes, alphas = result.subframes, result.alphas
-        scale, events = sensor_scale(ctx, cfg), ctx.events
+        subframes, alphas, events = result.subframes, result.alphas, ctx.events
         if wants_event_view(ctx, cfg, subframes.shape[0]):
             if result.event_subframes is None:
                 raise ValueError("events.pixel_alignment=render / li_resolution=sensor: this render has no "
                                  "event view (render it with slam.exposure.render_exposures)")
             subframes, alphas = result.event_subframes, result.event_alphas
-            if scale > 1:
-                image, events = _at_sensor(ctx, image, scale), ctx.events.source
+            if result.event_scale > 1:  # at the sensor's resolution, against the sensor's events
+                image, events = _at_sensor(ctx, image, result.event_scale), ctx.events.source
         completed = subframes[..., :3] + (1.0 - alphas) * image.detach()  # [n, H, W, 3]
-        if cfg.events.pixel_alignment == "sample" and scale == 1:
-            completed = event_loss_mod.at_event_pixels(completed, event_pixel_offset(ctx, cfg))
+        if cfg.events.pixel_alignment == "sample":  # where the compared stream's pixels were seen
+            completed = event_loss_mod.at_event_pixels(completed, events.pixel_offset)
         n, h, w = completed.shape[:3]
         if ctx.frames is None or ctx.frames[0].shape[0] != n - 1:  # the events do not change between steps
             ctx.frames = event_loss_mod.exposure_frames(events, result.times, ctx.t_start, ctx.t_end, h, w,
