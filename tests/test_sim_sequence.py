@@ -110,6 +110,16 @@ def test_deterministic_per_seed(seq_root, tmp_path):
     assert (other / first).read_bytes() != (seq_root / first).read_bytes()
 
 
+def test_exposure_as_long_as_the_frame_interval(tmp_path):
+    # exposure_s = 1/fps is allowed: each exposure starts at the time the previous one ended
+    p = tiny_params(fps=20.0, exposure_s=0.05)
+    seq = read_sequence(generate(p, tmp_path / "full", device=DEVICE))
+    t = seq.events.t
+    assert len(t) > 0 and np.all(np.diff(t) >= 0)
+    t0, _, t1 = frame_times(p)
+    np.testing.assert_allclose(t0[1:], t1[:-1])
+
+
 def test_sensor_noise_is_poisson_gaussian():
     from motiongs.sim.camera import sensor_noise
 

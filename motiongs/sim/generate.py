@@ -134,7 +134,7 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
             for j, t in enumerate(chunk):
                 if esim.ref is None:
                     esim.reset(L[j], t)
-                else:
+                elif t > esim.last_t:  # an exposure as long as the frame interval starts where the last ended
                     step_events.append(esim.step(L[j], t))
         events.append(_collect(step_events, esim, noise_rng, chunk_t0, esim.last_t))
         blurred = (acc / n_exp).float().clamp_(0.0, 1.0).cpu().numpy()
