@@ -9,7 +9,7 @@ import yaml
 from motiongs.cli import main
 from motiongs.data.sequence import read_sequence
 from motiongs.sim.demo import demo_sequence
-from motiongs.sim.params import load_params
+from motiongs.sim.params import load_params, suite_sequences
 from motiongs.sim.scenes import SCENES
 
 
@@ -65,6 +65,37 @@ def test_suite_configs():
     easy, hard = load_params("benchmark/easy.yaml"), load_params("benchmark/hard.yaml")
     assert easy.trajectory.speed < hard.trajectory.speed and easy.camera.exposure_s < hard.camera.exposure_s
     assert hard.camera.noise and not easy.camera.noise
+
+
+def test_severe_suite_is_the_suite_under_persistent_blur():
+    regular = [load_params(c) for _, c in suite_sequences("suite")]
+    severe = suite_sequences("suite_severe")
+    assert [n for n, _ in severe] and all(n.endswith("_severe") for n, _ in severe)
+    assert {p.scene.name for p in regular} == {load_params(c).scene.name for _, c in severe}
+    hard = load_params("benchmark/hard.yaml")
+    for _, cfg in severe:
+        p = load_params(cfg)
+        twin = next(r for r in regular if r.scene.name == p.scene.name)
+        assert (p.seed, p.camera.noise, p.camera.gain) == (twin.seed, twin.camera.noise, twin.camera.gain)
+        assert p.camera.exposure_s == pytest.approx(1.0 / p.camera.fps)  # the exposure fills the interval
+        assert p.trajectory.speed > hard.trajectory.speed and p.trajectory.aggressive_segments == 0
+
+
+def test_suite_list_of_ones_own(tmp_path, capsys, device):
+    (tmp_path / "mine.yaml").write_text("sequences: [tiny_one, bedroom_easy]\n")
+    (tmp_path / "tiny_one.yaml").write_text("inherit_from: benchmark/easy.yaml\nscene: {name: studio}\nseed: 9\n")
+    seqs = dict(suite_sequences(tmp_path / "mine.yaml"))
+    assert seqs["tiny_one"] == tmp_path / "tiny_one.yaml" and seqs["bedroom_easy"].name == "bedroom_easy.yaml"
+    out = tmp_path / "out"
+    assert main(["simulate", str(out), "--suite", "--suite-list", str(tmp_path / "mine.yaml"), "--frames", "1",
+                 "--size", "24x16", "--device", str(device), "--set", "scene.texture_size=8",
+                 "--set", "camera.min_subframes=4"]) == 0
+    assert read_sequence(out / "tiny_one").meta["seed"] == 9
+    (tmp_path / "bad.yaml").write_text("sequences: [no_such_sequence]\n")
+    for listed, message in [("nope", "no such file, nor a shipped suite"), (tmp_path / "bad.yaml", "no_such_sequence")]:
+        assert main(["simulate", str(out), "--suite", "--suite-list", str(listed)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
 
 
 def test_suite_rejects_per_sequence_options(tmp_path, capsys):

@@ -10,13 +10,15 @@
 # 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
 # only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
-# arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder). Everything lives in /tmp on the machine, which
+# arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder), SUITE_LIST
+# (the sequences: suite, the default, or suite_severe; configs/benchmark/). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
 FRAMES=${FRAMES:-50}
 JOBS=${JOBS:-14}
 SUITE_SET=${SUITE_SET:-system.downscale=2 system.max_frames=30}
-SUITE=/tmp/motiongs-suite
+SUITE_LIST=${SUITE_LIST:-suite}
+SUITE=/tmp/motiongs-$SUITE_LIST
 RUNS=${RUNS:-/tmp/motiongs-suite-runs}  # another folder keeps runs of other settings apart
 
 start_mps() {
@@ -41,7 +43,7 @@ start_mps() {
 case "${1:-}" in
   prepare)
     start_mps
-    python3 -m motiongs.cli simulate "$SUITE" --suite --device cuda --frames "$FRAMES" --time
+    python3 -m motiongs.cli simulate "$SUITE" --suite --suite-list "$SUITE_LIST" --device cuda --frames "$FRAMES" --time
     if [[ -n ${SEED_RUNS:-} ]]; then
       mkdir -p "$RUNS" && tar xzf "$SEED_RUNS" -C "$RUNS" --skip-old-files &&
         echo "seeded $(find "$RUNS" -name metrics.json | wc -l) finished runs from $SEED_RUNS"
@@ -52,7 +54,7 @@ case "${1:-}" in
     start_mps
     sets=()
     for kv in $SUITE_SET; do sets+=(--set "$kv"); done
-    timeout $(( ${minutes%.*} * 60 + 90 )) python3 tools/run_suite.py --suite-dir "$SUITE" --out "$RUNS" \
+    timeout $(( ${minutes%.*} * 60 + 90 )) python3 tools/run_suite.py --suite-dir "$SUITE" --suite-list "$SUITE_LIST" --out "$RUNS" \
       --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/results.md" "${sets[@]}" ${SUITE_ARGS:-}
     # the runs' small files (no renders, maps or checkpoints) come back for the record
     tar czf "$OUT/suite_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \

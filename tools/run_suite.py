@@ -23,10 +23,10 @@ import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
-from importlib import resources
 from pathlib import Path
 
-import yaml
+from motiongs.errors import MotionGSError
+from motiongs.sim.params import suite_sequences
 
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
@@ -61,11 +61,6 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
           "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution"}
 REPO = Path(__file__).resolve().parents[1]
-
-
-def suite_names() -> list[str]:
-    path = Path(str(resources.files("motiongs.configs").joinpath("benchmark/suite.yaml")))
-    return [str(n) for n in (yaml.safe_load(path.read_text()) or {}).get("sequences", [])]
 
 
 def is_finished(m: dict | None) -> bool:
@@ -264,7 +259,9 @@ def main(argv=None) -> int:
                    help=f"comma list of {', '.join(VARIANTS)} (default: {', '.join(PAPER_ROWS)})")
     p.add_argument("--refine-poses", type=int, default=0, metavar="N",
                    help="also `motiongs eval --refine-poses N` on each finished run (the map's error alone)")
-    p.add_argument("--sequences", default=None, help="comma list (default: configs/benchmark/suite.yaml)")
+    p.add_argument("--suite-list", default="suite", metavar="NAME",
+                   help="the sequences: a suite list of configs/benchmark/ (suite, suite_severe) or a YAML file")
+    p.add_argument("--sequences", default=None, help="comma list (default: those of --suite-list)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every run")
     p.add_argument("--max-frames", type=int, default=0, help="only the first N frames of each sequence")
     p.add_argument("--budget-min", type=float, default=25.0, help="wall-time budget in minutes")
@@ -277,14 +274,18 @@ def main(argv=None) -> int:
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown:
         p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
-    names = [s.strip() for s in args.sequences.split(",")] if args.sequences else suite_names()
+    try:
+        listed = [n for n, _ in suite_sequences(args.suite_list)]
+    except MotionGSError as e:
+        p.error(str(e))
+    names = [s.strip() for s in args.sequences.split(",")] if args.sequences else listed
     deadline = time.time() + 60 * args.budget_min
     status: dict = {}
     missing = [n for n in names if not (args.suite_dir / n / "meta.yaml").is_file()]
     if missing and args.generate and not args.report_only:
         dev = "cpu" if args.device == "auto" else args.device
         subprocess.run([sys.executable, "-m", "motiongs.cli", "simulate", str(args.suite_dir), "--suite",
-                        "--device", dev], check=False, timeout=max(1.0, deadline - time.time()))
+                        "--suite-list", str(args.suite_list), "--device", dev], check=False, timeout=max(1.0, deadline - time.time()))
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant), in sequence order

@@ -5,19 +5,14 @@ from __future__ import annotations
 import argparse
 import re
 import time
-from importlib import resources
 from pathlib import Path
 
 import torch
-import yaml
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from motiongs import warp_bridge
 from motiongs.errors import MotionGSError
 from motiongs.slam.config import parse_override
-
-SUITE = "benchmark/suite.yaml"
-
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="write synthetic blurred frames + events + ground truth",
@@ -35,7 +30,10 @@ def register(subparsers) -> None:
                    help="Poisson-Gaussian sensor noise on the frames")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any parameter, e.g. --set trajectory.speed=0.8 (repeatable)")
-    p.add_argument("--suite", action="store_true", help="write every sequence of configs/benchmark/suite.yaml")
+    p.add_argument("--suite", action="store_true", help="write every sequence of a suite list (see --suite-list)")
+    p.add_argument("--suite-list", default="suite", metavar="NAME",
+                   help="the list --suite writes: suite (configs/benchmark/suite.yaml, default), suite_severe "
+                        "(persistent severe blur), or a YAML file of one's own")
     p.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--overwrite", action="store_true", help="replace an existing sequence")
     p.add_argument("--list-scenes", action="store_true", help="print the scene names and exit")
@@ -94,17 +92,9 @@ def _device(name: str) -> torch.device:
     return dev
 
 
-def _suite_names() -> list[str]:
-    path = Path(str(resources.files("motiongs.configs").joinpath(SUITE)))
-    names = (yaml.safe_load(path.read_text()) or {}).get("sequences", [])
-    if not names:
-        raise MotionGSError(f"{path}: lists no sequences")
-    return [str(n) for n in names]
-
-
 def run(args) -> int:
     from motiongs.sim.generate import generate
-    from motiongs.sim.params import load_params
+    from motiongs.sim.params import load_params, suite_sequences
     from motiongs.sim.scenes import SCENES
 
     if args.list_scenes:
@@ -120,7 +110,7 @@ def run(args) -> int:
         if args.scene is not None or args.seed is not None or args.config or args.difficulty:
             raise MotionGSError("--suite fixes scene, seed and knobs per sequence: drop --scene/--seed/--config/"
                                 "--difficulty (--frames, --size, --set still apply to all)")
-        jobs = [(out / n, load_params(f"benchmark/{n}.yaml", overrides), n) for n in _suite_names()]
+        jobs = [(out / n, load_params(cfg, overrides), n) for n, cfg in suite_sequences(args.suite_list)]
     else:
         base = args.config or (f"benchmark/{args.difficulty}.yaml" if args.difficulty else None)
         params = load_params(base, overrides)

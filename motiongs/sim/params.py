@@ -11,6 +11,8 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 from motiongs.errors import ConfigError
 from motiongs.slam.config import apply_mapping, apply_yaml
 
@@ -125,6 +127,32 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
     if overrides:
         apply_mapping(p, overrides, "command line")
     return validate(p)
+
+
+def suite_sequences(suite: str | Path = "suite") -> list[tuple[str, Path]]:
+    """(name, YAML) of each sequence of a suite list: a shipped one (``suite``, ``suite_severe``: files
+    of configs/benchmark/) or a YAML file of one's own, whose sequences are YAMLs beside it."""
+    from importlib import resources
+
+    own = Path(suite)
+    shipped = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
+    path = own if own.is_file() else shipped / f"{suite}.yaml"
+    if not path.is_file():
+        known = sorted(f.stem for f in shipped.glob("suite*.yaml"))
+        raise ConfigError(f"suite {suite!r}: no such file, nor a shipped suite (known: {', '.join(known)})")
+    try:
+        names = (yaml.safe_load(path.read_text()) or {}).get("sequences", [])
+    except (yaml.YAMLError, AttributeError):
+        raise ConfigError(f"{path}: expected a mapping with a list 'sequences'") from None
+    if not names or not isinstance(names, list):
+        raise ConfigError(f"{path}: lists no sequences")
+    out = []
+    for n in map(str, names):
+        cfg = next((c for c in (path.parent / f"{n}.yaml", shipped / f"{n}.yaml") if c.is_file()), None)
+        if cfg is None:
+            raise ConfigError(f"{path}: sequence {n!r} has no {n}.yaml beside the list or in configs/benchmark/")
+        out.append((n, cfg))
+    return out
 
 
 def params_to_dict(p: SimParams) -> dict:
