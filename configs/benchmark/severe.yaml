@@ -1,6 +1,6 @@
 # Severe knobs: the persistent blur of the paper's EventReplica. The exposure fills the whole frame
 # interval (1/fps) and the handheld camera moves fast from the first frame on (no calm start, no
-# bursts): 20-40 px of image motion in an exposure at 320x240, against 3-8 px for hard.yaml's first 2 s.
+# bursts).
 inherit_from: base.yaml
 frames: 100
 camera:
