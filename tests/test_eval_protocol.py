@@ -138,6 +138,12 @@ def test_partial_runs_and_missing_pieces(tiny):
     m = evaluate_run(run, seq, use_lpips=False)
     assert m["psnr"] is None and any("renders" in msg for msg in m["messages"])
     assert m["ate_rmse_cm"] is not None
+    # fast motion: every 5th frame a keyframe, so no eval frame; the note says so, not "no renders"
+    (run / "keyframes.txt").write_text("0\n3\n5\n7\n")
+    m = evaluate_run(run, seq, use_lpips=False)
+    assert m["eval_frames"] == [] and m["psnr"] is None and m["ate_rmse_cm"] is not None
+    assert any("no eval frame" in msg for msg in m["messages"]), m["messages"]
+    (run / "keyframes.txt").write_text("0\n3\n7\n")
     # a renders folder without the frame's render: an error naming the file
     (run / "renders").mkdir()
     with pytest.raises(DataError, match="frame_000005.png"):

@@ -56,3 +56,19 @@ def test_every_row_has_a_config_that_loads():
     assert load_config(*tool.VARIANTS["A2-span"]).tracking.event_moves == "span"
     assert load_config(*tool.VARIANTS["A5-interval"]).events.li_window == "interval"
     assert load_config(*tool.VARIANTS["A2-sensor"]).events.li_resolution == "sensor"
+
+
+def test_a_run_without_psnr_says_why(tmp_path):
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    run = tmp_path / "seq_a" / "A0"
+    run.mkdir(parents=True)
+    note = "image metrics skipped: no eval frame (every 5th frame is a keyframe)"
+    (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": None,
+                                                  "messages": ["something else", note]}))
+    args = Namespace(out=tmp_path, variants=["A0"], set=[], max_frames=0, device="cpu", refine_poses=0)
+    row = next(line for line in tool.report(["seq_a"], args, {("seq_a", "A0"): "done in 5 s"}).splitlines()
+               if line.startswith("| A0 baseline"))
+    assert row.endswith(f"| done in 5 s; {note} |") and "something else" not in row

@@ -202,6 +202,8 @@ def report(names: list[str], args, status: dict) -> str:
                 continue
             per_variant[v].append(m)
             finished[v][name] = m
+            # why a finished run has no PSNR (e.g. no eval frame under fast motion) goes in its status
+            st = "; ".join([st] * bool(st) + [x for x in m.get("messages", []) if x.startswith("image metrics skipped")])
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
                          f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "

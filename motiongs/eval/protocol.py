@@ -166,6 +166,9 @@ def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, u
                   messages: list[str], downscale: int = 1) -> dict:
     """PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images on the given frames,
     plus the working-resolution metrics when the run mapped at 1/``downscale`` (module docstring)."""
+    if not frames:  # fast motion: the run made a keyframe of every frame 0, 5, 10, ...
+        messages.append(f"image metrics skipped: no eval frame (every {EVAL_EVERY}th frame is a keyframe)")
+        return {}
     if not (run_dir / "renders").is_dir():
         messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
         return {}
