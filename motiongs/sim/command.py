@@ -14,6 +14,7 @@ from motiongs import warp_bridge
 from motiongs.errors import MotionGSError
 from motiongs.slam.config import parse_override
 
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="write synthetic blurred frames + events + ground truth",
                               description="Write synthetic blur + event sequences (one, or the benchmark suite).")

@@ -35,6 +35,7 @@ from motiongs.sim.trajectory import CameraPath
 
 RENDER_BATCH_BYTES = 64 << 20  # renders per launch: about this much float32 RGB
 MOTION_PROBES = 16  # trajectory samples per frame interval for the motion bound
+SAME_TIME_S = 1e-9  # a render this close to the last one in time is the same render (no events)
 
 
 def frame_times(p: SimParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # [F] t_start, t_mid, t_end
@@ -134,7 +135,7 @@ def _generate(params: SimParams, root: Path, device: torch.device, progress, nam
             for j, t in enumerate(chunk):
                 if esim.ref is None:
                     esim.reset(L[j], t)
-                elif t > esim.last_t:  # an exposure as long as the frame interval starts where the last ended
+                elif abs(t - esim.last_t) > SAME_TIME_S:  # exposure = 1/fps: it starts where the last ended
                     step_events.append(esim.step(L[j], t))
         events.append(_collect(step_events, esim, noise_rng, chunk_t0, esim.last_t))
         blurred = (acc / n_exp).float().clamp_(0.0, 1.0).cpu().numpy()

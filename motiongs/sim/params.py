@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 
 import yaml
@@ -132,8 +133,6 @@ def load_params(path: str | Path | None = None, overrides: dict | None = None) -
 def suite_sequences(suite: str | Path = "suite") -> list[tuple[str, Path]]:
     """(name, YAML) of each sequence of a suite list: a shipped one (``suite``, ``suite_severe``: files
     of configs/benchmark/) or a YAML file of one's own, whose sequences are YAMLs beside it."""
-    from importlib import resources
-
     own = Path(suite)
     shipped = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
     path = own if own.is_file() else shipped / f"{suite}.yaml"
