@@ -208,7 +208,8 @@ def report(names: list[str], args, status: dict) -> str:
             per_variant[v].append(m)
             finished[v][name] = m
             # why a finished run has no PSNR (e.g. no eval frame under fast motion) goes in its status
-            st = "; ".join([st] * bool(st) + [x for x in m.get("messages", []) if x.startswith("image metrics skipped")])
+            skipped = [x for x in m.get("messages", []) if x.startswith("image metrics skipped")]
+            st = "; ".join([st] * bool(st) + skipped)
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
                          f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "
@@ -292,7 +293,8 @@ def main(argv=None) -> int:
     if missing and args.generate and not args.report_only:
         dev = "cpu" if args.device == "auto" else args.device
         subprocess.run([sys.executable, "-m", "motiongs.cli", "simulate", str(args.suite_dir), "--suite",
-                        "--suite-list", str(args.suite_list), "--device", dev], check=False, timeout=max(1.0, deadline - time.time()))
+                        "--suite-list", str(args.suite_list), "--device", dev], check=False,
+                       timeout=max(1.0, deadline - time.time()))
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant), in sequence order
