@@ -1,10 +1,6 @@
 """`motiongs simulate`: arguments, errors, the benchmark suite configs, the cached demo sequence."""
 
-from importlib import resources
-from pathlib import Path
-
 import pytest
-import yaml
 
 from motiongs.cli import main
 from motiongs.data.sequence import read_sequence
@@ -52,8 +48,7 @@ def test_list_scenes(capsys):
 
 
 def test_suite_configs():
-    folder = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
-    names = yaml.safe_load((folder / "suite.yaml").read_text())["sequences"]
+    names = [n for n, _ in suite_sequences("suite")]
     assert len(names) >= 5
     combos = set()
     for n in names:
@@ -114,8 +109,7 @@ def test_demo_sequence_is_cached(tmp_path, monkeypatch, device):
 
 
 def test_suite_writes_every_sequence(tmp_path, capsys, device):
-    folder = Path(str(resources.files("motiongs.configs").joinpath("benchmark")))
-    names = yaml.safe_load((folder / "suite.yaml").read_text())["sequences"]
+    names = [n for n, _ in suite_sequences("suite")]
     assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", str(device),
                  "--set", "scene.texture_size=8", "--set", "camera.min_subframes=4"]) == 0
     for n in names:
