@@ -4,6 +4,7 @@
 import pytest
 import torch
 
+from motiongs import lie
 from motiongs.gaussians import GaussianMap
 from motiongs.slam.config import load_config
 from motiongs.slam.mapper import Keyframe, Mapper
@@ -119,8 +120,8 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
     def loss_terms():
         renders, meta = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
                                                   mapper.height, mapper.cfg)
-        photo, rest = mapper._keyframe_loss(kf, renders[0])
-        return photo, rest, meta["means2d"]
+        photo, event, shape = mapper._keyframe_loss(kf, renders[0])
+        return photo, event + shape, meta["means2d"]
 
     photo, rest, means2d = loss_terms()
     assert float(rest.detach()) > 0
@@ -135,6 +136,43 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
         torch.testing.assert_close(mapper._backward(photo, rest, [means2d])[0], expected, **tol)
         for p, g in zip(params, g_params):  # the optimiser steps on the whole loss either way
             torch.testing.assert_close(p.grad, g, **tol)
+
+
+def test_event_moves_poses_gives_l_li_to_the_exposure_poses_and_not_to_the_gaussians(tmp_path, device):
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", "mapping.event_moves=poses"]), device)
+    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    mapper, kf = slam.mapper, slam.mapper.keyframes[0]
+    # motion inside the exposure: with T_start = T_end every sub-frame is the same view, and L_LI's
+    # gradient to a Gaussian cancels between the sub-frames it differences
+    kf.base[1] = lie.se3_exp(torch.tensor([0.02, -0.01, 0.0, 0.01, 0.03, 0.0], device=kf.base.device))
+    params = list(mapper.gmap.params.values())
+
+    def terms():
+        renders, meta = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
+                                                  mapper.height, mapper.cfg)
+        return (*mapper._keyframe_loss(kf, renders[0]), meta["means2d"])
+
+    photo, event, shape, _ = terms()
+    assert float(event.detach()) > 0
+    g_photo = torch.autograd.grad(photo + shape, params, retain_graph=True)
+    g_full = torch.autograd.grad(photo + event + shape, [*params, kf.omega])
+    photo, event, shape, means2d = terms()
+    mapper.opt.zero_grad(set_to_none=True)
+    mapper._event_to_poses(event, [kf], [kf])
+    mapper._backward(photo, shape, [means2d])
+    tol = dict(rtol=1e-4, atol=1e-7)  # CUDA atomics may sum in another order
+    for p, g in zip(params, g_photo):
+        torch.testing.assert_close(p.grad, g, **tol)  # the Gaussians see no L_LI
+    assert any(not torch.allclose(g, g_all, rtol=0.1, atol=1e-9) for g, g_all in zip(g_photo, g_full))
+    torch.testing.assert_close(kf.omega.grad, g_full[-1], **tol)  # the exposure end pose gets all of it
+    assert float(kf.omega.grad[1].abs().sum()) > 0
 
 
 def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_path, device):
@@ -152,7 +190,7 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     def ba_rest():
         renders, _ = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
                                                mapper.height, mapper.cfg)
-        return float(mapper._keyframe_loss(kf, renders[0])[1].detach())
+        return float(sum(mapper._keyframe_loss(kf, renders[0])[1:]).detach())
 
     def tracking_loss():
         vs, ve = kf.viewmats(mapper.cfg)

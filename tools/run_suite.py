@@ -46,6 +46,9 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # loss (docs/results.md section 1, eleventh session: the event term costs the map at the true poses)
     "A2-track": ("ablation/a2.yaml", ["loss.event_in_mapping=false"]),
     "A5-track": ("ablation/a5.yaml", ["loss.event_in_mapping=false"]),
+    # L_LI in the window BA moves the keyframes' exposure poses only, not the Gaussians (mapping.event_moves)
+    "A2-bapose": ("ablation/a2.yaml", ["mapping.event_moves=poses"]),
+    "A5-bapose": ("ablation/a5.yaml", ["mapping.event_moves=poses"]),
     # L_LI in the tracker moves only the motion inside the exposure (tracking.event_moves, section 5)
     "A2-span": ("ablation/a2.yaml", ["tracking.event_moves=span"]),
     "A5-span": ("ablation/a5.yaml", ["tracking.event_moves=span"]),
@@ -62,6 +65,7 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)",
           "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
           "A2-track": "A2, L_LI in tracking only", "A5-track": "A5, L_LI in tracking only",
+          "A2-bapose": "A2, L_LI moves the BA's poses only", "A5-bapose": "A5, L_LI moves the BA's poses only",
           "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only",
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
           "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution"}

@@ -192,6 +192,12 @@ class MappingConfig:
     # densify_grad against 2 % from L_photo), at a second backward pass in the event variants. Off:
     # on the CPU run measured it cut the map by a fifth and changed PSNR by -0.3 dB (docs/results.md)
     densify_on_photometric: bool = False
+    # what lambda_evt L_LI may move in the window BA: "all" = the Gaussians and the keyframes' exposure
+    # poses (eq. 13 as written); "poses" = only the poses (and the learnt blur streak), the Gaussians
+    # fitting the photometric term alone. At the true poses L_LI costs the map 2.2 dB on office_severe
+    # (it pulls the map's contrast towards the events'), yet it holds the keyframes' motion inside the
+    # exposure, which the photometric term leaves loose (docs/results.md section 1, eleventh session)
+    event_moves: str = "all"
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
     pose_lr_scale: float = 0.5  # window BA pose lr = this x the tracking lr
@@ -360,6 +366,7 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),
         (cfg.tracking.event_moves in ("exposure", "span"), "tracking.event_moves must be 'exposure' or 'span'"),
+        (cfg.mapping.event_moves in ("all", "poses"), "mapping.event_moves must be 'all' or 'poses'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,

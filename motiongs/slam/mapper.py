@@ -189,15 +189,20 @@ class Mapper:
                 self.opt.zero_grad(set_to_none=True)
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
-                photo, rest = 0.0, cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
+                photo, event, rest = 0.0, 0.0, cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
                 # every selected keyframe's sub-frames in one rasterizer call
                 renders, meta = exposure.render_exposures(self.gmap, [self._exposure(kf) for kf in selection],
                                                           self.K, self.width, self.height, cfg)
                 for kf, result in zip(selection, renders):
-                    p, r = self._keyframe_loss(kf, result)
-                    photo, rest = photo + p / len(selection), rest + r / len(selection)
+                    p, e, r = self._keyframe_loss(kf, result)
+                    n = len(selection)
+                    photo, event, rest = photo + p / n, event + e / n, rest + r / n
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
+                if m.event_moves == "poses":
+                    self._event_to_poses(event, pose_kfs, selection)
+                else:
+                    rest = rest + event
                 grad2d = self._backward(photo, rest, exposure.screen_means(meta))
                 self.opt.step()
                 if pose_opt is not None:
@@ -278,6 +283,16 @@ class Mapper:
             kf.ctx_version = self.version
         return vs, ve, kf.ctx
 
+    @staticmethod
+    def _event_to_poses(event: torch.Tensor | float, pose_kfs: list[Keyframe], selection: list[Keyframe]) -> None:
+        """mapping.event_moves = poses: lambda_evt L_LI's gradient into the exposure poses of ``pose_kfs``
+        and the selected keyframes' learnt streaks only (the Gaussians see none of it). Runs before the main
+        backward, so it keeps the graph; with nothing to move (the final refinement) it is skipped."""
+        leaves = [t for kf in pose_kfs for t in (kf.rho, kf.omega)]
+        leaves += [kf.ctx.streak for kf in selection if kf.ctx.streak is not None and kf.ctx.streak.requires_grad]
+        if leaves and isinstance(event, torch.Tensor) and event.requires_grad:
+            event.backward(inputs=leaves, retain_graph=True)
+
     def _backward(self, photo: torch.Tensor, rest: torch.Tensor,
                   means2d: list[torch.Tensor]) -> list[torch.Tensor] | None:
         """Gradients of photo + rest into every parameter; returns the screen-space gradients (one [C, N, 2]
@@ -290,7 +305,9 @@ class Mapper:
         for m in means2d:
             m.retain_grad()
         # a second backward pass only where another term reaches the image (L_LI)
-        if self.cfg.mapping.densify_on_photometric and self.cfg.method.uses_events and self.cfg.loss.event_in_mapping:
+        cfg = self.cfg
+        if (cfg.mapping.densify_on_photometric and cfg.method.uses_events and cfg.loss.event_in_mapping
+                and cfg.mapping.event_moves == "all"):
             photo.backward(retain_graph=True)
             grads = [_grad_or_zeros(m).clone() for m in means2d]
             rest.backward()
@@ -298,9 +315,9 @@ class Mapper:
         (photo + rest).backward()
         return [_grad_or_zeros(m) for m in means2d]
 
-    def _keyframe_loss(self, kf: Keyframe, result) -> tuple[torch.Tensor, torch.Tensor]:
+    def _keyframe_loss(self, kf: Keyframe, result) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender), as
-        (lambda_photo L_photo, the event terms lambda_evt L_LI + lambda_shape L_shape)."""
+        (lambda_photo L_photo, lambda_evt L_LI, lambda_shape L_shape); absent terms are zeros."""
         cfg = self.cfg
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         if kf.weight is None:  # the image never changes
@@ -308,12 +325,10 @@ class Mapper:
         weight = kf.weight
         photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
         terms = exposure.event_terms(result, kf.ctx, cfg, kf.image, event=cfg.loss.event_in_mapping)
-        rest = photo.new_zeros(())
-        if "event" in terms:
-            rest = rest + cfg.loss.lambda_evt * terms["event"]
-        if "shape" in terms:
-            rest = rest + cfg.loss.lambda_shape * terms["shape"]
-        return photo, rest
+        zero = photo.new_zeros(())
+        event = cfg.loss.lambda_evt * terms["event"] if "event" in terms else zero
+        shape = cfg.loss.lambda_shape * terms["shape"] if "shape" in terms else zero
+        return photo, event, shape
 
     def _accumulate_densify_stats(self, g: torch.Tensor, radii: torch.Tensor, blocks: list[list[slice]]) -> None:
         """Screen-space mean gradients ``g`` [C, N, 2] (working pixels) in 3DGS' normalisation (pixels
