@@ -24,5 +24,11 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
 
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
+    assert result["motion"]["n_frames"] == 2  # keyframes 2 and 3 at the truth: their motion is the truth's
+    assert result["motion"]["rot_err_deg_median"] < 1e-3
+    cfg.mapping.pose_window = 3  # from the mid pose, the BA moves the exposure poses
+    moved = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
+                              start="mid")
+    assert moved["motion"]["rot_ratio_median"] is not None and moved["motion"]["rot_err_deg_median"] > 0
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2
     assert "outside" in capsys.readouterr().err

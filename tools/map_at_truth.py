@@ -5,6 +5,11 @@ loss (A1: photometric; A2: + lambda_evt L_LI; ...), then scored by PSNR at the t
 poses of frames that are not keyframes, against the sharp ground truth at the working resolution.
 No tracking, so a PSNR difference between variants is the map's alone.
 
+``--start mid`` asks what the window BA recovers by itself: every keyframe after the first starts with
+both exposure poses at the true MID pose (no motion inside the exposure known) and, with
+``--set mapping.pose_window=3``, the BA moves them; the motion it finds inside the keyframes' exposures
+is scored against the truth (motiongs.eval.exposure_motion) next to the PSNR.
+
     python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
         --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
 
@@ -22,8 +27,9 @@ import numpy as np
 import torch
 
 from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
-from motiongs.eval.exposure_motion import true_exposure_c2w
+from motiongs.eval.exposure_motion import exposure_motion, true_exposure_c2w
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
@@ -39,9 +45,13 @@ def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
-                 log=print, out: Path | None = None) -> dict:
-    """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, ...}.
-    ``out``: a folder for OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame)."""
+                 log=print, out: Path | None = None, start: str = "truth") -> dict:
+    """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
+    keyframes' (after the first) exposure motion against the truth, ...}. ``out``: a folder for
+    OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
+    or "mid" (keyframes after the first start with both exposure poses at the true mid pose)."""
+    if start not in ("truth", "mid"):
+        raise ValueError(f"start must be 'truth' or 'mid', not {start!r}")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
     if bad:
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
@@ -54,6 +64,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
             mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
         else:
+            if start == "mid":
+                vs = ve = exposure.mid_pose(vs, ve)
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
                                 torch.zeros(2, device=device), visible, depth=slam.depth(i))
@@ -73,7 +85,19 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
                 out.mkdir(parents=True, exist_ok=True)
                 np.savez(out / f"frame_{i:04d}.npz", render=render[..., :3].float().cpu().numpy(), gt=gt.numpy())
     return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg)}
+
+
+def keyframe_motion(seq, mapper, cfg) -> dict | None:
+    """The motion inside the exposures of the keyframes after the first (the gauge), as the BA left them,
+    against the truth (metric: the map is seeded from the true depth, scale 1); None with one keyframe."""
+    kfs = mapper.keyframes[1:]
+    if not kfs:
+        return None
+    c2w = [[torch.linalg.inv(v.detach().double().cpu()).numpy() for v in kf.viewmats(cfg)] for kf in kfs]
+    starts = Trajectory(np.array([kf.t_start for kf in kfs]), np.stack([c[0] for c in c2w]))
+    ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))
+    return exposure_motion(starts, ends, seq.groundtruth, 1.0)
 
 
 def main(argv=None) -> int:
@@ -86,19 +110,27 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     p.add_argument("--device", default="auto")
     p.add_argument("--out", type=Path, default=None, help="folder for the scored frames' render and gt (.npz)")
+    p.add_argument("--start", choices=("truth", "mid"), default="truth",
+                   help="keyframes after the first start at the true exposure poses, or both at the true mid pose")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
         keyframes = [int(v) for v in args.keyframes.split(",")]
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
-                              eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out)
+                              eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out,
+                              start=args.start)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     per = "  ".join(f"{i}: {v:.2f}" for i, v in result["psnr"].items())
     print(f"{args.config} {args.set or ''}: PSNR at the true poses {result['mean']:.2f} dB ({per}); "
           f"{result['gaussians']} Gaussians, {result['seconds']:.0f} s")
+    mo = result["motion"]
+    if mo is not None and mo["rot_err_deg_median"] is not None:
+        print(f"keyframes' exposure motion (medians, {mo['n_frames']}): rotation {mo['rot_err_deg_median']:.3f} deg "
+              f"off of {mo['rot_gt_deg_median']:.3f} (ratio {mo['rot_ratio_median']:.2f}); translation ratio "
+              f"{mo['trans_ratio_median']:.2f}, cos {mo['trans_cos_median']:.2f} of {mo['trans_gt_cm_median']:.2f} cm")
     return 0
 
 
