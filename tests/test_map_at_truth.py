@@ -1,5 +1,6 @@
 """tools/map_at_truth.py: the mapper alone at a simulated sequence's true exposure poses."""
 
+import torch
 from conftest import load_tool
 
 from motiongs.cli import main as motiongs_main
@@ -30,5 +31,14 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     moved = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                               start="mid")
     assert moved["motion"]["rot_ratio_median"] is not None and moved["motion"]["rot_err_deg_median"] > 0
+    seq = read_sequence(seq_dir)
+    vs, ve = tool.true_viewmats(seq, 3)
+    cs, ce = tool.start_poses(seq, 3, vs, ve, "velocity")  # the true mid pose, a constant-velocity span
+    from motiongs.slam import exposure
+
+    torch.testing.assert_close(exposure.mid_pose(cs, ce), exposure.mid_pose(vs, ve), rtol=0, atol=1e-5)
+    assert float((ce - cs).abs().max()) > 1e-4
+    assert tool.main([str(seq_dir), "--keyframes", "0,1", "--start", "velocity", "--device", str(device)]) == 2
+    assert "two frames before" in capsys.readouterr().err
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2
     assert "outside" in capsys.readouterr().err

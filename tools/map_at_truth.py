@@ -8,7 +8,10 @@ No tracking, so a PSNR difference between variants is the map's alone.
 ``--start mid`` asks what the window BA recovers by itself: every keyframe after the first starts with
 both exposure poses at the true MID pose (no motion inside the exposure known) and, with
 ``--set mapping.pose_window=3``, the BA moves them; the motion it finds inside the keyframes' exposures
-is scored against the truth (motiongs.eval.exposure_motion) next to the PSNR.
+is scored against the truth (motiongs.eval.exposure_motion) next to the PSNR. At zero span the
+photometric term has no gradient to open it (the blurred render is even in the span), so ``--start
+velocity`` starts them as a tracker would: at the true mid pose with the span of a constant velocity
+through the two frames before (their true poses, `tracker.predict`).
 
     python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
         --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
@@ -26,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from motiongs import lie
 from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
@@ -35,6 +39,7 @@ from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
+from motiongs.slam.tracker import predict
 from motiongs.warp_bridge import resolve_device
 
 
@@ -44,14 +49,33 @@ def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     return vs, ve
 
 
+STARTS = ("truth", "mid", "velocity")
+
+
+def start_poses(seq, i: int, vs: torch.Tensor, ve: torch.Tensor, start: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """Keyframe i's initial exposure poses: both at the true mid pose of (vs, ve) [4, 4] ("mid"), or
+    about it with the span that a constant velocity through the true poses of frames i-2, i-1 predicts."""
+    mid = exposure.mid_pose(vs, ve)
+    if start == "mid":
+        return mid, mid
+    f = seq.frames[i]
+    prev = [(*true_viewmats(seq, j), seq.frames[j].t_start, seq.frames[j].t_end) for j in (i - 2, i - 1)]
+    ps, pe = predict(prev, f.t_start, f.t_end, blur_model=True)
+    half = 0.5 * lie.se3_log(pe @ lie.se3_inverse(ps))  # [6] half the predicted span, left twist
+    return lie.se3_exp(-half) @ mid, lie.se3_exp(half) @ mid
+
+
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
                  log=print, out: Path | None = None, start: str = "truth") -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
     keyframes' (after the first) exposure motion against the truth, ...}. ``out``: a folder for
     OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
-    or "mid" (keyframes after the first start with both exposure poses at the true mid pose)."""
-    if start not in ("truth", "mid"):
-        raise ValueError(f"start must be 'truth' or 'mid', not {start!r}")
+    or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
+    "velocity" (at the true mid pose, the span of a constant velocity through the two frames before)."""
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
+    if start == "velocity" and min(keyframes[1:], default=2) < 2:
+        raise MotionGSError(f"{seq.root}: --start velocity needs two frames before every keyframe after the first")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
     if bad:
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
@@ -64,8 +88,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
             mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
         else:
-            if start == "mid":
-                vs = ve = exposure.mid_pose(vs, ve)
+            if start != "truth":
+                vs, ve = start_poses(seq, i, vs, ve, start)
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
                                 torch.zeros(2, device=device), visible, depth=slam.depth(i))
@@ -110,8 +134,9 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")
     p.add_argument("--device", default="auto")
     p.add_argument("--out", type=Path, default=None, help="folder for the scored frames' render and gt (.npz)")
-    p.add_argument("--start", choices=("truth", "mid"), default="truth",
-                   help="keyframes after the first start at the true exposure poses, or both at the true mid pose")
+    p.add_argument("--start", choices=STARTS, default="truth",
+                   help="keyframes after the first start at the true exposure poses, both at the true mid pose, "
+                        "or at it with a constant-velocity span")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
