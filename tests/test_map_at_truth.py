@@ -26,7 +26,7 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
     assert result["motion"]["n_frames"] == 2  # keyframes 2 and 3 at the truth: their motion is the truth's
-    assert result["motion"]["rot_err_deg_median"] < 1e-3
+    assert result["motion"]["rot_err_deg_median"] < 1e-3 and result["motion"]["mid_cm_median"] < 1e-3
     cfg.mapping.pose_window = 3  # from the mid pose, the BA moves the exposure poses
     moved = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                               start="mid")
@@ -38,6 +38,10 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
 
     torch.testing.assert_close(exposure.mid_pose(cs, ce), exposure.mid_pose(vs, ve), rtol=0, atol=1e-5)
     assert float((ce - cs).abs().max()) > 1e-4
+    assert tool.main([str(seq_dir), "--keyframes", "0,2,3", "--eval-frames", "1", "--iters", "2", "--start", "velocity",
+                      "--set", "mapping.pose_window=3", "--set", "mapping.final_refine_iters=1",
+                      "--device", str(device)]) == 0
+    assert "mid pose" in capsys.readouterr().out
     assert tool.main([str(seq_dir), "--keyframes", "0,1", "--start", "velocity", "--device", str(device)]) == 2
     assert "two frames before" in capsys.readouterr().err
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2

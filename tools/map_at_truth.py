@@ -121,7 +121,16 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
     c2w = [[torch.linalg.inv(v.detach().double().cpu()).numpy() for v in kf.viewmats(cfg)] for kf in kfs]
     starts = Trajectory(np.array([kf.t_start for kf in kfs]), np.stack([c[0] for c in c2w]))
     ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))
-    return exposure_motion(starts, ends, seq.groundtruth, 1.0)
+    motion = exposure_motion(starts, ends, seq.groundtruth, 1.0)
+    # where the exposures lie: the mid pose against the true mid pose (the BA's drift from the truth)
+    mid_err = [], []
+    for kf in kfs:
+        est = torch.linalg.inv(exposure.mid_pose(*kf.viewmats(cfg)).detach().double().cpu())
+        true = torch.linalg.inv(exposure.mid_pose(*true_viewmats(seq, kf.frame_index)).double())
+        mid_err[0].append(100.0 * float((est[:3, 3] - true[:3, 3]).norm()))
+        mid_err[1].append(float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
+    motion["mid_cm_median"], motion["mid_deg_median"] = float(np.median(mid_err[0])), float(np.median(mid_err[1]))
+    return motion
 
 
 def main(argv=None) -> int:
@@ -155,7 +164,8 @@ def main(argv=None) -> int:
     if mo is not None and mo["rot_err_deg_median"] is not None:
         print(f"keyframes' exposure motion (medians, {mo['n_frames']}): rotation {mo['rot_err_deg_median']:.3f} deg "
               f"off of {mo['rot_gt_deg_median']:.3f} (ratio {mo['rot_ratio_median']:.2f}); translation ratio "
-              f"{mo['trans_ratio_median']:.2f}, cos {mo['trans_cos_median']:.2f} of {mo['trans_gt_cm_median']:.2f} cm")
+              f"{mo['trans_ratio_median']:.2f}, cos {mo['trans_cos_median']:.2f} of {mo['trans_gt_cm_median']:.2f} cm; "
+              f"mid pose {mo['mid_cm_median']:.2f} cm / {mo['mid_deg_median']:.3f} deg off")
     return 0
 
 
