@@ -161,7 +161,8 @@ def main(argv=None) -> int:
     print(f"{args.config} {args.set or ''}: PSNR at the true poses {result['mean']:.2f} dB ({per}); "
           f"{result['gaussians']} Gaussians, {result['seconds']:.0f} s")
     mo = result["motion"]
-    if mo is not None and mo["rot_err_deg_median"] is not None:
+    keys = ("rot_err_deg_median", "rot_ratio_median", "trans_ratio_median", "trans_cos_median")
+    if mo is not None and all(mo[k] is not None for k in keys):  # None: no measurable true motion
         print(f"keyframes' exposure motion (medians, {mo['n_frames']}): rotation {mo['rot_err_deg_median']:.3f} deg "
               f"off of {mo['rot_gt_deg_median']:.3f} (ratio {mo['rot_ratio_median']:.2f}); translation ratio "
               f"{mo['trans_ratio_median']:.2f}, cos {mo['trans_cos_median']:.2f} of {mo['trans_gt_cm_median']:.2f} cm; "
