@@ -118,14 +118,15 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
     kfs = mapper.keyframes[1:]
     if not kfs:
         return None
-    c2w = [[torch.linalg.inv(v.detach().double().cpu()).numpy() for v in kf.viewmats(cfg)] for kf in kfs]
+    views = [[v.detach().double().cpu() for v in kf.viewmats(cfg)] for kf in kfs]  # world-to-camera pairs
+    c2w = [[torch.linalg.inv(v).numpy() for v in pair] for pair in views]
     starts = Trajectory(np.array([kf.t_start for kf in kfs]), np.stack([c[0] for c in c2w]))
     ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))
     motion = exposure_motion(starts, ends, seq.groundtruth, 1.0)
     # where the exposures lie: the mid pose against the true mid pose (the BA's drift from the truth)
     mid_err = [], []
-    for kf in kfs:
-        est = torch.linalg.inv(exposure.mid_pose(*kf.viewmats(cfg)).detach().double().cpu())
+    for kf, pair in zip(kfs, views):
+        est = torch.linalg.inv(exposure.mid_pose(*pair))
         true = torch.linalg.inv(exposure.mid_pose(*true_viewmats(seq, kf.frame_index)).double())
         mid_err[0].append(100.0 * float((est[:3, 3] - true[:3, 3]).norm()))
         mid_err[1].append(float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)

@@ -193,9 +193,9 @@ class Mapper:
                 # every selected keyframe's sub-frames in one rasterizer call
                 renders, meta = exposure.render_exposures(self.gmap, [self._exposure(kf) for kf in selection],
                                                           self.K, self.width, self.height, cfg)
+                n = len(selection)
                 for kf, result in zip(selection, renders):
                     p, e, r = self._keyframe_loss(kf, result)
-                    n = len(selection)
                     photo, event, rest = photo + p / n, event + e / n, rest + r / n
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
