@@ -304,3 +304,76 @@ def test_the_event_camera_sees_what_the_kept_source_pixels_see(rng, device, s):
     plain = render(K_work, w // s, h // s)
     torch.testing.assert_close(seen, kept, rtol=0, atol=2e-5)
     assert (plain - kept).abs().max() > 100 * (seen - kept).abs().max()
+
+
+@pytest.mark.parametrize("window", ["interval", "events"])
+def test_fitted_gain_makes_the_loss_blind_to_contrast_not_to_motion(device, window):
+    """events.li_gain = fitted: the log-linear ramp's events fit a ramp 1.5x (or 0.7x) too steep as well
+    as the true one (the per-exposure threshold absorbs the contrast), which the fixed threshold does
+    not; a wrong position of the moving texture still costs (the gain does not absorb motion)."""
+    times = torch.linspace(0, 1, 5, dtype=torch.float64)
+    t_ev = np.array([1, 2, 3]) / 3.5
+    stream = EventStream.from_arrays(np.full(3, 2, np.int32), np.full(3, 1, np.int32), t_ev, np.ones(3, np.int8), W, H)
+    fixed = EventConfig(li_window="events", no_event_weight=0.0)
+    fitted = EventConfig(li_window="events", no_event_weight=0.0, li_gain="fitted")
+
+    def ramp_loss(a, cfg):
+        img = torch.full((5, H, W, 1), 0.3, dtype=torch.float64)
+        img[:, 1, 2, 0] = torch.exp(math.log(0.3) + a * 3.5 * THETA * times) - cfg.log_eps
+        return event_loss(img.to(device), times.to(device), stream, 0.0, 1.0, THETA, cfg).item()
+
+    if window == "events":
+        assert ramp_loss(1.5, fixed) > 1e-4 and ramp_loss(0.7, fixed) > 1e-4
+        assert max(ramp_loss(a, fitted) for a in (0.7, 1.0, 1.5)) < 1e-9
+    cfg = EventConfig(li_window=window, li_gain="fitted")
+    ev = {k: v.to(device) for k, v in esim_events(sine_scene(0.0)).items()}
+    times9 = torch.linspace(0, 1, 9, dtype=torch.float64)
+    loss = lambda s: event_loss(sine_scene(s, times=times9).to(device), times9.float().to(device), ev, 0.0, 1.0,
+                                THETA, cfg).item()
+    vals = {s: loss(s) for s in (0.0, 1.0, 2.0, -1.0, -2.0)}
+    assert vals[0.0] < vals[1.0] < vals[2.0] and vals[0.0] < vals[-1.0] < vals[-2.0]
+
+
+@pytest.mark.parametrize("window", ["interval", "cumulative", "events"])
+def test_fitted_gain_is_the_fixed_loss_at_the_fitted_threshold(device, rng, window):
+    """The fitted form equals L_LI at theta / g with g the least-squares gain (float64 oracle below),
+    in value and in gradient (g carries no gradient); g is clamped to li_gain_bounds."""
+    from motiongs.events.loss import _at_times, exposure_pairs, fitted_gain
+
+    image = sine_scene(0.0)
+    ev = {k: v.to(device) for k, v in esim_events(image).items()}
+    times = torch.tensor([0.0, 0.3, 0.55, 1.0], dtype=torch.float64, device=device)
+    # renders of the scene with a random contrast and noise: the gain to fit is not 1
+    a_true = 0.6 + 0.8 * torch.rand((), generator=rng, dtype=torch.float64)
+    log0 = torch.log(1e-3 + image(0.0))
+    logs = torch.stack([log0 + a_true * (torch.log(1e-3 + image(t)) - log0) for t in times.tolist()])
+    frames = (torch.exp(logs)[..., None].expand(-1, -1, -1, 3)
+              * (1 + 0.05 * torch.rand(*logs.shape, 3, generator=rng, dtype=torch.float64))).to(device)
+    n, h, w = frames.shape[:3]
+    cfg = EventConfig(li_window=window, li_gain="fitted", li_gain_bounds=(0.05, 20.0))
+    log_y = torch.log(cfg.log_eps + luminance(frames))
+    if window == "events":  # the oracle: sum(p c) / sum(c^2) over the pairs
+        pairs = exposure_pairs(ev, 0.0, 1.0, h, w, device)
+        flat = log_y.reshape(n, h * w)
+        c = (_at_times(flat, times, pairs.pixel, pairs.t1) - _at_times(flat, times, pairs.pixel, pairs.t0)) / THETA
+        e = pairs.polarity.double()
+    else:  # over the bins with events
+        sums, counts = event_frames(ev, times, h, w)
+        sums, counts = sums.double(), counts.double()
+        dl = (log_y[1:] - (log_y[:1] if window == "cumulative" else log_y[:-1])) / THETA
+        if window == "cumulative":
+            sums, counts = sums.cumsum(0), counts.cumsum(0)
+        c, e = dl[counts > 0], sums[counts > 0]
+    g = float((e * c).sum() / (c * c).sum())
+    assert 0.05 < g < 20.0
+    a = frames.clone().requires_grad_(True)
+    b = frames.clone().requires_grad_(True)
+    got = event_loss(a, times, ev, 0.0, 1.0, THETA, cfg)
+    want = event_loss(b, times, ev, 0.0, 1.0, THETA / g, EventConfig(li_window=window))
+    got.backward()
+    want.backward()
+    assert got.item() == pytest.approx(want.item(), rel=1e-9)
+    torch.testing.assert_close(a.grad, b.grad, rtol=1e-7, atol=1e-12)
+    # the bounds clamp it; no predicted change at all keeps the stated threshold
+    assert fitted_gain(e, c, (0.25, 0.5)).item() == pytest.approx(min(max(g, 0.25), 0.5))
+    assert fitted_gain(e, 0.0 * c, (0.25, 4.0)).item() == 1.0

@@ -22,6 +22,14 @@ moving 1-2 px in the exposure: the loss is lowest for a log-contrast change 1.4-
 bins). Over windows from t_0 the quantisation error stays within one event and does not pile up;
 between two events of a pixel there is none (in the ideal sensor model), which costs the first event
 of each pixel in the exposure (no earlier one to pair with).
+
+``events.li_gain: fitted`` scales the predicted changes by the gain g that fits them to the events
+best in least squares, per exposure (g = sum(E c) / sum(c^2) over the compared terms, clamped to
+``li_gain_bounds``, no gradient): the exposure's own contrast threshold theta / g instead of the
+stated one. What L_LI then asks of the renders is where and when the log intensity changes, not by
+how much, so it cannot pull the map's contrast towards the events' (a render smoother than the
+sensor's pixel changes less than its events say: docs/results.md section 5). Real sensors' thresholds
+are rarely known to better than tens of percent.
 """
 
 from __future__ import annotations
@@ -158,6 +166,17 @@ def _at_times(values: torch.Tensor, times: torch.Tensor, pixel: torch.Tensor, t:
     return (1.0 - f) * values[k, pixel] + f * values[k + 1, pixel]
 
 
+def fitted_gain(measured: torch.Tensor, predicted: torch.Tensor, bounds: tuple[float, float]) -> torch.Tensor:
+    """The least-squares gain g of ``predicted`` [...] to ``measured`` [...] (events.li_gain: fitted),
+    clamped to ``bounds``, detached: L_LI is then scored at the exposure's best-fitting threshold and
+    its gradient does not also move the gain (at the L2 optimum the two agree to first order)."""
+    c = predicted.detach()
+    den = (c * c).sum()
+    gain = ((measured.detach().to(c) * c).sum() / den.clamp_min(1e-12)).clamp(bounds[0], bounds[1])
+    # nothing predicted to change: no gain to fit, keep the stated threshold (no host sync to ask)
+    return torch.where(den > 0, gain, torch.ones_like(gain))
+
+
 def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: float, t_end: float,
                theta: float, cfg: EventConfig, *, frames: tuple[torch.Tensor, torch.Tensor] | None = None,
                pairs: EventPairs | None = None) -> torch.Tensor:
@@ -187,13 +206,22 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
     else:
         dl = (log_y[1:] - log_y[:-1]) / theta
     with_events = counts > 0
-    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
+    fit = cfg.li_gain == "fitted"
     if cfg.li_window == "events":  # pixels' consecutive events instead of the bins with events
         if pairs is None:
             pairs = exposure_pairs(events, t_start, t_end, h, w, subframes.device)
         flat, tt = log_y.reshape(n, h * w), times.to(log_y)
         change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
-        on = charbonnier(pairs.polarity.to(log_y) - change, cfg.charbonnier_eps)
+        polarity = pairs.polarity.to(log_y)
+        if fit and change.numel() > 0:
+            gain = fitted_gain(polarity, change, cfg.li_gain_bounds)
+            change, dl = gain * change, gain * dl
+        off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
+        on = charbonnier(polarity - change, cfg.charbonnier_eps)
         return (on.sum() + cfg.no_event_weight * torch.where(with_events, 0.0, off).sum()) / sums.numel()
+    if fit:  # over the bins with events: the terms rho(E - g dl) compares
+        gain = fitted_gain(torch.where(with_events, sums, 0.0), torch.where(with_events, dl, 0.0), cfg.li_gain_bounds)
+        dl = gain * dl
+    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
     on = charbonnier(sums - dl, cfg.charbonnier_eps)
     return torch.where(with_events, on, cfg.no_event_weight * off).mean()

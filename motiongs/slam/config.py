@@ -20,6 +20,7 @@ from motiongs.errors import ConfigError
 LI_WINDOWS = ("interval", "cumulative", "events")  # EventConfig.li_window
 PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 LI_RESOLUTIONS = ("working", "sensor")  # EventConfig.li_resolution
+LI_GAINS = ("fixed", "fitted")  # EventConfig.li_gain
 
 
 @dataclass
@@ -97,6 +98,12 @@ class EventConfig:
     # scene has (docs/results.md section 5); "sensor" costs s^2 the event view's pixels. The association
     # (eqs. 3-4) stays at the working resolution. No effect at full resolution.
     li_resolution: str = "working"
+    # The threshold L_LI divides the rendered change by: "fixed" = contrast_threshold (or the
+    # sequence's), as eq. 12; "fitted" = that scaled per exposure by the least-squares gain of the
+    # predicted changes to the events, within li_gain_bounds (events/loss.py): L_LI then reads where
+    # and when the intensity changes, not how much, and cannot pull the map's contrast
+    li_gain: str = "fixed"
+    li_gain_bounds: tuple[float, float] = (0.25, 4.0)
 
 
 @dataclass
@@ -384,6 +391,9 @@ def validate(cfg: Config) -> None:
          f"events.pixel_alignment must be one of {', '.join(PIXEL_ALIGNMENTS)}"),
         (cfg.events.li_resolution in LI_RESOLUTIONS,
          f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
+        (cfg.events.li_gain in LI_GAINS, f"events.li_gain must be one of {', '.join(LI_GAINS)}"),
+        (0.0 < cfg.events.li_gain_bounds[0] <= 1.0 <= cfg.events.li_gain_bounds[1],
+         "events.li_gain_bounds must be (low, high) with 0 < low <= 1 <= high"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
          "system.device must be auto, cpu, cuda or cuda:N"),
     ]
