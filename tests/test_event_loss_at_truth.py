@@ -35,6 +35,11 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
         aligned = tool.losses_at_truth(seq, [1], downscale=2, subframes=5, device=str(device), log=lambda m: None,
                                        align=align)
         assert aligned["interval"]["truth"] != result["interval"]["truth"], align
+    # at a fitted threshold a scaled contrast is no longer told from the truth; no motion still is
+    fitted = tool.losses_at_truth(seq, [1], downscale=1, subframes=17, device=str(device), log=lambda m: None,
+                                  align="none", li_gain="fitted")["events"]
+    assert fitted["truth"] < fitted["no motion"]
+    assert abs(fitted["contrast x2.0"] - fitted["truth"]) < abs(rows["contrast x2.0"] - rows["truth"])
     with pytest.raises(DataError, match="outside"):
         tool.losses_at_truth(seq, [7], log=lambda m: None)
     (seq_dir / "meta.yaml").write_text("name: elsewhere\n")

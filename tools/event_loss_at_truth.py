@@ -28,7 +28,7 @@ from motiongs.events.loss import at_event_pixels, event_loss, exposure_frames, e
 from motiongs.events.stream import EventStream
 from motiongs.sim.generate import build_world
 from motiongs.sim.params import load_params
-from motiongs.slam.config import LI_WINDOWS, PIXEL_ALIGNMENTS, EventConfig
+from motiongs.slam.config import LI_GAINS, LI_WINDOWS, PIXEL_ALIGNMENTS, EventConfig
 
 LOG_EPS = EventConfig.log_eps  # as the simulator's
 CONTRAST_SCALES = (0.5, 0.8, 1.25, 1.6, 2.0)
@@ -97,7 +97,8 @@ def block_sum_events(e: EventStream, s: int, width: int, height: int) -> EventSt
 
 
 def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: int = 9, events: str = "slam",
-                    device: str = "cpu", log=print, align: str = "render") -> dict[str, dict[str, float]]:
+                    device: str = "cpu", log=print, align: str = "render",
+                    li_gain: str = "fixed") -> dict[str, dict[str, float]]:
     """{li_window: {candidate: L_LI averaged over ``frames``}} for a simulated sequence (module docstring)."""
     if seq.meta.get("generator") != "motiongs simulate" or "params" not in seq.meta:
         raise DataError(seq.root / "meta.yaml", "not written by `motiongs simulate` (no simulator params): "
@@ -133,7 +134,7 @@ def losses_at_truth(seq, frames: list[int], *, downscale: int = 2, subframes: in
         sums, counts = exposure_frames(stream, times, f.t_start, f.t_end, h, w, device)
         pairs = exposure_pairs(stream, f.t_start, f.t_end, h, w, device) if "events" in windows else None
         for window in windows:
-            cfg = EventConfig(li_window=window)
+            cfg = EventConfig(li_window=window, li_gain=li_gain)
             for name, img in cands.items():
                 v = event_loss(img.float(), times, None, 0.0, 1.0, theta, cfg, frames=(sums / count_scale, counts),
                                pairs=pairs)
@@ -154,20 +155,23 @@ def main(argv=None) -> int:
                    help="the SLAM's events.pixel_alignment: none (block-centred renders), sample (bilinear at "
                         "the kept event pixels), render (boxes centred on the kept event pixels; the "
                         "default, as the SLAM's)")
+    p.add_argument("--li-gain", choices=LI_GAINS, default=EventConfig.li_gain,
+                   help="events.li_gain: fixed (the sequence's threshold) or fitted (each exposure's own)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
         frames = [int(v) for v in args.frames.split(",")]
         result = losses_at_truth(read_sequence(args.sequence), frames, downscale=args.downscale,
                                  subframes=args.subframes, events=args.events, device=args.device,
-                                 align=args.pixel_alignment,
+                                 align=args.pixel_alignment, li_gain=args.li_gain,
                                  log=lambda m: print(m, flush=True))
     except (DataError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for window, rows in result.items():
         truth = rows["truth"]
-        print(f"\nL_LI, li_window={window}, events={args.events}, mean over frames {args.frames}")
+        print(f"\nL_LI, li_window={window}, li_gain={args.li_gain}, events={args.events}, "
+              f"mean over frames {args.frames}")
         print(f"  {'renders':20s} {'L_LI':>9s}  vs truth")
         for name, v in sorted(rows.items(), key=lambda kv: kv[1]):
             print(f"  {name:20s} {v:9.5f}  {100 * (v / truth - 1):+7.1f} %")

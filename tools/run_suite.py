@@ -58,6 +58,9 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # L_LI at the sensor's resolution in downscaled runs (events.li_resolution, section 1)
     "A2-sensor": ("ablation/a2.yaml", ["events.li_resolution=sensor"]),
     "A5-sensor": ("ablation/a5.yaml", ["events.li_resolution=sensor"]),
+    # L_LI at each exposure's fitted contrast threshold (events.li_gain: fitted, events/loss.py)
+    "A2-gain": ("ablation/a2.yaml", ["events.li_gain=fitted"]),
+    "A5-gain": ("ablation/a5.yaml", ["events.li_gain=fitted"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -68,7 +71,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-bapose": "A2, L_LI moves the BA's poses only", "A5-bapose": "A5, L_LI moves the BA's poses only",
           "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only",
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
-          "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution"}
+          "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution",
+          "A2-gain": "A2, L_LI at a fitted threshold", "A5-gain": "A5, L_LI at a fitted threshold"}
 REPO = Path(__file__).resolve().parents[1]
 
 
