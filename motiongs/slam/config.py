@@ -101,7 +101,9 @@ class EventConfig:
     # The threshold L_LI divides the rendered change by: "fixed" = contrast_threshold (or the
     # sequence's), as eq. 12; "fitted" = that scaled per exposure by the least-squares gain of the
     # predicted changes to the events, within li_gain_bounds (events/loss.py): L_LI then reads where
-    # and when the intensity changes, not how much, and cannot pull the map's contrast
+    # and when the intensity changes, not how much, and cannot pull the map's contrast. For sensors
+    # whose threshold is not known; on office_severe's true-depth probe it built a 0.6 dB worse map than
+    # "fixed" with the true threshold (docs/results.md section 1, thirteenth session)
     li_gain: str = "fixed"
     li_gain_bounds: tuple[float, float] = (0.25, 4.0)
 
