@@ -35,6 +35,22 @@ def test_resume_continues_from_checkpoint(tmp_path, device):
     assert state.keyframes[: len(saved["keyframes"])] == saved["keyframes"]
     assert len(second.mapper.gmap) > 0 and len(second.mapper.keyframes) == len(state.keyframes)
 
+    # nothing of the optimisation is lost: the Gaussians' Adam moments and the densification
+    # statistics come back as saved (a fresh Adam would jolt every parameter by ~lr)
+    third = SLAM(seq, cfg, device)
+    assert third._load_checkpoint(tmp_path / CHECKPOINT) == 3
+    mapper = saved["mapper"]
+    want = mapper["optimizer"]["state"]
+    got = third.mapper.opt.state_dict()["state"]
+    assert sorted(got) == sorted(want) and len(want) > 0
+    for k in want:
+        assert float(want[k]["exp_avg_sq"].abs().sum()) > 0
+        for key in ("exp_avg", "exp_avg_sq", "step"):
+            torch.testing.assert_close(torch.as_tensor(got[k][key]).cpu(), torch.as_tensor(want[k][key]).cpu())
+    accum, count = mapper["densify_stats"]
+    torch.testing.assert_close(third.mapper.gmap.grad_accum.cpu(), accum)
+    torch.testing.assert_close(third.mapper.gmap.grad_count.cpu(), count)
+
 
 def test_concurrent_mode_runs_to_the_end(tmp_path, device):
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))

@@ -369,6 +369,10 @@ class Mapper:
         return {
             "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "window": list(self.window.ids),
             "window_filled": self._window_filled,
+            # the Gaussians' Adam moments and the densification statistics: a resumed run continues the
+            # optimisation instead of restarting it (a fresh Adam moves every parameter by ~lr at once)
+            "optimizer": self.opt.state_dict() if self.opt is not None else None,
+            "densify_stats": (self.gmap.grad_accum.detach().cpu(), self.gmap.grad_count.detach().cpu()),
             "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats(self.cfg)).detach().cpu(),
                            "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
                            "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
@@ -381,6 +385,10 @@ class Mapper:
         with self.lock:
             self.gmap = GaussianMap.from_state_dict(state["gaussians"], dev)
             self.opt = self.gmap.optimizer(self._lrs())
+            if state.get("optimizer") is not None:  # checkpoints before the thirteenth session have none
+                self.opt.load_state_dict(state["optimizer"])
+            if state.get("densify_stats") is not None:
+                self.gmap.grad_accum, self.gmap.grad_count = (t.to(dev) for t in state["densify_stats"])
             self.iteration = int(state["iteration"])
             self._window_filled = bool(state.get("window_filled", False))
             self.keyframes = []
