@@ -52,6 +52,25 @@ def test_resume_continues_from_checkpoint(tmp_path, device):
     torch.testing.assert_close(third.mapper.gmap.grad_count.cpu(), count)
 
 
+def test_a_resumed_run_ends_where_the_uninterrupted_one_does(tmp_path, device):
+    """Sequential mode is deterministic and a checkpoint holds all of the optimisation's state, so a
+    run resumed from its checkpoint ends with the same poses and map as the run that went through."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    cfg = load_config("a2", TINY)
+    (tmp_path / "a").mkdir()
+    straight = SLAM(seq, cfg, device)
+    straight.run(checkpoint_dir=tmp_path / "a")
+    resumed = SLAM(seq, cfg, device)
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / CHECKPOINT).write_bytes((tmp_path / "a" / CHECKPOINT).read_bytes())  # saved at frame 3
+    resumed.run(checkpoint_dir=tmp_path / "b", resume=True)
+    assert straight.state.keyframes == resumed.state.keyframes
+    for i in range(6):
+        torch.testing.assert_close(resumed.state.records[i].viewmat_end, straight.state.records[i].viewmat_end)
+    for name, value in straight.mapper.gmap.params.items():
+        torch.testing.assert_close(resumed.mapper.gmap.params[name], value)
+
+
 def test_concurrent_mode_runs_to_the_end(tmp_path, device):
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     cfg = load_config("a1", TINY + ["system.sequential=false", "system.checkpoint_every=0"])
