@@ -213,15 +213,15 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
         flat, tt = log_y.reshape(n, h * w), times.to(log_y)
         change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
         polarity = pairs.polarity.to(log_y)
-        if fit and change.numel() > 0:
+        if fit:  # fitted on the pairs (none: g = 1)
             gain = fitted_gain(polarity, change, cfg.li_gain_bounds)
             change, dl = gain * change, gain * dl
-        off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
+    elif fit:  # fitted on the bins with events: the terms rho(E - g dl) compares
+        on_bins = lambda v: torch.where(with_events, v, 0.0)
+        dl = fitted_gain(on_bins(sums), on_bins(dl), cfg.li_gain_bounds) * dl
+    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
+    if cfg.li_window == "events":
         on = charbonnier(polarity - change, cfg.charbonnier_eps)
         return (on.sum() + cfg.no_event_weight * torch.where(with_events, 0.0, off).sum()) / sums.numel()
-    if fit:  # over the bins with events: the terms rho(E - g dl) compares
-        gain = fitted_gain(torch.where(with_events, sums, 0.0), torch.where(with_events, dl, 0.0), cfg.li_gain_bounds)
-        dl = gain * dl
-    off = charbonnier(torch.relu(dl.abs() - 1.0), cfg.charbonnier_eps)  # the hinge of event-free bins
     on = charbonnier(sums - dl, cfg.charbonnier_eps)
     return torch.where(with_events, on, cfg.no_event_weight * off).mean()

@@ -199,7 +199,7 @@ class Mapper:
                     photo, event, rest = photo + p / n, event + e / n, rest + r / n
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
-                whole = (photo + rest + event).detach()  # read once after the loop: no host sync per iteration
+                last = (photo + rest + event).detach()  # read once after the loop: no host sync per iteration
                 if m.event_moves == "poses":
                     self._event_to_poses(event, pose_kfs, selection)
                 else:
@@ -214,7 +214,6 @@ class Mapper:
                     g, radii = exposure.screen_grads(meta, grad2d)
                     self._accumulate_densify_stats(g, radii, exposure.camera_blocks(renders))
                 self.iteration += 1
-                last = whole
                 if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
                     self.densify()
         with self.lock:
