@@ -153,7 +153,8 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
 
 
 def report(r: dict, name_a: str, name_b: str) -> str:
-    lines = [f"frames {r['frames']}: A ({name_a}) {r['psnr_a']:.2f} dB, B ({name_b}) {r['psnr_b']:.2f} dB",
+    lines = [f"frames {r['frames']}, PSNR of the pooled MSE: A ({name_a}) {r['psnr_a']:.2f} dB, "
+             f"B ({name_b}) {r['psnr_b']:.2f} dB",
              f"detail gain (1 = the gt's contrast of detail): A {r['detail_gain']['a']:.3f}, "
              f"B {r['detail_gain']['b']:.3f}",
              "mean offset render - gt (RGB): A " + " ".join(f"{v:+.4f}" for v in r["offset"]["a"])
