@@ -64,6 +64,15 @@ def test_events_split_follows_the_pixels_that_fired(tmp_path, device):
     rows = tool.where_map_cost(a, b, seq=seq)["splits"]["events"]
     assert rows[0]["bin"] == "0" and rows[0]["share"] == pytest.approx(0.0, abs=1e-12)
     assert sum(row["share"] for row in rows[1:]) == pytest.approx(1.0)
+    # the sensor's finer detail: an error put where it is above its median lands in the top two quartiles
+    detail = tool.sensor_detail(seq, 1, gt.shape[:2])
+    assert detail.shape == gt.shape[:2] and (detail >= 0).all() and detail.max() > 0
+    fine = detail > np.median(detail)
+    rows = tool.where_map_cost(a, {1: (np.clip(gt + 0.2 * fine[..., None], 0, 1), gt)}, seq=seq)["splits"]
+    assert sum(row["share"] for row in rows["sensor_detail"][2:]) == pytest.approx(1.0)
+    panels = tool.write_panels(a, b, tmp_path / "png")
+    assert [p.name for p in panels] == ["where_0001.png"]
+    assert cv2.imread(str(panels[0])).shape == (gt.shape[0], 4 * gt.shape[1], 3)
 
 
 def test_bad_input_is_named(tmp_path, capsys):

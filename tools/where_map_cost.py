@@ -4,12 +4,13 @@ reference (say A1) and B the variant (say A2): the squared-error difference B - 
 frames both hold, is split by what the ground truth looks like there — edge strength (the gt's luma
 gradient) and brightness, in quartiles of the pixels — by image frequency (the error's low-pass at
 `--sigma` px and the rest), by the image border, and, with `--sequence`, by how many events the pixel
-fired in the frame's exposure. Each map's detail gain (the least-squares slope of its high-pass on the
-gt's: 1 = right contrast of detail, < 1 blurred, > 1 over-sharpened) and mean colour offset say what
-kind of error it is.
+fired in the frame's exposure and by the detail the sensor sees finer than the working resolution (the
+RMS, over each working pixel's block, of the sensor-resolution log luminance's high-pass at one working
+pixel). Each map's detail gain (the least-squares slope of its high-pass on the gt's: 1 = right
+contrast of detail, < 1 blurred, > 1 over-sharpened) and mean colour offset say what kind of error it is.
 
     python tools/map_at_truth.py SEQ --config ablation/a1.yaml --out /tmp/a1 ...   # and a2 -> /tmp/a2
-    python tools/where_map_cost.py /tmp/a1 /tmp/a2 --sequence SEQ
+    python tools/where_map_cost.py /tmp/a1 /tmp/a2 --sequence SEQ --png /tmp/where
 
 docs/results.md section 1 (fourteenth session) reports it.
 """
@@ -23,11 +24,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from motiongs.data.sequence import read_sequence
+from motiongs.data.images import save_image
+from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.errors import DataError, MotionGSError
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709, as events.loss.luminance
 QUARTILES = (0.25, 0.5, 0.75)
+LOG_EPS = 1e-3  # L = log(eps + Y), as the simulator's and L_LI's (events.log_eps)
 EVENT_BINS = (0, 1, 3, 6)  # lower ends: 0, 1-2, 3-5, 6+ events in the exposure
 
 
@@ -62,16 +65,36 @@ def edge_strength(gt: np.ndarray) -> np.ndarray:  # [H, W, 3] -> [H, W], |grad| 
     return np.hypot(gx, gy)
 
 
+def scale_of(seq, shape: tuple[int, int]) -> int:
+    """The downscale s of scored frames of ``shape`` (H, W) from the sequence's frames (as SLAM.image: //)."""
+    h, w = shape
+    s = seq.calib.width // w if w > 0 else 0
+    if s < 1 or seq.calib.width // s != w or seq.calib.height // s != h:
+        raise DataError(seq.root, f"its {seq.calib.width}x{seq.calib.height} frames do not reduce to the "
+                                  f"scored frames' {w}x{h}")
+    return s
+
+
+def sensor_detail(seq, index: int, shape: tuple[int, int]) -> np.ndarray:
+    """[H, W] the detail finer than one working pixel that the sensor's pixels see (module docstring), in
+    log luminance as the events see it."""
+    h, w = shape
+    s = scale_of(seq, shape)
+    sharp = load_sharp_image(seq, seq.frames[index])
+    if sharp is None:
+        raise DataError(seq.root, f"frame {index} has no sharp image")
+    log_y = np.log(LOG_EPS + sharp.astype(np.float64) @ LUMA)[: h * s, : w * s]
+    fine = log_y - cv2.GaussianBlur(log_y, (0, 0), float(s), borderType=cv2.BORDER_REFLECT)
+    return np.sqrt((fine.reshape(h, s, w, s) ** 2).mean(axis=(1, 3)))
+
+
 def event_counts(seq, index: int, shape: tuple[int, int]) -> np.ndarray:
     """[H, W] events each working pixel fired in frame ``index``'s exposure (the stream downscaled as the
     SLAM downscales it: one source pixel per block)."""
     h, w = shape
     if seq.events is None:
         raise DataError(seq.root, "has no events")
-    s = seq.calib.width // w
-    if s < 1 or seq.calib.width // s != w or seq.calib.height // s != h:
-        raise DataError(seq.root, f"its {seq.calib.width}x{seq.calib.height} frames are no multiple of the "
-                                  f"scored frames' {w}x{h}")
+    s = scale_of(seq, shape)
     f = seq.frames[index]
     ev = seq.events.slice(f.t_start, f.t_end).downscaled(s, w, h)
     counts = np.zeros(h * w, dtype=np.int64)
@@ -105,7 +128,7 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
     common = sorted(set(a) & set(b))
     if not common:
         raise MotionGSError(f"the two folders share no frame (A: {sorted(a)}, B: {sorted(b)})")
-    pix = {k: [] for k in ("e_a", "e_b", "edge", "luma", "border", "events")}
+    pix = {k: [] for k in ("e_a", "e_b", "edge", "luma", "border", "events", "sensor_detail")}
     freq = {"low_a": 0.0, "low_b": 0.0, "high_a": 0.0, "high_b": 0.0}
     gain, offset = {"a": [], "b": []}, {"a": [], "b": []}
     for i in common:
@@ -128,6 +151,7 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
         pix["border"].append(((np.minimum(yy, h - 1 - yy) < border) | (np.minimum(xx, w - 1 - xx) < border)).ravel())
         if seq is not None:
             pix["events"].append(event_counts(seq, i, (h, w)).ravel())
+            pix["sensor_detail"].append(sensor_detail(seq, i, (h, w)).ravel())
     cat = {k: np.concatenate(v) for k, v in pix.items() if v}
     e_a, e_b = cat["e_a"], cat["e_b"]
     delta = e_b - e_a
@@ -140,7 +164,9 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
     result["frequency"] = {"low_mse_a": freq["low_a"] / n_pix, "low_mse_b": freq["low_b"] / n_pix,
                            "high_mse_a": freq["high_a"] / n_pix, "high_mse_b": freq["high_b"] / n_pix,
                            "low_share": d_low / (d_low + d_high) if d_low + d_high != 0 else float("nan")}
-    for key in ("edge", "luma"):
+    for key in ("edge", "luma", "sensor_detail"):
+        if key not in cat:
+            continue
         labels, names = quartile_labels(cat[key])
         result["splits"][key] = split(delta, e_a, e_b, labels, names)
     result["splits"]["border"] = split(delta, e_a, e_b, cat["border"].astype(int),
@@ -150,6 +176,23 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
         names = [f"{lo}" if hi == lo + 1 else f"{lo}-{hi - 1}" for lo, hi in zip(EVENT_BINS, EVENT_BINS[1:])]
         result["splits"]["events"] = split(delta, e_a, e_b, labels, [*names, f"{EVENT_BINS[-1]}+"])
     return result
+
+
+def write_panels(a: dict, b: dict, folder: Path) -> list[Path]:
+    """FOLDER/where_<i>.png per common frame: gt | A | B (display gamma 2.2) | where B's squared error
+    exceeds A's (red) or falls below it (blue), scaled to the frame's largest difference."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in sorted(set(a) & set(b)):
+        (ra, gt), (rb, _) = a[i], b[i]
+        d = ((rb - gt) ** 2).mean(axis=2) - ((ra - gt) ** 2).mean(axis=2)
+        d = d / max(float(np.abs(d).max()), 1e-12)
+        heat = np.stack([np.clip(d, 0, 1), np.zeros_like(d), np.clip(-d, 0, 1)], axis=-1)
+        path = folder / f"where_{i:04d}.png"
+        shown = [np.clip(x, 0.0, 1.0) ** (1.0 / 2.2) for x in (gt, ra, rb)]
+        save_image(path, np.concatenate([*shown, heat], axis=1), bit_depth=8)
+        paths.append(path)
+    return paths
 
 
 def report(r: dict, name_a: str, name_b: str) -> str:
@@ -178,15 +221,18 @@ def main(argv=None) -> int:
     p.add_argument("--sequence", type=Path, default=None, help="the sequence, to split by events per pixel")
     p.add_argument("--sigma", type=float, default=2.0, help="low-pass scale in working pixels")
     p.add_argument("--border", type=int, default=8, help="width of the border band in working pixels")
+    p.add_argument("--png", type=Path, default=None, help="folder for gt | A | B | difference panels")
     args = p.parse_args(argv)
     try:
         seq = read_sequence(args.sequence) if args.sequence is not None else None
-        result = where_map_cost(read_frames(args.a), read_frames(args.b), sigma=args.sigma, border=args.border,
-                                seq=seq)
+        a, b = read_frames(args.a), read_frames(args.b)
+        result = where_map_cost(a, b, sigma=args.sigma, border=args.border, seq=seq)
     except MotionGSError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(report(result, args.a.name, args.b.name))
+    if args.png is not None:
+        print("wrote " + ", ".join(str(p) for p in write_panels(a, b, args.png)))
     return 0
 
 
