@@ -138,21 +138,24 @@ def test_densification_reads_the_photometric_gradient_and_the_step_gets_the_whol
             torch.testing.assert_close(p.grad, g, **tol)
 
 
-def test_event_moves_poses_gives_l_li_to_the_exposure_poses_and_not_to_the_gaussians(tmp_path, device):
+@pytest.mark.parametrize("moves", ["poses", "geometry"])
+def test_event_moves_gives_l_li_to_the_poses_and_what_else_it_names(tmp_path, device, moves):
+    """"poses": L_LI's gradient reaches the exposure poses and no Gaussian; "geometry": the poses and
+    every Gaussian parameter but the colour (sh_dc), which fits the photometric term alone."""
     from motiongs.data.sequence import read_sequence
     from motiongs.sim.demo import demo_sequence
     from motiongs.slam import exposure
     from motiongs.slam.system import SLAM
 
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", "mapping.event_moves=poses"]), device)
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0", f"mapping.event_moves={moves}"]), device)
     f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
     slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
     mapper, kf = slam.mapper, slam.mapper.keyframes[0]
     # motion inside the exposure: with T_start = T_end every sub-frame is the same view, and L_LI's
     # gradient to a Gaussian cancels between the sub-frames it differences
     kf.base[1] = lie.se3_exp(torch.tensor([0.02, -0.01, 0.0, 0.01, 0.03, 0.0], device=kf.base.device))
-    params = list(mapper.gmap.params.values())
+    names, params = list(mapper.gmap.params), list(mapper.gmap.params.values())
 
     def terms():
         renders, meta = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
@@ -165,12 +168,14 @@ def test_event_moves_poses_gives_l_li_to_the_exposure_poses_and_not_to_the_gauss
     g_full = torch.autograd.grad(photo + event + shape, [*params, kf.omega])
     photo, event, shape, means2d = terms()
     mapper.opt.zero_grad(set_to_none=True)
-    mapper._event_to_poses(event, [kf], [kf])
+    mapper._event_to_leaves(event, mapper._event_leaves([kf], [kf]))
     mapper._backward(photo, shape, [means2d])
     tol = dict(rtol=1e-4, atol=1e-7)  # CUDA atomics may sum in another order
-    for p, g in zip(params, g_photo):
-        torch.testing.assert_close(p.grad, g, **tol)  # the Gaussians see no L_LI
-    assert any(not torch.allclose(g, g_all, rtol=0.1, atol=1e-9) for g, g_all in zip(g_photo, g_full))
+    reached = [n for n, g, g_all in zip(names, g_photo, g_full) if not torch.allclose(g, g_all, rtol=0.1, atol=1e-9)]
+    assert {"means", "sh_dc"} <= set(reached)  # (on isotropic seeds the quaternions get no gradient)
+    for name, p, g, g_all in zip(names, params, g_photo, g_full):
+        # "poses": no Gaussian sees L_LI; "geometry": all but the colour
+        torch.testing.assert_close(p.grad, g if moves == "poses" or name == "sh_dc" else g_all, **tol)
     torch.testing.assert_close(kf.omega.grad, g_full[-1], **tol)  # the exposure end pose gets all of it
     assert float(kf.omega.grad[1].abs().sum()) > 0
 

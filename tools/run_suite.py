@@ -49,6 +49,9 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # L_LI in the window BA moves the keyframes' exposure poses only, not the Gaussians (mapping.event_moves)
     "A2-bapose": ("ablation/a2.yaml", ["mapping.event_moves=poses"]),
     "A5-bapose": ("ablation/a5.yaml", ["mapping.event_moves=poses"]),
+    # ... the poses and the Gaussians' geometry, not their colour (section 1, fourteenth session)
+    "A2-geometry": ("ablation/a2.yaml", ["mapping.event_moves=geometry"]),
+    "A5-geometry": ("ablation/a5.yaml", ["mapping.event_moves=geometry"]),
     # L_LI in the tracker moves only the motion inside the exposure (tracking.event_moves, section 5)
     "A2-span": ("ablation/a2.yaml", ["tracking.event_moves=span"]),
     "A5-span": ("ablation/a5.yaml", ["tracking.event_moves=span"]),
@@ -69,6 +72,7 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
           "A2-track": "A2, L_LI in tracking only", "A5-track": "A5, L_LI in tracking only",
           "A2-bapose": "A2, L_LI moves the BA's poses only", "A5-bapose": "A5, L_LI moves the BA's poses only",
+          "A2-geometry": "A2, L_LI moves no colour", "A5-geometry": "A5, L_LI moves no colour",
           "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only",
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
           "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution",

@@ -206,7 +206,9 @@ class MappingConfig:
     # fitting the photometric term alone (and densification reading its gradient alone). At the true
     # poses L_LI costs the map 2.2 dB on office_severe (it pulls the map's contrast towards the
     # events'), yet it holds the keyframes' motion inside the exposure, which the photometric term
-    # leaves loose (docs/results.md section 1, eleventh session)
+    # leaves loose (docs/results.md section 1, eleventh session); "geometry" = the poses and every
+    # Gaussian parameter but the colour: the events say where and when the log intensity changes, the
+    # frames what colour it has (docs/results.md section 1, fourteenth session)
     event_moves: str = "all"
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
@@ -376,7 +378,8 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),
         (cfg.tracking.event_moves in ("exposure", "span"), "tracking.event_moves must be 'exposure' or 'span'"),
-        (cfg.mapping.event_moves in ("all", "poses"), "mapping.event_moves must be 'all' or 'poses'"),
+        (cfg.mapping.event_moves in ("all", "poses", "geometry"),
+         "mapping.event_moves must be 'all', 'poses' or 'geometry'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,

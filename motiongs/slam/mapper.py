@@ -200,10 +200,10 @@ class Mapper:
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
                 last = (photo + rest + event).detach()  # read once after the loop: no host sync per iteration
-                if m.event_moves == "poses":
-                    self._event_to_poses(event, pose_kfs, selection)
-                else:
+                if m.event_moves == "all":
                     rest = rest + event
+                else:
+                    self._event_to_leaves(event, self._event_leaves(pose_kfs, selection))
                 grad2d = self._backward(photo, rest, exposure.screen_means(meta))
                 self.opt.step()
                 if pose_opt is not None:
@@ -283,13 +283,21 @@ class Mapper:
             kf.ctx_version = self.version
         return vs, ve, kf.ctx
 
-    @staticmethod
-    def _event_to_poses(event: torch.Tensor | float, pose_kfs: list[Keyframe], selection: list[Keyframe]) -> None:
-        """mapping.event_moves = poses: lambda_evt L_LI's gradient into the exposure poses of ``pose_kfs``
-        and the selected keyframes' learnt streaks only (the Gaussians see none of it). Runs before the main
-        backward, so it keeps the graph; with nothing to move (the final refinement) it is skipped."""
+    def _event_leaves(self, pose_kfs: list[Keyframe], selection: list[Keyframe]) -> list[torch.Tensor]:
+        """What lambda_evt L_LI may move under mapping.event_moves "poses": the exposure poses of
+        ``pose_kfs`` and the selected keyframes' learnt streaks; "geometry": those and every Gaussian
+        parameter but the colour (sh_dc)."""
         leaves = [t for kf in pose_kfs for t in (kf.rho, kf.omega)]
         leaves += [kf.ctx.streak for kf in selection if kf.ctx.streak is not None and kf.ctx.streak.requires_grad]
+        if self.cfg.mapping.event_moves == "geometry":
+            leaves += [v for k, v in self.gmap.params.items() if k != "sh_dc" and v.requires_grad]
+        return leaves
+
+    @staticmethod
+    def _event_to_leaves(event: torch.Tensor | float, leaves: list[torch.Tensor]) -> None:
+        """lambda_evt L_LI's gradient into ``leaves`` only (mapping.event_moves other than "all"; the
+        densification statistic then reads the photometric gradient alone). Runs before the main backward,
+        so it keeps the graph; with nothing to move (the final refinement under "poses") it is skipped."""
         if leaves and isinstance(event, torch.Tensor) and event.requires_grad:
             event.backward(inputs=leaves, retain_graph=True)
 
