@@ -89,3 +89,7 @@ def test_bad_input_is_named(tmp_path, capsys):
     np.savez(tmp_path / "d" / "frame_0003.npz", render=np.zeros((4, 4, 3)), gt=np.zeros((4, 4, 3)))
     assert tool.main([str(tmp_path / "c"), str(tmp_path / "d")]) == 2
     assert "share no frame" in capsys.readouterr().err
+    (tmp_path / "e").mkdir()
+    (tmp_path / "e" / "frame_0004.npz").write_text("not an archive")
+    assert tool.main([str(tmp_path / "e"), str(tmp_path / "c")]) == 2
+    assert "frame_0004.npz" in capsys.readouterr().err

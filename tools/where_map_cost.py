@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zipfile
 from pathlib import Path
 
 import cv2
@@ -44,7 +45,7 @@ def read_frames(folder: Path) -> dict[int, tuple[np.ndarray, np.ndarray]]:
             with np.load(path) as z:
                 render, gt = z["render"].astype(np.float64), z["gt"].astype(np.float64)
             index = int(path.stem.split("_")[1])
-        except (KeyError, ValueError, OSError) as e:
+        except (KeyError, ValueError, OSError, zipfile.BadZipFile) as e:
             raise DataError(path, f"not a map_at_truth frame (render, gt): {e}") from None
         if render.shape != gt.shape or render.ndim != 3 or render.shape[2] != 3:
             raise DataError(path, f"render {render.shape} and gt {gt.shape} must both be [H, W, 3]")
