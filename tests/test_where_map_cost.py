@@ -7,6 +7,7 @@ from conftest import load_tool
 
 from motiongs.cli import main as motiongs_main
 from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.errors import DataError
 from motiongs.eval.protocol import to_working_resolution
 
 
@@ -70,6 +71,8 @@ def test_events_split_follows_the_pixels_that_fired(tmp_path, device):
     fine = detail > np.median(detail)
     rows = tool.where_map_cost(a, {1: (np.clip(gt + 0.2 * fine[..., None], 0, 1), gt)}, seq=seq)["splits"]
     assert sum(row["share"] for row in rows["sensor_detail"][2:]) == pytest.approx(1.0)
+    with pytest.raises(DataError, match="has no frame 7"):  # maps of another sequence
+        tool.where_map_cost({7: a[1]}, {7: b[1]}, seq=seq)
     panels = tool.write_panels(a, b, tmp_path / "png")
     assert [p.name for p in panels] == ["where_0001.png"]
     assert cv2.imread(str(panels[0])).shape == (gt.shape[0], 4 * gt.shape[1], 3)

@@ -66,8 +66,11 @@ def edge_strength(gt: np.ndarray) -> np.ndarray:  # [H, W, 3] -> [H, W], |grad| 
     return np.hypot(gx, gy)
 
 
-def scale_of(seq, shape: tuple[int, int]) -> int:
-    """The downscale s of scored frames of ``shape`` (H, W) from the sequence's frames (as SLAM.image: //)."""
+def scale_of(seq, shape: tuple[int, int], index: int) -> int:
+    """The downscale s of scored frame ``index`` of ``shape`` (H, W) from the sequence's frames (as
+    SLAM.image: //); the frame must be one of the sequence's."""
+    if not 0 <= index < len(seq.frames):
+        raise DataError(seq.root, f"has no frame {index} (0..{len(seq.frames) - 1}): not the scored maps' sequence?")
     h, w = shape
     s = seq.calib.width // w if w > 0 else 0
     if s < 1 or seq.calib.width // s != w or seq.calib.height // s != h:
@@ -80,7 +83,7 @@ def sensor_detail(seq, index: int, shape: tuple[int, int]) -> np.ndarray:
     """[H, W] the detail finer than one working pixel that the sensor's pixels see (module docstring), in
     log luminance as the events see it."""
     h, w = shape
-    s = scale_of(seq, shape)
+    s = scale_of(seq, shape, index)
     sharp = load_sharp_image(seq, seq.frames[index])
     if sharp is None:
         raise DataError(seq.root, f"frame {index} has no sharp image")
@@ -95,7 +98,7 @@ def event_counts(seq, index: int, shape: tuple[int, int]) -> np.ndarray:
     h, w = shape
     if seq.events is None:
         raise DataError(seq.root, "has no events")
-    s = scale_of(seq, shape)
+    s = scale_of(seq, shape, index)
     f = seq.frames[index]
     ev = seq.events.slice(f.t_start, f.t_end).downscaled(s, w, h)
     counts = np.zeros(h * w, dtype=np.int64)
@@ -143,7 +146,8 @@ def where_map_cost(a: dict, b: dict, *, sigma: float = 2.0, border: int = 8, seq
             hp_err = high_pass(err, sigma)
             freq[f"high_{key}"] += float((hp_err ** 2).sum())
             freq[f"low_{key}"] += float(((err - hp_err) ** 2).sum())
-            gain[key].append(float((high_pass(r, sigma) * hp_gt).sum() / (hp_gt * hp_gt).sum()))
+            den = float((hp_gt * hp_gt).sum())  # 0: a gt without detail, no gain to fit
+            gain[key].append(float((high_pass(r, sigma) * hp_gt).sum()) / den if den > 0 else float("nan"))
             offset[key].append(err.reshape(-1, 3).mean(axis=0))
             pix[f"e_{key}"].append((err ** 2).mean(axis=2).ravel())
         pix["edge"].append(edge_strength(gt).ravel())
