@@ -28,10 +28,12 @@ import numpy as np
 from motiongs.data.images import save_image
 from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.errors import DataError, MotionGSError
+from motiongs.events import loss
+from motiongs.slam.config import EventConfig
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709, as events.loss.luminance
+LUMA = np.array(loss.LUMA)  # the luminance L_LI reads
 QUARTILES = (0.25, 0.5, 0.75)
-LOG_EPS = 1e-3  # L = log(eps + Y), as the simulator's and L_LI's (events.log_eps)
+LOG_EPS = EventConfig().log_eps  # L = log(eps + Y), as L_LI's default (and the simulator's)
 EVENT_BINS = (0, 1, 3, 6)  # lower ends: 0, 1-2, 3-5, 6+ events in the exposure
 
 

@@ -204,11 +204,11 @@ class MappingConfig:
     # what lambda_evt L_LI may move in the window BA: "all" = the Gaussians and the keyframes' exposure
     # poses (eq. 13 as written); "poses" = only the poses (and the learnt blur streak), the Gaussians
     # fitting the photometric term alone (and densification reading its gradient alone). At the true
-    # poses L_LI costs the map 2.2 dB on office_severe (it pulls the map's contrast towards the
-    # events'), yet it holds the keyframes' motion inside the exposure, which the photometric term
-    # leaves loose (docs/results.md section 1, eleventh session); "geometry" = the poses and every
-    # Gaussian parameter but the colour: the events say where and when the log intensity changes, the
-    # frames what colour it has (docs/results.md section 1, fourteenth session)
+    # poses L_LI costs the map 2.2 dB on office_severe, yet it holds the keyframes' motion inside the
+    # exposure, which the photometric term leaves loose (docs/results.md section 1, eleventh session);
+    # "geometry" = the poses and every Gaussian parameter but the colour: the events say where and when
+    # the log intensity changes, the frames what colour it has. The cost sits on bright fine texture,
+    # which L_LI blurs, and "geometry" does not remove it (docs/results.md section 1, fourteenth session)
     event_moves: str = "all"
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
