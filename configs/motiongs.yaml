@@ -10,6 +10,8 @@ blur:
   alpha: 0.05
   n_min: 3
   n_max: 33
+  max_subframe_px: 0.0   # 0 = off (paper); > 0: image-motion floor on the sub-frame count
+  motion_quantile: 0.95
 events:
   tau: 9.0         # paper
   beta: 0.05       # paper

@@ -36,6 +36,41 @@ def num_samples(mean_speed: float | torch.Tensor, exposure: float, cfg: BlurConf
     return int(min(max(n, cfg.n_min), cfg.n_max))
 
 
+def image_motion_px(means: torch.Tensor, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
+                    width: int, height: int, *, quantile: float, near_plane: float) -> float:
+    """How far the scene moves in the image during the exposure: the ``quantile`` over the Gaussians
+    in front of the camera at both ends and inside the image at the start of the length of their
+    projected path T_start -> T(1/2) -> T_end (two chords of eq. 2's geodesic), in pixels; 0 for none.
+
+    means [N, 3] world; viewmat_start, viewmat_end [4, 4] world-to-camera (any device); K [3, 3].
+    """
+    if len(means) == 0:
+        return 0.0
+    with torch.no_grad():
+        t = torch.tensor([0.0, 0.5, 1.0], dtype=viewmat_start.dtype)
+        poses = lie.geodesic(viewmat_start.detach(), viewmat_end.detach(), t)
+        poses = poses.to(device=means.device, dtype=torch.float32)  # [3, 4, 4]
+        Kd = K.to(device=means.device, dtype=torch.float32)
+        cam = torch.einsum("tij,nj->tni", poses[:, :3, :3], means.detach().float()) + poses[:, None, :3, 3]
+        z = cam[..., 2]  # [3, N]
+        uv = cam[..., :2] / z.clamp_min(near_plane)[..., None] * Kd[[0, 1], [0, 1]] + Kd[[0, 1], [2, 2]]
+        inside = (uv[0, :, 0] >= 0) & (uv[0, :, 0] < width) & (uv[0, :, 1] >= 0) & (uv[0, :, 1] < height)
+        keep = (z > near_plane).all(0) & inside
+        if not bool(keep.any()):
+            return 0.0
+        path = (uv[1:, keep] - uv[:-1, keep]).norm(dim=-1).sum(0)  # [M]
+        return float(torch.quantile(path, quantile))
+
+
+def motion_samples(motion_px: float, cfg: BlurConfig) -> int:
+    """The sub-frame count at which an image motion of ``motion_px`` moves at most
+    cfg.max_subframe_px between two sub-frames, clamped to [n_min, n_max]; n_min when that is off."""
+    if cfg.max_subframe_px <= 0 or not math.isfinite(motion_px):
+        return cfg.n_min
+    n = math.ceil(motion_px / cfg.max_subframe_px - 1e-9) + 1
+    return int(min(max(n, cfg.n_min), cfg.n_max))
+
+
 def sample_times(n: int, *, dtype=torch.float64, device=None) -> torch.Tensor:
     """Normalised sub-frame times of eq. 9, t_k = k / (n - 1), k = 0..n-1 (both ends of the exposure).
 

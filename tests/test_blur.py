@@ -76,6 +76,65 @@ def test_num_samples_bad_input():
         blur.num_samples(1.0, -0.01, BlurConfig())
 
 
+# -- the image-motion floor (blur.max_subframe_px, not in the paper) --------------------------------------
+
+def _dense_path_px(means, T0, T1, K, steps=257):
+    """Oracle: projected path length of each point along the geodesic, sampled densely, float64. [N]"""
+    poses = lie.interpolate(T0, T1, torch.linspace(0, 1, steps, dtype=torch.float64))  # [S, 4, 4]
+    cam = torch.einsum("sij,nj->sni", poses[:, :3, :3], means) + poses[:, None, :3, 3]
+    uv = cam[..., :2] / cam[..., 2:] * K[[0, 1], [0, 1]] + K[[0, 1], [2, 2]]
+    return (uv[1:] - uv[:-1]).norm(dim=-1).sum(0)
+
+
+def test_image_motion_px_sideways_translation(rng, device):
+    """A sideways move dx with every point at depth z: each point travels fx dx / z pixels."""
+    z, dx, fx = 2.0 + 2.0 * float(torch.rand(1, generator=rng)), 0.05 + 0.1 * float(torch.rand(1, generator=rng)), 14.0
+    n = 40
+    means = torch.stack([z * (torch.rand(n, generator=rng) - 0.5) * W / fx,
+                         z * (torch.rand(n, generator=rng) - 0.5) * H / fx, torch.full((n,), z)], -1)
+    _, K = scene(rng)
+    T0 = torch.eye(4, dtype=torch.float64)
+    T1 = T0.clone()
+    T1[0, 3] = -dx  # world-to-camera: the camera moves +dx
+    px = blur.image_motion_px(means.to(device), T0, T1, K, W, H, quantile=0.5, near_plane=0.01)
+    assert px == pytest.approx(fx * dx / z, rel=1e-5)
+
+
+def test_image_motion_px_general_motion_against_dense_path(rng, device):
+    """Rotation and translation: the two chords hold the dense path's quantile to a percent."""
+    g, K = scene(rng, n=30)
+    T0, T1 = exposure_poses(rng, rot=0.03, trans=0.05)
+    oracle = _dense_path_px(g["means"], T0, T1, K)
+    q = 0.8
+    px = blur.image_motion_px(g["means"].float().to(device), T0, T1, K, W, H, quantile=q, near_plane=0.01)
+    assert px == pytest.approx(float(torch.quantile(oracle, q)), rel=0.01)
+    assert px > 0
+
+
+def test_image_motion_px_counts_only_points_in_view(device):
+    K = torch.tensor([[14.0, 0, W / 2], [0, 14.0, H / 2], [0, 0, 1]], dtype=torch.float64)
+    T0 = torch.eye(4, dtype=torch.float64)
+    T1 = T0.clone()
+    T1[0, 3] = -0.1
+    empty = torch.zeros(0, 3, device=device)
+    assert blur.image_motion_px(empty, T0, T1, K, W, H, quantile=0.95, near_plane=0.01) == 0.0
+    # behind the camera, and far outside the image: no motion is measured from them
+    away = torch.tensor([[0.0, 0.0, -2.0], [50.0, 0.0, 2.0]], device=device)
+    assert blur.image_motion_px(away, T0, T1, K, W, H, quantile=0.95, near_plane=0.01) == 0.0
+    # one point in view (at 2 m: 14 * 0.1 / 2 = 0.7 px) among them sets it
+    pts = torch.cat([away, torch.tensor([[0.0, 0.0, 2.0]], device=device)])
+    assert blur.image_motion_px(pts, T0, T1, K, W, H, quantile=0.95, near_plane=0.01) == pytest.approx(0.7, rel=1e-5)
+
+
+def test_motion_samples_spacing():
+    cfg = BlurConfig(n0=9, n_min=3, n_max=33, max_subframe_px=0.5)
+    assert blur.motion_samples(4.0, cfg) == 9  # 8 intervals of exactly 0.5 px
+    assert blur.motion_samples(4.1, cfg) == 10
+    assert blur.motion_samples(0.0, cfg) == 3  # clamped below
+    assert blur.motion_samples(100.0, cfg) == 33  # clamped above
+    assert blur.motion_samples(4.0, BlurConfig(max_subframe_px=0.0)) == 3  # off
+
+
 def test_sample_times_eq9():
     assert torch.equal(blur.sample_times(1), torch.tensor([0.5], dtype=torch.float64))
     assert torch.equal(blur.sample_times(2), torch.tensor([0.0, 1.0], dtype=torch.float64))

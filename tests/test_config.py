@@ -70,6 +70,8 @@ def test_shipped_defaults_match_dataclasses():
 @pytest.mark.parametrize("override,needle", [
     ("system.input=blury", "system.input"),
     ("blur.n_min=20", "n_min <= n0"),
+    ("blur.max_subframe_px=-0.5", "max_subframe_px"),
+    ("blur.motion_quantile=1.5", "motion_quantile"),
     ("keyframes.window=2", "protect_newest"),
     ("system.device=tpu", "system.device"),
     ("tracking.converge_on=both", "converge_on"),

@@ -245,3 +245,28 @@ def test_span_only_event_term_leaves_where_the_exposure_lies_to_the_image(rng, d
     assert span_only.norm() > 1e-3  # L_LI moved the poses
     assert span_only.sum(0).norm() < 1e-3 * span_only.norm()
     assert free.sum(0).norm() > 0.05 * free.norm()
+
+
+@pytest.mark.parametrize("blur_model", [False, True])
+def test_prepare_exposure_sub_frames_follow_the_image_motion_floor(rng, device, blur_model):
+    """blur.max_subframe_px: the exposure gets enough sub-frames that the map moves at most that many px
+    between two (`blur.image_motion_px` at the given poses); off (0), or without the blur model, as before."""
+    cfg = Config()
+    cfg.method.blur_model = blur_model
+    cfg.method.event_loss = False
+    K, g = intrinsics(device), wall(rng, device)
+    T0 = pose([0.0] * 6, device).cpu()
+    T1 = pose([0.3 + 0.1 * float(torch.rand(1, generator=rng)), 0.0, 0.0, 0.0, 0.0, 0.0], device).cpu()
+    n = exposure.prepare_exposure(g, T0, T1, K, W, H, None, 0.0, 0.01, cfg).n_samples
+    assert n == (cfg.blur.n0 if blur_model else 1)
+    cfg.blur.max_subframe_px = 0.25
+    motion = blur.image_motion_px(g.means, T0, T1, K, W, H, quantile=cfg.blur.motion_quantile,
+                                  near_plane=cfg.render.near_plane)
+    # 0.3-0.4 m sideways at 1.5-3 m (and jitter), f = 20 px: 2-5 px, more than n0's 8 intervals hold
+    assert motion > (cfg.blur.n0 - 1) * cfg.blur.max_subframe_px
+    n = exposure.prepare_exposure(g, T0, T1, K, W, H, None, 0.0, 0.01, cfg).n_samples
+    if blur_model:
+        assert n == blur.motion_samples(motion, cfg.blur) > cfg.blur.n0
+        assert motion / (n - 1) <= cfg.blur.max_subframe_px
+    else:
+        assert n == 1

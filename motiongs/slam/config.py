@@ -55,6 +55,12 @@ class BlurConfig:
     alpha: float = 0.05  # motion response of eq. 8; see docs/method.md for the units of nu
     n_min: int = 3
     n_max: int = 33
+    # Not in the paper: a floor on the sub-frame count set by the exposure's image motion (the
+    # estimated poses' projected path of the map), so that the scene moves at most this many working
+    # px between two sub-frames; 0 = off (the paper: n0, or eq. 8 under temporal modulation).
+    # Coarse sub-frames turn the blur into separate copies of fine texture, which L_LI then fits.
+    max_subframe_px: float = 0.0
+    motion_quantile: float = 0.95  # of the Gaussians' path lengths (not the max: one floater sets none)
 
 
 @dataclass
@@ -374,6 +380,8 @@ def validate(cfg: Config) -> None:
     checks = [
         (cfg.system.input in ("blurred", "sharp"), "system.input must be 'blurred' or 'sharp'"),
         (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
+        (cfg.blur.max_subframe_px >= 0.0, "blur.max_subframe_px must be >= 0 (0 = off)"),
+        (0.0 <= cfg.blur.motion_quantile <= 1.0, "blur.motion_quantile must lie in [0, 1]"),
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),

@@ -3,8 +3,9 @@
 ``prepare_exposure`` runs once per (frame, pose estimate): it associates the exposure's events with
 the projected Gaussians (eqs. 3-4), builds the spatial prior and the renderer's covariance addend
 (eq. 5) when spatial modulation is on, and picks the sub-frame count (eqs. 7-8) when temporal
-modulation is on. ``render_exposure`` is then called at every optimisation step (eq. 1 / 2), and
-``event_terms`` evaluates L_LI (eq. 12) and L_shape (eq. 6) on that render.
+modulation is on (never below blur.max_subframe_px's image-motion floor, when that is set).
+``render_exposure`` is then called at every optimisation step (eq. 1 / 2), and ``event_terms``
+evaluates L_LI (eq. 12) and L_shape (eq. 6) on that render.
 
 A downscaled event stream's pixels sit ``EventStream.pixel_offset`` px up-left of the image pixels;
 events.pixel_alignment says how the comparisons meet that ("render": ``event_camera``). With
@@ -184,7 +185,12 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     if not m.blur_model:
         return ExposureContext(1, None, t_start, t_end)
     use_events = m.uses_events and events is not None and len(events) > 0
-    ctx = ExposureContext(cfg.blur.n0, events if use_events else None, t_start, t_end)
+    n = cfg.blur.n0
+    if cfg.blur.max_subframe_px > 0:  # the image-motion floor (BlurConfig.max_subframe_px)
+        motion = blur.image_motion_px(gmap.render_args()[0], viewmat_start, viewmat_end, K, width, height,
+                                      quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane)
+        n = max(n, blur.motion_samples(motion, cfg.blur))
+    ctx = ExposureContext(n, events if use_events else None, t_start, t_end)
     if not (use_events and (m.spatial_modulation or m.temporal_modulation)) or len(gmap) == 0:
         return ctx
     from motiongs.events import associate, modulation
@@ -203,7 +209,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     if m.temporal_modulation and bool(visible.any()):
         exposure = max(t_end - t_start, 1e-9)
         speed = float(stats.nu[visible].mean()) / exposure  # eq. 7; nu is a displacement over the exposure
-        ctx.n_samples = blur.num_samples(speed, exposure, cfg.blur)
+        ctx.n_samples = max(blur.num_samples(speed, exposure, cfg.blur), ctx.n_samples)
     if m.spatial_modulation:
         ctx.prior = modulation.spatial_prior(stats, covars2d, cfg.events)
         ctx.streak = modulation.blur_streak(stats, covars2d, cfg.events, n_subframes=ctx.n_samples)
