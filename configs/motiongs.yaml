@@ -12,6 +12,7 @@ blur:
   n_max: 33
   max_subframe_px: 0.0   # 0 = off (paper); > 0: image-motion floor on the sub-frame count
   motion_quantile: 0.95
+  weights: equal         # paper; trapezoid: half weight at the sampled ends
 events:
   tau: 9.0         # paper
   beta: 0.05       # paper

@@ -14,7 +14,7 @@ import torch
 
 from motiongs import lie, render
 from motiongs.errors import ConfigError
-from motiongs.slam.config import BlurConfig
+from motiongs.slam.config import BLUR_WEIGHT_RULES, BlurConfig
 
 
 def num_samples(mean_speed: float | torch.Tensor, exposure: float, cfg: BlurConfig) -> int:
@@ -62,13 +62,19 @@ def image_motion_px(means: torch.Tensor, viewmat_start: torch.Tensor, viewmat_en
         return float(torch.quantile(path, quantile))
 
 
+def samples_for(motion_px: float, max_step_px: float, minimum: int, maximum: int) -> int:
+    """Number of equally spaced samples (both ends included) so that a motion of ``motion_px`` moves
+    at most ``max_step_px`` between two, clamped to [minimum, maximum] (the simulator's render
+    schedule and `motion_samples`)."""
+    return int(min(max(minimum, math.ceil(motion_px / max_step_px - 1e-9) + 1), maximum))
+
+
 def motion_samples(motion_px: float, cfg: BlurConfig) -> int:
     """The sub-frame count at which an image motion of ``motion_px`` moves at most
     cfg.max_subframe_px between two sub-frames, clamped to [n_min, n_max]; n_min when that is off."""
     if cfg.max_subframe_px <= 0 or not math.isfinite(motion_px):
         return cfg.n_min
-    n = math.ceil(motion_px / cfg.max_subframe_px - 1e-9) + 1
-    return int(min(max(n, cfg.n_min), cfg.n_max))
+    return samples_for(motion_px, cfg.max_subframe_px, cfg.n_min, cfg.n_max)
 
 
 def sample_times(n: int, *, dtype=torch.float64, device=None) -> torch.Tensor:
@@ -81,6 +87,23 @@ def sample_times(n: int, *, dtype=torch.float64, device=None) -> torch.Tensor:
     if n == 1:
         return torch.full((1,), 0.5, dtype=dtype, device=device)
     return torch.arange(n, dtype=dtype, device=device) / (n - 1)
+
+
+def sample_weights(n: int, rule: str = "equal", *, dtype=torch.float32, device=None) -> torch.Tensor:
+    """Weights [n] (summing to 1) of the sub-frames at eq. 9's times in eq. 1's sum.
+
+    "equal": 1/N, eq. 1 as written. With both ends of the exposure sampled this models a blur wider
+    than the exposure: the sub-frame times' variance is (N+1)/(N-1) times the continuous exposure's
+    (1.25 at N = 9). "trapezoid" (not in the paper): half weight at both ends, the trapezoid rule of
+    the exposure integral, whose variance is (1 + 2 / (N-1)^2) times it (1.03 at N = 9)."""
+    if n < 1:
+        raise ValueError(f"sample_weights: need n >= 1, got {n}")
+    if rule not in BLUR_WEIGHT_RULES:
+        raise ValueError(f"sample_weights: rule must be one of {', '.join(BLUR_WEIGHT_RULES)}, got {rule!r}")
+    w = torch.ones(n, dtype=dtype, device=device)
+    if rule == "trapezoid" and n > 1:
+        w[0] = w[-1] = 0.5
+    return w / w.sum()
 
 
 @dataclass
@@ -96,10 +119,13 @@ class BlurredRender:
     # (or, events.li_resolution = "sensor", at event_scale x the size: [n, s H, s W, X])
     event_subframes: torch.Tensor | None = None  # [n, H, W, X]
     event_alphas: torch.Tensor | None = None  # [n, H, W, 1]
+    weights: torch.Tensor | None = None  # [n] the sub-frames' weights in the image (None: equal)
 
     @property
-    def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity
-        return self.alphas.mean(0)
+    def alpha(self) -> torch.Tensor:  # [H, W, 1] exposure-averaged opacity, weighted as the image
+        if self.weights is None:
+            return self.alphas.mean(0)
+        return torch.einsum("n,nhwc->hwc", self.weights, self.alphas)
 
     @property
     def event_scale(self) -> int:
@@ -143,6 +169,7 @@ def render_blurred(
     *,
     covars2d_add: torch.Tensor | None = None,  # [N, 2, 2] shared, or [n_samples, N, 2, 2] per sub-frame
     backgrounds: torch.Tensor | None = None,  # [X] shared, or [n_samples, X]
+    weights: str = "equal",  # the sub-frames' weights (`sample_weights`)
     rasterizer=None,
     **raster_kwargs,
 ) -> BlurredRender:
@@ -162,7 +189,7 @@ def render_blurred(
         backgrounds = _per_subframe(backgrounds, n, "backgrounds", (backgrounds.shape[-1],))
     exposure = (subframe_viewmats(viewmat_start, viewmat_end, times), times, covars2d_add)
     renders, _ = render_exposures(means, quats, scales, opacities, colors, [exposure], K, width, height,
-                                  backgrounds=backgrounds, rasterizer=rasterizer, **raster_kwargs)
+                                  backgrounds=backgrounds, weights=weights, rasterizer=rasterizer, **raster_kwargs)
     return renders[0]
 
 
@@ -181,6 +208,7 @@ def render_exposures(
     height: int,
     *,
     backgrounds: torch.Tensor | None = None,  # [C, X] for all C sub-frames together, or None
+    weights: str = "equal",  # the sub-frames' weights in each exposure's image (`sample_weights`)
     rasterizer=None,
     **raster_kwargs,
 ) -> tuple[list[BlurredRender], dict]:
@@ -216,7 +244,12 @@ def render_exposures(
     renders, a = [], 0
     for (_, times, _), n in zip(exposures, counts):
         part = {**meta, "n_cameras": n, **{k: meta[k][a:a + n] for k in _PER_CAMERA}}
-        renders.append(BlurredRender(subframes[a:a + n].mean(0), subframes[a:a + n], alphas[a:a + n], part, times,
-                                     viewmats[a:a + n]))
+        sub = subframes[a:a + n]
+        if weights == "equal":  # eq. 1 as written (and the exact mean the tests hold it to)
+            w, image = None, sub.mean(0)
+        else:
+            w = sample_weights(n, weights, dtype=sub.dtype, device=sub.device)
+            image = torch.einsum("n,nhwc->hwc", w, sub)
+        renders.append(BlurredRender(image, sub, alphas[a:a + n], part, times, viewmats[a:a + n], weights=w))
         a += n
     return renders, meta

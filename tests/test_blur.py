@@ -135,6 +135,32 @@ def test_motion_samples_spacing():
     assert blur.motion_samples(4.0, BlurConfig(max_subframe_px=0.0)) == 3  # off
 
 
+@pytest.mark.parametrize("n", [2, 5, 9, 17])
+def test_sample_weights_and_the_blur_width_they_model(n):
+    """Docstring of `sample_weights`: the variance of eq. 9's times under each rule, against the
+    continuous exposure's 1/12."""
+    t = blur.sample_times(n)
+    for rule, ratio in (("equal", (n + 1) / (n - 1)), ("trapezoid", 1 + 2 / (n - 1) ** 2)):
+        w = blur.sample_weights(n, rule, dtype=torch.float64)
+        assert float(w.sum()) == pytest.approx(1.0)
+        mean = float((w * t).sum())
+        assert mean == pytest.approx(0.5)
+        assert float((w * (t - mean) ** 2).sum()) * 12 == pytest.approx(ratio)
+    assert torch.equal(blur.sample_weights(1, "trapezoid"), torch.ones(1))
+    with pytest.raises(ValueError, match="rule"):
+        blur.sample_weights(3, "simpson")
+
+
+def test_weighted_image_and_alpha_are_the_weighted_sub_frames(rng, device):
+    g, K = scene(rng, device=device, dtype=torch.float32)
+    T0, T1 = exposure_poses(rng, device=device, dtype=torch.float32)
+    out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=5,
+                              weights="trapezoid")
+    w = torch.tensor([0.5, 1, 1, 1, 0.5], device=device) / 4
+    torch.testing.assert_close(out.image, (w[:, None, None, None] * out.subframes).sum(0))
+    torch.testing.assert_close(out.alpha, (w[:, None, None, None] * out.alphas).sum(0))
+
+
 def test_sample_times_eq9():
     assert torch.equal(blur.sample_times(1), torch.tensor([0.5], dtype=torch.float64))
     assert torch.equal(blur.sample_times(2), torch.tensor([0.0, 1.0], dtype=torch.float64))
@@ -217,14 +243,19 @@ def test_converges_to_dense_exposure_integral(rng, device, raster):
     wts = torch.ones(129, dtype=dtype, device=device)
     wts[0] = wts[-1] = 0.5
     reference = (wts[:, None, None, None] * dense).sum(0) / wts.sum()
-    errs = []
-    for n in [2, 3, 5, 9, 17, 33]:
-        out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
-                                  rasterizer=rasterize)
-        errs.append((out.image - reference).abs().mean().item())
-    print("mean abs error vs dense integral, N = 2..33:", [f"{e:.2e}" for e in errs])
-    assert all(b < a for a, b in zip(errs, errs[1:]))
-    assert errs[-1] < 0.2 * errs[1]
+    errs = {}
+    for rule in ("equal", "trapezoid"):
+        errs[rule] = []
+        for n in [2, 3, 5, 9, 17, 33]:
+            out = blur.render_blurred(**g, viewmat_start=T0, viewmat_end=T1, K=K, width=W, height=H, n_samples=n,
+                                      weights=rule, rasterizer=rasterize)
+            errs[rule].append((out.image - reference).abs().mean().item())
+        print(f"{rule}: mean abs error vs dense integral, N = 2..33:", [f"{e:.2e}" for e in errs[rule]])
+    e = errs["equal"]
+    assert all(b < a for a, b in zip(e, e[1:]))
+    assert e[-1] < 0.2 * e[1]
+    # the trapezoid rule (blur.weights: trapezoid) is the better quadrature from a few sub-frames on
+    assert all(t < q for t, q in zip(errs["trapezoid"][2:], e[2:]))
 
 
 # -- gradients -------------------------------------------------------------------------------------------

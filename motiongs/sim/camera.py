@@ -42,11 +42,6 @@ def pixel_motion(c2w: np.ndarray, calib: Calibration, depth: np.ndarray, ref_c2w
     return np.linalg.norm(np.diff(uv, axis=0), axis=-1).max(axis=1)
 
 
-def samples_for(motion_px: float, max_step_px: float, minimum: int, maximum: int) -> int:
-    """Number of equally spaced samples (both ends included) so no step exceeds ``max_step_px``."""
-    return int(min(max(minimum, math.ceil(motion_px / max_step_px) + 1), maximum))
-
-
 def sensor_noise(image: np.ndarray, cam: CameraParams, rng: np.random.Generator) -> np.ndarray:
     """Poisson-Gaussian noise at gain g: electrons ~ Poisson(I Q / g) + N(0, read^2), I' = e g / Q.
 

@@ -21,11 +21,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from motiongs.blur import samples_for
 from motiongs.data.sequence import SequenceWriter
 from motiongs.data.tum import Trajectory
 from motiongs.data.types import Calibration
 from motiongs.events.stream import EventStream
-from motiongs.sim.camera import make_calibration, pixel_motion, samples_for, sensor_noise
+from motiongs.sim.camera import make_calibration, pixel_motion, sensor_noise
 from motiongs.sim.esim import EventSimulator, log_luminance
 from motiongs.sim.params import SimParams, params_to_dict, validate
 from motiongs.sim.preview import write_preview

@@ -47,6 +47,9 @@ class RenderConfig:
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+BLUR_WEIGHT_RULES = ("equal", "trapezoid")  # blur.sample_weights
+
+
 @dataclass
 class BlurConfig:
     """Exposure integral (eqs. 1, 2, 7-9)."""
@@ -61,6 +64,9 @@ class BlurConfig:
     # Coarse sub-frames turn the blur into separate copies of fine texture, which L_LI then fits.
     max_subframe_px: float = 0.0
     motion_quantile: float = 0.95  # of the Gaussians' path lengths (not the max: one floater sets none)
+    # the sub-frames' weights in eq. 1's sum (blur.sample_weights): "equal" (paper) or "trapezoid"
+    # (half weight at both sampled ends: a blur as long as the exposure; equal weights widen it)
+    weights: str = "equal"
 
 
 @dataclass
@@ -382,6 +388,7 @@ def validate(cfg: Config) -> None:
         (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
         (cfg.blur.max_subframe_px >= 0.0, "blur.max_subframe_px must be >= 0 (0 = off)"),
         (0.0 <= cfg.blur.motion_quantile <= 1.0, "blur.motion_quantile must lie in [0, 1]"),
+        (cfg.blur.weights in BLUR_WEIGHT_RULES, f"blur.weights must be one of {', '.join(BLUR_WEIGHT_RULES)}"),
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),

@@ -251,7 +251,7 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
             parts.append(parts[i])
             Ks.append(event_camera(K, event_pixel_offset(ctx, cfg)))
     renders, meta = blur.render_exposures(*gmap.render_args(), parts, torch.stack(Ks) if viewed else K, width,
-                                          height, **raster_kwargs(cfg))
+                                          height, weights=cfg.blur.weights, **raster_kwargs(cfg))
     for j, i in enumerate(viewed):
         renders[i].event_subframes, renders[i].event_alphas = renders[n + j].subframes, renders[n + j].alphas
     if at_sensor:
