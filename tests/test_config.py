@@ -79,6 +79,8 @@ def test_shipped_defaults_match_dataclasses():
     ("events.streak_lr=-1", "streak_lr"),
     ("events.li_window=bins", "li_window must be one of interval, cumulative"),
     ("events.li_gain=auto", "li_gain must be one of fixed, fitted"),
+    ("events.li_interp=spline", "li_interp must be one of linear, cubic"),
+    ("blur.weights=simpson", "blur.weights must be one of equal, trapezoid"),
     ("events.li_gain_bounds=[2.0,4.0]", "li_gain_bounds"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),

@@ -377,3 +377,51 @@ def test_fitted_gain_is_the_fixed_loss_at_the_fitted_threshold(device, rng, wind
     # the bounds clamp it; no predicted change at all keeps the stated threshold
     assert fitted_gain(e, c, (0.25, 0.5)).item() == pytest.approx(min(max(g, 0.25), 0.5))
     assert fitted_gain(e, 0.0 * c, (0.25, 4.0)).item() == 1.0
+
+
+# -- reading the renders between sub-frames (events.li_interp) -------------------------------------------
+
+def test_cubic_between_sub_frames_meets_smooth_changes_closer_than_a_line(rng, device):
+    """`_at_times`: both forms return the sub-frames at their own times; on eq. 9's equal spacing the
+    cubic form is exact for a quadratic in time away from the ends, and follows a texture moving
+    about a third of its period per sub-frame several times closer than the linear form."""
+    from motiongs.events.loss import _at_times
+
+    n, pixels = 9, 64
+    times = torch.linspace(0, 1, n, dtype=torch.float64, device=device)
+    pixel = torch.randint(0, pixels, (500,), generator=rng).to(device)
+    t = torch.rand(500, generator=rng, dtype=torch.float64).to(device)
+    c = torch.randn(3, pixels, generator=rng, dtype=torch.float64).to(device)
+    quad = lambda tt, px: c[0, px] + c[1, px] * tt + c[2, px] * tt ** 2
+    values = quad(times[:, None], torch.arange(pixels, device=device)[None])  # [n, pixels]
+    knot = torch.randint(0, n, (500,), generator=rng).to(device)
+    for interp in ("linear", "cubic"):
+        torch.testing.assert_close(_at_times(values, times, pixel, times[knot], interp), values[knot, pixel])
+    inner = (t > times[1]) & (t < times[-2])
+    torch.testing.assert_close(_at_times(values, times, pixel, t, "cubic")[inner], quad(t, pixel)[inner])
+    # a sinusoid whose phase moves 1.3 rad per sub-frame (a 3 px stripe period moving 0.63 px)
+    phase = 2 * torch.pi * torch.rand(pixels, generator=rng, dtype=torch.float64).to(device)
+    wave = lambda tt, px: torch.sin(1.3 * (n - 1) * tt + phase[px])
+    values = wave(times[:, None], torch.arange(pixels, device=device)[None])
+    err = {i: (_at_times(values, times, pixel, t, i) - wave(t, pixel)).pow(2).mean().sqrt()
+           for i in ("linear", "cubic")}
+    assert err["cubic"] < 0.5 * err["linear"]
+
+
+def test_li_interp_cubic_reaches_the_loss_and_its_gradient(device):
+    """events.li_interp: the cubic form changes L_LI (between-sub-frame events read differently) and
+    gives finite gradients; with two sub-frames there is no neighbour and both forms agree."""
+    image = sine_scene(0.0)
+    ev = {k: v.to(device) for k, v in esim_events(image).items()}
+    out = {}
+    for n in (2, 5):
+        times = torch.linspace(0, 1, n, dtype=torch.float64)
+        frames = sine_scene(0.0, times=times).to(device)
+        for interp in ("linear", "cubic"):
+            x = frames.clone().requires_grad_(True)
+            loss = event_loss(x, times.float().to(device), ev, 0.0, 1.0, THETA, EventConfig(li_interp=interp))
+            loss.backward()
+            assert torch.isfinite(x.grad).all() and x.grad.abs().sum() > 0
+            out[n, interp] = float(loss.detach())
+    assert out[2, "linear"] == pytest.approx(out[2, "cubic"])
+    assert out[5, "linear"] != pytest.approx(out[5, "cubic"])

@@ -14,9 +14,9 @@ A pixel with no event only says that its change stayed below one threshold, henc
 ``events.li_window``: "interval" compares each bin (t_{k-1}, t_k] as above; "cumulative" compares the
 windows (t_0, t_k] (event sums from the exposure start); "events" compares, at each pixel, the change
 between consecutive events, which is one threshold of the later event's sign (eq. 12 with Delta the
-time since the pixel's previous event), the renders linearly interpolated in log to the event times;
-the bins without events keep the hinge. Per bin, a slow edge
-gives 0 or 1 event where the change is a fraction of theta: the L1-like rho then fits 1 where one fell
+time since the pixel's previous event), the renders interpolated in log to the event times
+(linearly, or ``events.li_interp: cubic``); the bins without events keep the hinge. Per bin, a slow
+edge gives 0 or 1 event where the change is a fraction of theta: the L1-like rho then fits 1 where one fell
 and the hinge leaves the empty bins free, so the fitted change overshoots (ESIM events of a texture
 moving 1-2 px in the exposure: the loss is lowest for a log-contrast change 1.4-2x the true one at 9-33
 bins). Over windows from t_0 the quantisation error stays within one event and does not pile up;
@@ -157,13 +157,29 @@ def exposure_pairs(events, t_start: float, t_end: float, height: int, width: int
     return EventPairs(pixel[1:][same], t[:-1][same], t[1:][same], p[1:][same])
 
 
-def _at_times(values: torch.Tensor, times: torch.Tensor, pixel: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """values [n, H * W] at ``times`` [n] (sorted), linearly interpolated to (pixel [P], t [P]) -> [P]."""
+def _at_times(values: torch.Tensor, times: torch.Tensor, pixel: torch.Tensor, t: torch.Tensor,
+              interp: str = "linear") -> torch.Tensor:
+    """values [n, H * W] at ``times`` [n] (sorted), interpolated to (pixel [P], t [P]) -> [P].
+
+    "linear": between the two sub-frames around t. "cubic" (events.li_interp): the cubic Hermite
+    curve through them with central-difference slopes (one-sided at the ends), which on eq. 9's
+    equally spaced times is the Catmull-Rom spline: a texture of period P moving v px per sub-frame
+    is met to O((v / P)^4) instead of O((v / P)^2) (docs/method.md, "L_LI between sub-frames")."""
     n = times.numel()
     k = (torch.searchsorted(times.contiguous(), t.contiguous(), right=True) - 1).clamp(0, n - 2)
     t_a, t_b = times[k], times[k + 1]
-    f = ((t - t_a) / (t_b - t_a).clamp_min(1e-12)).clamp(0.0, 1.0)
-    return (1.0 - f) * values[k, pixel] + f * values[k + 1, pixel]
+    dt = (t_b - t_a).clamp_min(1e-12)
+    f = ((t - t_a) / dt).clamp(0.0, 1.0)
+    p_a, p_b = values[k, pixel], values[k + 1, pixel]
+    if interp == "linear" or n < 3:
+        return (1.0 - f) * p_a + f * p_b
+    k_prev, k_next = (k - 1).clamp_min(0), (k + 2).clamp_max(n - 1)
+    slope_a = (p_b - values[k_prev, pixel]) / (t_b - times[k_prev]).clamp_min(1e-12)
+    slope_b = (values[k_next, pixel] - p_a) / (times[k_next] - t_a).clamp_min(1e-12)
+    f2 = f * f
+    f3 = f2 * f
+    return ((2 * f3 - 3 * f2 + 1) * p_a + (f3 - 2 * f2 + f) * dt * slope_a
+            + (3 * f2 - 2 * f3) * p_b + (f3 - f2) * dt * slope_b)
 
 
 def fitted_gain(measured: torch.Tensor, predicted: torch.Tensor, bounds: tuple[float, float]) -> torch.Tensor:
@@ -211,7 +227,8 @@ def event_loss(subframes: torch.Tensor, times: torch.Tensor, events, t_start: fl
         if pairs is None:
             pairs = exposure_pairs(events, t_start, t_end, h, w, subframes.device)
         flat, tt = log_y.reshape(n, h * w), times.to(log_y)
-        change = (_at_times(flat, tt, pairs.pixel, pairs.t1) - _at_times(flat, tt, pairs.pixel, pairs.t0)) / theta
+        at = lambda t: _at_times(flat, tt, pairs.pixel, t, cfg.li_interp)
+        change = (at(pairs.t1) - at(pairs.t0)) / theta
         polarity = pairs.polarity.to(log_y)
         if fit:  # fitted on the pairs (none: g = 1)
             gain = fitted_gain(polarity, change, cfg.li_gain_bounds)

@@ -21,6 +21,7 @@ LI_WINDOWS = ("interval", "cumulative", "events")  # EventConfig.li_window
 PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 LI_RESOLUTIONS = ("working", "sensor")  # EventConfig.li_resolution
 LI_GAINS = ("fixed", "fitted")  # EventConfig.li_gain
+LI_INTERPS = ("linear", "cubic")  # EventConfig.li_interp
 
 
 @dataclass
@@ -118,6 +119,10 @@ class EventConfig:
     # "fixed" with the true threshold (docs/results.md section 1, thirteenth session)
     li_gain: str = "fixed"
     li_gain_bounds: tuple[float, float] = (0.25, 4.0)
+    # How li_window "events" reads the renders at the event times between two sub-frames: "linear"
+    # (the sessions before the fifteenth) or "cubic" (Catmull-Rom through the neighbouring sub-frames;
+    # fine texture moving ~1 px per sub-frame changes faster than a line between them follows)
+    li_interp: str = "linear"
 
 
 @dataclass
@@ -412,6 +417,7 @@ def validate(cfg: Config) -> None:
         (cfg.events.li_resolution in LI_RESOLUTIONS,
          f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
         (cfg.events.li_gain in LI_GAINS, f"events.li_gain must be one of {', '.join(LI_GAINS)}"),
+        (cfg.events.li_interp in LI_INTERPS, f"events.li_interp must be one of {', '.join(LI_INTERPS)}"),
         (0.0 < cfg.events.li_gain_bounds[0] <= 1.0 <= cfg.events.li_gain_bounds[1],
          "events.li_gain_bounds must be (low, high) with 0 < low <= 1 <= high"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
