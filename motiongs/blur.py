@@ -1,5 +1,7 @@
 """Exposure integral (paper eqs. 1, 2, 7-9): a blurred frame is the mean of N sharp renders at poses
-sampled uniformly in time along the SE(3) geodesic from the exposure-start to the exposure-end pose.
+sampled uniformly in time along the SE(3) geodesic from the exposure-start to the exposure-end pose
+(equal weights, or the trapezoid rule's: `sample_weights`). How many: eq. 8 (`num_samples`), or
+the image-motion floor (`image_motion_px`, `motion_samples`).
 
 All N sub-frames render in ONE `motiongs.render.rasterization` call (C = N cameras share the Gaussians),
 and the sub-frame renders are returned as well, because the event loss reuses them.
@@ -108,7 +110,7 @@ def sample_weights(n: int, rule: str = "equal", *, dtype=torch.float32, device=N
 
 @dataclass
 class BlurredRender:
-    image: torch.Tensor  # [H, W, X] blurred frame: mean of the sub-frames (eq. 1)
+    image: torch.Tensor  # [H, W, X] blurred frame: mean of the sub-frames (eq. 1), weighted as `weights`
     subframes: torch.Tensor  # [n, H, W, X] sharp renders at the sampled poses
     alphas: torch.Tensor  # [n, H, W, 1] accumulated opacity of each sub-frame
     meta: dict  # the rasterizer's meta for the n cameras (means2d [n, N, 2], radii [n, N, 2], ...)

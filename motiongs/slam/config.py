@@ -61,8 +61,9 @@ class BlurConfig:
     n_max: int = 33
     # Not in the paper: a floor on the sub-frame count set by the exposure's image motion (the
     # estimated poses' projected path of the map), so that the scene moves at most this many working
-    # px between two sub-frames; 0 = off (the paper: n0, or eq. 8 under temporal modulation).
-    # Coarse sub-frames turn the blur into separate copies of fine texture, which L_LI then fits.
+    # px between two sub-frames; 0 = off (the paper: n0, or eq. 8 under temporal modulation). At the
+    # true poses twice the sub-frames moved A1's and A2's maps by 0.05-0.2 dB (docs/results.md
+    # section 1, fifteenth session)
     max_subframe_px: float = 0.0
     motion_quantile: float = 0.95  # of the Gaussians' path lengths (not the max: one floater sets none)
     # the sub-frames' weights in eq. 1's sum (blur.sample_weights): "equal" (paper) or "trapezoid"
@@ -121,7 +122,8 @@ class EventConfig:
     li_gain_bounds: tuple[float, float] = (0.25, 4.0)
     # How li_window "events" reads the renders at the event times between two sub-frames: "linear"
     # (the sessions before the fifteenth) or "cubic" (Catmull-Rom through the neighbouring sub-frames;
-    # fine texture moving ~1 px per sub-frame changes faster than a line between them follows)
+    # fine texture moving ~1 px per sub-frame changes faster than a line between them follows; at the
+    # true poses it moved A2's map by +0.04 dB, docs/results.md section 1, fifteenth session)
     li_interp: str = "linear"
 
 
