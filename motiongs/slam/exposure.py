@@ -88,6 +88,10 @@ class CachedArgs:
     def render_args(self) -> tuple[torch.Tensor, ...]:
         return self._args
 
+    @property
+    def means(self) -> torch.Tensor:  # [N, 3], as GaussianMap.means
+        return self._args[0]
+
     def __len__(self) -> int:
         return self._n
 
@@ -187,7 +191,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     use_events = m.uses_events and events is not None and len(events) > 0
     n = cfg.blur.n0
     if cfg.blur.max_subframe_px > 0:  # the image-motion floor (BlurConfig.max_subframe_px)
-        motion = blur.image_motion_px(gmap.render_args()[0], viewmat_start, viewmat_end, K, width, height,
+        motion = blur.image_motion_px(gmap.means, viewmat_start, viewmat_end, K, width, height,
                                       quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane)
         n = max(n, blur.motion_samples(motion, cfg.blur))
     ctx = ExposureContext(n, events if use_events else None, t_start, t_end)
