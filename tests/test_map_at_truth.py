@@ -46,3 +46,26 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     assert "two frames before" in capsys.readouterr().err
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2
     assert "outside" in capsys.readouterr().err
+
+
+def test_map_at_truth_score_every_gives_the_curve_of_the_same_run(tmp_path, device):
+    """--score-every: the last keyframe's BA in chunks, scored after each; the chunked run ends on the same
+    map as the unchunked one (same iterations, same densify schedule), so its last score is that run's."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "3", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    assert tool._chunks(7, 3) == [(3, 3), (6, 3), (7, 1)] and tool._chunks(7, 0) == [(7, 7)]
+    assert tool._chunks(3, 5) == [(3, 3)]
+    from motiongs.slam.config import load_config
+
+    overrides = ["mapping.pose_window=0", "system.depth_input=true", "mapping.final_refine_iters=0",
+                 "mapping.densify_every=4"]
+    seq = read_sequence(seq_dir)
+    whole = tool.map_at_truth(seq, load_config("ablation/a2.yaml", overrides), device, [0], [1, 2], iters=9,
+                              log=lambda m: None)
+    chunked = tool.map_at_truth(seq, load_config("ablation/a2.yaml", overrides), device, [0], [1, 2], iters=9,
+                                log=lambda m: None, score_every=4)
+    assert whole["curve"] == [] and [k for k, _ in chunked["curve"]] == [4, 8, 9]
+    assert abs(chunked["curve"][-1][1] - chunked["mean"]) < 1e-9  # no final refinement: the last chunk is the map
+    assert abs(chunked["mean"] - whole["mean"]) < 1e-3 and chunked["gaussians"] == whole["gaussians"]

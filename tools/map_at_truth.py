@@ -66,12 +66,15 @@ def start_poses(seq, i: int, vs: torch.Tensor, ve: torch.Tensor, start: str) -> 
 
 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
-                 log=print, out: Path | None = None, start: str = "truth") -> dict:
+                 log=print, out: Path | None = None, start: str = "truth", score_every: int = 0) -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
     keyframes' (after the first) exposure motion against the truth, ...}. ``out``: a folder for
     OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
     or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
-    "velocity" (at the true mid pose, the span of a constant velocity through the two frames before)."""
+    "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
+    ``score_every`` > 0: the last keyframe's BA runs in chunks of that many iterations, the map scored
+    after each (before the final refinement) into result["curve"] = [(BA iterations, mean dB)], so one
+    run shows whether a difference between variants closes with more iterations."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
@@ -80,7 +83,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     if bad:
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
     slam = SLAM(seq, cfg, device)
-    mapper, s = slam.mapper, cfg.system.downscale
+    mapper, curve = slam.mapper, []
     t0 = time.perf_counter()
     for n, i in enumerate(keyframes):
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
@@ -93,23 +96,44 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
                                 torch.zeros(2, device=device), visible, depth=slam.depth(i))
-        mapper.optimise(iters)
+        chunks = _chunks(iters, score_every if n == len(keyframes) - 1 else 0)
+        for done, k in chunks:
+            mapper.optimise(k)
+            if len(chunks) > 1:
+                mean = float(np.mean(list(score(seq, slam, cfg, eval_frames).values())))
+                curve.append((done, mean))
+                log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, {len(mapper.gmap)} Gaussians")
         log(f"keyframe {i}: {len(mapper.gmap)} Gaussians, {time.perf_counter() - t0:.0f} s")
     if cfg.mapping.final_refine_iters > 0:
         mapper.final_refine(cfg.mapping.final_refine_iters)
+    psnr = score(seq, slam, cfg, eval_frames, out)
+    return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
+            "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve}
+
+
+def _chunks(iters: int, every: int) -> list[tuple[int, int]]:
+    """[(iterations done after the chunk, its length)]: one chunk of ``iters``, or chunks of ``every``."""
+    if every <= 0 or iters <= every:
+        return [(iters, iters)]
+    return [(min(k + every, iters), min(every, iters - k)) for k in range(0, iters, every)]
+
+
+def score(seq, slam, cfg, eval_frames: list[int], out: Path | None = None) -> dict[int, float]:
+    """PSNR [dB] of the map's sharp render at each eval frame's true mid pose against the sharp ground truth
+    at the working resolution; ``out``: OUT/frame_<i>.npz with render and gt [H, W, 3] (linear float32)."""
     psnr = {}
     with torch.no_grad():
         for i in eval_frames:
             vs, ve = true_viewmats(seq, i)
-            render, _, _ = exposure.render_sharp(mapper.gmap, exposure.mid_pose(vs, ve), slam.K, slam.width,
+            render, _, _ = exposure.render_sharp(slam.mapper.gmap, exposure.mid_pose(vs, ve), slam.K, slam.width,
                                                  slam.height, cfg)
-            gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(load_sharp_image(seq, seq.frames[i]), s)))
+            gt = load_sharp_image(seq, seq.frames[i])
+            gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(gt, cfg.system.downscale)))
             psnr[i] = float(psnr_per_image(render.clamp(0, 1).double().cpu()[None], gt.double()[None])[0])
             if out is not None:
                 out.mkdir(parents=True, exist_ok=True)
                 np.savez(out / f"frame_{i:04d}.npz", render=render[..., :3].float().cpu().numpy(), gt=gt.numpy())
-    return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
-            "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg)}
+    return psnr
 
 
 def keyframe_motion(seq, mapper, cfg) -> dict | None:
@@ -147,6 +171,8 @@ def main(argv=None) -> int:
     p.add_argument("--start", choices=STARTS, default="truth",
                    help="keyframes after the first start at the true exposure poses, both at the true mid pose, "
                         "or at it with a constant-velocity span")
+    p.add_argument("--score-every", type=int, default=0, metavar="N",
+                   help="score the map every N BA iterations of the last keyframe (a convergence curve)")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
@@ -154,7 +180,7 @@ def main(argv=None) -> int:
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
                               eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out,
-                              start=args.start)
+                              start=args.start, score_every=args.score_every)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
