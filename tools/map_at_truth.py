@@ -74,7 +74,9 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
     ``score_every`` > 0: the last keyframe's BA runs in chunks of that many iterations, the map scored
     after each (before the final refinement) into result["curve"] = [(BA iterations, mean dB)], so one
-    run shows whether a difference between variants closes with more iterations."""
+    run shows whether a difference between variants closes with more iterations (with the poses frozen,
+    the default, the chunked run is the unchunked one exactly; a pose window's optimiser restarts per
+    chunk)."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
@@ -84,6 +86,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
     slam = SLAM(seq, cfg, device)
     mapper, curve = slam.mapper, []
+    targets = scoring_targets(seq, eval_frames, cfg.system.downscale)  # read once, scored after every chunk
     t0 = time.perf_counter()
     for n, i in enumerate(keyframes):
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
@@ -100,13 +103,13 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         for done, k in chunks:
             mapper.optimise(k)
             if len(chunks) > 1:
-                mean = float(np.mean(list(score(seq, slam, cfg, eval_frames).values())))
+                mean = float(np.mean(list(score(slam, cfg, targets).values())))
                 curve.append((done, mean))
                 log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, {len(mapper.gmap)} Gaussians")
         log(f"keyframe {i}: {len(mapper.gmap)} Gaussians, {time.perf_counter() - t0:.0f} s")
     if cfg.mapping.final_refine_iters > 0:
         mapper.final_refine(cfg.mapping.final_refine_iters)
-    psnr = score(seq, slam, cfg, eval_frames, out)
+    psnr = score(slam, cfg, targets, out)
     return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve}
 
@@ -118,17 +121,23 @@ def _chunks(iters: int, every: int) -> list[tuple[int, int]]:
     return [(min(k + every, iters), min(every, iters - k)) for k in range(0, iters, every)]
 
 
-def score(seq, slam, cfg, eval_frames: list[int], out: Path | None = None) -> dict[int, float]:
-    """PSNR [dB] of the map's sharp render at each eval frame's true mid pose against the sharp ground truth
-    at the working resolution; ``out``: OUT/frame_<i>.npz with render and gt [H, W, 3] (linear float32)."""
+def scoring_targets(seq, eval_frames: list[int], downscale: int) -> dict[int, tuple[torch.Tensor, torch.Tensor]]:
+    """{frame: (its true mid-exposure world-to-camera [4, 4], its sharp ground truth [H, W, 3] at the working
+    resolution)}."""
+    targets = {}
+    for i in eval_frames:
+        gt = to_working_resolution(load_sharp_image(seq, seq.frames[i]), downscale)
+        targets[i] = exposure.mid_pose(*true_viewmats(seq, i)), torch.from_numpy(np.ascontiguousarray(gt))
+    return targets
+
+
+def score(slam, cfg, targets: dict, out: Path | None = None) -> dict[int, float]:
+    """PSNR [dB] of the map's sharp render at each of ``targets``' poses (`scoring_targets`) against its
+    ground truth; ``out``: OUT/frame_<i>.npz with render and gt [H, W, 3] (linear float32)."""
     psnr = {}
     with torch.no_grad():
-        for i in eval_frames:
-            vs, ve = true_viewmats(seq, i)
-            render, _, _ = exposure.render_sharp(slam.mapper.gmap, exposure.mid_pose(vs, ve), slam.K, slam.width,
-                                                 slam.height, cfg)
-            gt = load_sharp_image(seq, seq.frames[i])
-            gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(gt, cfg.system.downscale)))
+        for i, (mid, gt) in targets.items():
+            render, _, _ = exposure.render_sharp(slam.mapper.gmap, mid, slam.K, slam.width, slam.height, cfg)
             psnr[i] = float(psnr_per_image(render.clamp(0, 1).double().cpu()[None], gt.double()[None])[0])
             if out is not None:
                 out.mkdir(parents=True, exist_ok=True)
