@@ -385,3 +385,32 @@ def test_the_first_keyframe_keeps_its_exposure_start_through_the_deltas_and_the_
     assert torch.equal(kf.base[0], base[0]) and torch.allclose(kf.base[1], ve.detach())
     assert float(kf.rho.detach().abs().sum()) == 0.0
 
+
+
+@pytest.mark.parametrize("gauge", [True, False])
+def test_the_first_keyframe_keeps_its_brightness_under_the_gauge(tmp_path, device, gauge):
+    """mapping.brightness_gauge: the window BA moves every pose keyframe's affine brightness but the
+    first one's, which fixes the map's level (L_photo cannot: it is unchanged by an affine change of
+    every colour and every brightness together); without the gauge the first one moves too."""
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a1", ["mapping.init_iters=0", "mapping.pose_window=3", "blur.n0=3",
+                                        f"mapping.brightness_gauge={str(gauge).lower()}"]), device)
+    f0, f2 = seq.frames[0], seq.frames[2]
+    mapper = slam.mapper
+    mapper.initialise(0, slam.image(0), slam.events(0), f0.t_start, f0.t_end, torch.eye(4, device=device))
+    # a second keyframe whose image is brighter than the map renders: its brightness has to move
+    pose = torch.eye(4, device=device)
+    visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
+    mapper.add_keyframe(2, (slam.image(2) * 1.3).clamp(0, 1), slam.events(2), f2.t_start, f2.t_end, pose, pose,
+                        torch.zeros(2, device=device), visible)
+    mapper.optimise(5)
+    first, second = (kf.brightness.detach() for kf in mapper.keyframes)
+    assert float(second.abs().sum()) > 1e-4
+    if gauge:
+        assert torch.equal(first, torch.zeros(2, device=first.device))
+    else:
+        assert float(first.abs().sum()) > 1e-4

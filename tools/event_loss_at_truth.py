@@ -2,7 +2,8 @@
 simulator's own sharp renders at the sub-frame times of a few exposures (block means at the SLAM's
 working resolution; with the SLAM's events.pixel_alignment, default render: box means around the
 kept event pixels) are scored by L_LI against the sequence's events, beside perturbed renders:
-log-contrast change scaled, spatially blurred, sharpened, exposure span stretched, the exposure
+log-contrast change scaled, spatially blurred, sharpened, an additive level (darker or brighter) or a
+gain, exposure span stretched, the exposure
 shifted in time (the same motion, placed earlier or later on the path), no motion. A
 calibrated loss ranks the truth first (or within a few per cent of the best); a candidate that beats
 the truth clearly is what the event term pulls a map toward.
@@ -36,6 +37,10 @@ BLUR_SIGMAS_PX = (0.5, 1.0)  # at the working resolution
 SHARPEN_AMOUNT = 0.7  # unsharp mask: x + amount (x - blur_1px(x))
 SPAN_SCALES = (0.6, 1.4)
 TIME_SHIFTS = (-0.5, -0.25, -0.125, 0.125, 0.25, 0.5)  # in exposure lengths
+# an additive level (the frames' intensity units): log changes are invariant to a gain but not to an
+# offset, so a loss that prefers a darker map than the truth shows it here
+OFFSETS = (-0.04, -0.02, -0.01, 0.01, 0.02)
+GAINS = (0.9, 1.1)  # a sanity row: L_LI should barely see a gain
 
 
 def block_mean(rgb: torch.Tensor, s: int) -> torch.Tensor:
@@ -80,6 +85,10 @@ def candidates(render_at, t0: float, t1: float, n: int, s: int, down=block_mean)
     for sigma in BLUR_SIGMAS_PX:
         out[f"blur {sigma} px"] = gaussian_blur(truth, sigma)
     out["sharpened"] = (truth + SHARPEN_AMOUNT * (truth - gaussian_blur(truth, 1.0))).clamp_min(0)
+    for d in OFFSETS:
+        out[f"offset {d:+g}"] = (truth + d).clamp_min(0)
+    for g in GAINS:
+        out[f"gain x{g}"] = g * truth
     mid, half = 0.5 * (t0 + t1), 0.5 * (t1 - t0)
     for k in SPAN_SCALES:
         out[f"exposure span x{k}"] = down(render_at(np.linspace(mid - k * half, mid + k * half, n)), s)

@@ -198,6 +198,13 @@ class MappingConfig:
     lr_scales: float = 1e-3
     lr_quats: float = 1e-3
     pose_window: int = 3  # newest keyframes whose poses the window BA refines (half the tracking lr)
+    # True: the first keyframe's affine brightness (a, b) stays (0, 0) in the window BA, as its exposure
+    # start fixes the pose gauge. L_photo is unchanged by an affine change of every colour together with
+    # every keyframe's (a, b), so without a fixed one the map's level is free; L_LI, which reads the raw
+    # render's log intensity (a gain leaves its changes alone, an offset does not), then moves it, and
+    # the evaluation, which renders the map without a frame's brightness, scores the drift
+    # (docs/results.md section 1, seventeenth session). False: every window keyframe's brightness moves
+    brightness_gauge: bool = True
     init_depth_mean: float = 2.0
     init_depth_std: float = 0.3
     init_opacity: float = 0.5

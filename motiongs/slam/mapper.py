@@ -253,8 +253,10 @@ class Mapper:
         if not kfs:
             return None
         tc, scale = self.cfg.tracking, self.cfg.mapping.pose_lr_scale
-        return torch.optim.Adam([
-            {"params": [kf.brightness for kf in kfs], "lr": tc.lr_exposure},
+        # brightness gauge: the first keyframe's (a, b) fixes the map's level (mapping.brightness_gauge)
+        brightness = [kf.brightness for kf in kfs if not (kf.fixed_start and self.cfg.mapping.brightness_gauge)]
+        groups = [{"params": brightness, "lr": tc.lr_exposure}] if brightness else []
+        return torch.optim.Adam(groups + [
             {"params": [kf.rho for kf in kfs], "lr": scale * tc.lr_trans},
             {"params": [kf.omega for kf in kfs], "lr": scale * tc.lr_rot},
         ])
