@@ -25,6 +25,9 @@ def test_truth_beats_no_motion_and_bad_input_is_named(tmp_path, device, capsys):
         assert rows["truth"] < rows["no motion"], window
         assert rows["truth"] < rows["contrast x2.0"], window
         assert "shifted +0.5 exposure" in rows and rows["shifted +0.5 exposure"] != rows["truth"]
+        # log changes are blind to a gain (up to log_eps) but not to an additive level
+        assert abs(rows["gain x1.1"] / rows["truth"] - 1) < 1e-2, window
+        assert abs(rows["offset -0.04"] / rows["truth"] - 1) > abs(rows["gain x1.1"] / rows["truth"] - 1), window
     # the event pairs read the renders interpolated between sub-frames: on this coarse, fast sequence
     # they need 17 (at 5 or 9 lower contrasts score better, and at half resolution no motion does:
     # docs/results.md section 5, ninth session); at full resolution and 17 the truth wins
