@@ -200,9 +200,9 @@ class MappingConfig:
     pose_window: int = 3  # newest keyframes whose poses the window BA refines (half the tracking lr)
     # True: the first keyframe's affine brightness (a, b) stays (0, 0) in the window BA, as its exposure
     # start fixes the pose gauge. L_photo is unchanged by an affine change of every colour together with
-    # every keyframe's (a, b), so without a fixed one the map's level is free; L_LI, which reads the raw
-    # render's log intensity (a gain leaves its changes alone, an offset does not), then moves it, and
-    # the evaluation, which renders the map without a frame's brightness, scores the drift
+    # every keyframe's (a, b), so without a fixed one the map's level is free: it drifted darker (A1 and
+    # A5 alike, -0.02 at the true poses), L_LI (raw render, blind to a gain, not to an offset) pulls on
+    # it, and the evaluation, which renders the map without a frame's brightness, scores the drift
     # (docs/results.md section 1, seventeenth session). False: every window keyframe's brightness moves
     brightness_gauge: bool = True
     init_depth_mean: float = 2.0
