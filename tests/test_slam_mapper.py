@@ -386,7 +386,6 @@ def test_the_first_keyframe_keeps_its_exposure_start_through_the_deltas_and_the_
     assert float(kf.rho.detach().abs().sum()) == 0.0
 
 
-
 @pytest.mark.parametrize("gauge", [True, False])
 def test_the_first_keyframe_keeps_its_brightness_under_the_gauge(tmp_path, device, gauge):
     """mapping.brightness_gauge: the window BA moves every pose keyframe's affine brightness but the

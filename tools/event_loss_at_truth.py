@@ -3,8 +3,8 @@ simulator's own sharp renders at the sub-frame times of a few exposures (block m
 working resolution; with the SLAM's events.pixel_alignment, default render: box means around the
 kept event pixels) are scored by L_LI against the sequence's events, beside perturbed renders:
 log-contrast change scaled, spatially blurred, sharpened, an additive level (darker or brighter) or a
-gain, exposure span stretched, the exposure
-shifted in time (the same motion, placed earlier or later on the path), no motion. A
+gain, exposure span stretched, the exposure shifted in time (the same motion, placed earlier or later
+on the path), no motion. A
 calibrated loss ranks the truth first (or within a few per cent of the best); a candidate that beats
 the truth clearly is what the event term pulls a map toward.
 
