@@ -39,11 +39,12 @@ class Keyframe:
     weight: torch.Tensor | None = None  # [H, W] photometric mask of ``image`` (not dark), built once
     seen: torch.Tensor | None = None  # [N] bool, Gaussians its last BA render blended (None: stale)
     fixed_start: bool = False  # the first keyframe: its exposure start fixes the monocular gauge
+    fixed_brightness: bool = False  # the first keyframe under mapping.brightness_gauge: its (a, b) fixes the level
 
     def __post_init__(self):
         self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
         self.omega = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
-        self.brightness = self.brightness.detach().clone().requires_grad_(True)
+        self.brightness = self.brightness.detach().clone().requires_grad_(not self.fixed_brightness)
 
     def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
         T = lie.apply_delta(self.base, exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg))
@@ -107,7 +108,8 @@ class Mapper:
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
-                                                                          device=self.device), fixed_start=True)
+                                                                          device=self.device), fixed_start=True,
+                          fixed_brightness=m.brightness_gauge)
             self.keyframes.append(kf)
             self.window.add(0, kf.visible)
         self.optimise(m.init_iters if iters is None else iters)
@@ -253,8 +255,7 @@ class Mapper:
         if not kfs:
             return None
         tc, scale = self.cfg.tracking, self.cfg.mapping.pose_lr_scale
-        # brightness gauge: the first keyframe's (a, b) fixes the map's level (mapping.brightness_gauge)
-        brightness = [kf.brightness for kf in kfs if not (kf.fixed_start and self.cfg.mapping.brightness_gauge)]
+        brightness = [kf.brightness for kf in kfs if kf.brightness.requires_grad]  # not a fixed_brightness one
         groups = [{"params": brightness, "lr": tc.lr_exposure}] if brightness else []
         return torch.optim.Adam(groups + [
             {"params": [kf.rho for kf in kfs], "lr": scale * tc.lr_trans},
@@ -405,7 +406,8 @@ class Mapper:
                 image, events = load_keyframe(k["frame_index"])
                 self.keyframes.append(Keyframe(k["frame_index"], image, events, k["t_start"], k["t_end"],
                                                k["base"], k["brightness"].to(dev), k["visible"].to(dev),
-                                               fixed_start=j == 0))
+                                               fixed_start=j == 0,
+                                               fixed_brightness=j == 0 and self.cfg.mapping.brightness_gauge))
             self.window = KeyframeWindow(self.cfg.keyframes)
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}
