@@ -5,6 +5,11 @@
 #   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh prepare'   # simulate the suite, start MPS
 #   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh run 8.5'   # runs for 8.5 minutes; repeat
 #
+# or, as one suite that outlives the 10-minute calls (the machine stays while calls follow each other):
+#
+#   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh prepare' 'bash tools/gpu_suite.sh start 24'
+#   bash tools/gpu_session.sh 'bash tools/gpu_suite.sh collect 540'   # waits up to 540 s; repeat
+#
 # Settings come from the environment: FRAMES (frames simulated per sequence, default 50), JOBS (runs at
 # once, default 14), SUITE_SET (overrides for every run; default: mapped at half resolution, the first
 # 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
@@ -60,8 +65,26 @@ case "${1:-}" in
     tar czf "$OUT/suite_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
       --exclude='*.png' . && echo "packed $(du -h "$OUT/suite_runs.tgz" | cut -f1)"
     ;;
+  start)
+    # `run` in its own process session, so that it lives on after this call returns; its report and
+    # runs land in /tmp/suite-bg-out, which `collect` copies to the calling command's $OUT
+    mkdir -p /tmp/suite-bg-out
+    OUT=/tmp/suite-bg-out setsid nohup bash "$0" run "${2:-24}" > /tmp/suite-bg.log 2>&1 < /dev/null &
+    echo "suite started in the background (pid $!), log /tmp/suite-bg.log"
+    ;;
+  collect)
+    # wait until the background suite ends or ${2} seconds pass, then bring back what it has so far
+    waited=0
+    while pgrep -f "tools/run_suite.py" >/dev/null && (( waited < ${2:-540} )); do sleep 10; waited=$((waited + 10)); done
+    pgrep -f "tools/run_suite.py" >/dev/null && echo "suite still running after ${waited} s" || echo "suite ended"
+    cp /tmp/suite-bg.log "$OUT/" 2>/dev/null
+    cp /tmp/suite-bg-out/* "$OUT/" 2>/dev/null
+    for log in "$RUNS"/*/*/suite.log; do [[ -f $log ]] && echo "== $log: $(grep -v Warp "$log" | tail -1)"; done
+    tar czf "$OUT/suite_runs_now.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
+      --exclude='*.png' . 2>/dev/null
+    ;;
   *)
-    echo "usage: gpu_suite.sh prepare | run [MINUTES]" >&2
+    echo "usage: gpu_suite.sh prepare | run [MINUTES] | start [MINUTES] | collect [SECONDS]" >&2
     exit 2
     ;;
 esac
