@@ -180,10 +180,37 @@ def project(means_c, covars_c, Ks, width, height, near_plane, far_plane, eps2d, 
     )
 
 
+def add_compensation(covars2d, covars2d_add, radii, eps2d):
+    """The factor that keeps each footprint's integral when covars2d_add widens it: the ratio of the
+    Gaussian's 2D normalisers, sqrt(det(S - A + eps I) / det(S + eps I)), where S is the projected
+    covariance with the addend A in it (as `project` returns it). Widening a kernel at the same peak adds
+    light that motion blur never adds (a convolution keeps the integral); this rescales the opacity the
+    way a convolution with A scales the peak. 1 for culled Gaussians.
+
+    covars2d [C, N, 2, 2], covars2d_add [C, N, 2, 2], radii [C, N, 2] -> [C, N]."""
+    def det(m):  # of m + eps I, symmetrised as the projection's conic is
+        b = 0.5 * (m[..., 0, 1] + m[..., 1, 0])
+        return (m[..., 0, 0] + eps2d) * (m[..., 1, 1] + eps2d) - b * b
+
+    after, before = det(covars2d), det(covars2d - covars2d_add)
+    valid = (radii > 0).any(-1) & (after > 0) & (before > 0)
+    ratio = before / torch.where(valid, after, torch.ones_like(after))
+    return torch.where(valid, ratio.clamp(0.0, 1.0).sqrt(), torch.ones_like(ratio))
+
+
+def camera_opacities(opacities, covars2d, covars2d_add, radii, eps2d, conserve_add_energy):
+    """Opacities [N] -> [C, N] as each camera blends them: times `add_compensation` when the addend is
+    to keep each footprint's integral (render.add_energy = "conserve"), else the same for every camera."""
+    n_cams = radii.shape[0]
+    if conserve_add_energy and covars2d_add is not None:
+        return opacities[None] * add_compensation(covars2d, covars2d_add.to(covars2d.dtype), radii, eps2d)
+    return opacities[None].expand(n_cams, -1)
+
+
 def blend(means2d, conics, opacities, colors, depths, radii, width, height):
     """Dense front-to-back blending of every Gaussian at every pixel centre.
 
-    means2d [C, N, 2], conics [C, N, 3], opacities [N], colors [C, N, X], depths [C, N], radii [C, N, 2].
+    means2d [C, N, 2], conics [C, N, 3], opacities [C, N], colors [C, N, X], depths [C, N], radii [C, N, 2].
     Returns renders [C, H, W, X], alphas [C, H, W, 1], n_touched [C, N] int32.
     """
     n_cams, n = depths.shape
@@ -202,7 +229,7 @@ def blend(means2d, conics, opacities, colors, depths, radii, width, height):
         d = pix[:, None, :] - mu[None, :, :]  # [P, N, 2]
         # half the Mahalanobis distance q / 2
         half_q = 0.5 * (con[:, 0] * d[..., 0] ** 2 + con[:, 2] * d[..., 1] ** 2) + con[:, 1] * d[..., 0] * d[..., 1]
-        alpha = torch.clamp_max(opacities[order] * torch.exp(-half_q), ALPHA_MAX)
+        alpha = torch.clamp_max(opacities[ci, order] * torch.exp(-half_q), ALPHA_MAX)
         use = valid[None, :] & (half_q >= 0) & (alpha >= ALPHA_MIN)
         alpha = torch.where(use, alpha, torch.zeros_like(alpha))
         t_after = torch.cumprod(1.0 - alpha, dim=-1)
@@ -255,7 +282,7 @@ def make_meta(means2d, covars2d, conics, depths, radii, n_touched, opacities, wi
 def rasterization(
     means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
     near_plane=0.01, far_plane=1e10, eps2d=0.3, sh_degree=None, backgrounds=None, render_mode="RGB",
-    covars=None, covars2d_add=None, tile_size=16,
+    covars=None, covars2d_add=None, tile_size=16, conserve_add_energy=False,
 ):
     """Same signature and return as `motiongs.render.rasterization`, evaluated densely in torch."""
     width, height = int(width), int(height)
@@ -268,8 +295,9 @@ def rasterization(
     means2d, covars2d, conics, depths, radii = project(
         means_c, covars_c, prep.Ks, width, height, near_plane, far_plane, eps2d, prep.covars2d_add
     )
+    opacities = camera_opacities(prep.opacities, covars2d, prep.covars2d_add, radii, eps2d, conserve_add_energy)
     renders, alphas, n_touched = blend(
-        means2d, conics, prep.opacities, channel_colors(prep, depths), depths, radii, width, height
+        means2d, conics, opacities, channel_colors(prep, depths), depths, radii, width, height
     )
     renders = finish(prep, renders, alphas)
     meta = make_meta(means2d, covars2d, conics, depths, radii, n_touched, prep.opacities, width, height,

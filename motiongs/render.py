@@ -333,13 +333,14 @@ def _flat(means2d, conics, opacities, colors, vec):
 def rasterization(
     means, quats, scales, opacities, colors, viewmats, Ks, width, height, *,
     near_plane=0.01, far_plane=1e10, eps2d=0.3, sh_degree=None, backgrounds=None, render_mode="RGB",
-    covars=None, covars2d_add=None, tile_size=16,
+    covars=None, covars2d_add=None, tile_size=16, conserve_add_energy=False,
 ):
     """Render C cameras through the Warp tile rasterizer. Shapes as DESIGN section 3:
 
     means [N, 3], quats [N, 4] wxyz, scales [N, 3], opacities [N], colors [N, D], [C, N, D] or SH
     [N, K, 3] (with sh_degree), viewmats [C, 4, 4] world-to-camera, Ks [C, 3, 3], backgrounds [C, D],
-    covars [N, 3, 3] (replaces quats/scales), covars2d_add [C, N, 2, 2].
+    covars [N, 3, 3] (replaces quats/scales), covars2d_add [C, N, 2, 2] (with conserve_add_energy, each
+    widened footprint keeps its integral: `reference.add_compensation`).
     Returns renders [C, H, W, X], alphas [C, H, W, 1] and meta (means2d, covars2d, conics, depths,
     radii, n_touched, ...). Gradients reach means, quats, scales/covars, opacities, colors/SH,
     viewmats and covars2d_add (in their own dtype; the kernels compute in float32).
@@ -357,9 +358,9 @@ def rasterization(
         width, height, near_plane, far_plane, eps2d,
     )
     channels = reference.channel_colors(prep, depths).to(_F32).contiguous()
+    opacities = reference.camera_opacities(prep.opacities.to(_F32), covars2d, add, radii, eps2d, conserve_add_energy)
     renders, alphas, n_touched = _Rasterize.apply(
-        means2d, conics, channels, prep.opacities.to(_F32)[None].expand(depths.shape[0], -1).contiguous(),
-        depths.detach(), radii,
+        means2d, conics, channels, opacities.contiguous(), depths.detach(), radii,
         width, height, tile_size,
     )
     renders = reference.finish(prep, renders, alphas)

@@ -68,10 +68,12 @@ def call(fn, scene, width, height, **kw):
 
 
 def threshold_pixels(meta, opacities, width, height):
-    """[C, H, W] bool, from the float64 reference's meta: pixels where some Gaussian's alpha lies within
+    """opacities [N] or [C, N] (as each camera blends them) -> [C, H, W] bool, from the float64 reference's meta: pixels where some Gaussian's alpha lies within
     ALPHA_BAND of the 1/255 skip threshold, or its T after blending within T_BAND (relative) of the 1e-4
     stop. There float32 may decide differently from float64 and the image model itself jumps."""
     out = []
+    if opacities.dim() == 1:
+        opacities = opacities[None].expand(meta["depths"].shape[0], -1)
     for c in range(meta["depths"].shape[0]):
         order = torch.sort(meta["depths"][c], stable=True).indices
         valid = (meta["radii"][c, order] > 0).any(-1)
@@ -81,7 +83,7 @@ def threshold_pixels(meta, opacities, width, height):
         d = pix[:, None] - meta["means2d"][c, order].detach()[None]
         con = meta["conics"][c, order].detach()
         half_q = 0.5 * (con[:, 0] * d[..., 0] ** 2 + con[:, 2] * d[..., 1] ** 2) + con[:, 1] * d[..., 0] * d[..., 1]
-        alpha = torch.clamp_max(opacities.detach()[order] * torch.exp(-half_q), reference.ALPHA_MAX)
+        alpha = torch.clamp_max(opacities[c].detach()[order] * torch.exp(-half_q), reference.ALPHA_MAX)
         use = valid & (half_q >= 0) & (alpha >= reference.ALPHA_MIN)
         near_alpha = valid & ((alpha - reference.ALPHA_MIN).abs() < ALPHA_BAND)
         t_after = torch.cumprod(1 - torch.where(use, alpha, 0.0), -1)
@@ -142,7 +144,9 @@ def compare(rng, scene, width, height, grad_keys, max_flagged=0.03, **kw):
         leaves_of.append(leaves)
     (r1, a1, m1), (r0, a0, m0) = results
     assert r1.shape == r0.shape and a1.shape == a0.shape
-    flagged = threshold_pixels(m0, scene["opacities"], width, height)  # [C, H, W]
+    opacities = reference.camera_opacities(scene["opacities"], m0["covars2d"], scene.get("covars2d_add"), m0["radii"],
+                                           kw.get("eps2d", EPS2D), kw.get("conserve_add_energy", False))
+    flagged = threshold_pixels(m0, opacities, width, height)  # [C, H, W]
     draw = lambda t: torch.rand(t.shape, generator=rng, dtype=torch.float64).to(t.device)
     weights = [draw(r0), draw(a0), draw(m0["covars2d"]), draw(m0["depths"])]
     for w in weights[:2]:

@@ -1,5 +1,7 @@
 """The Warp tile rasterizer against the dense float64 reference: forward, meta and every gradient."""
 
+import math
+
 import pytest
 import torch
 from test_render_common import assert_grad_close, call, compare, random_scene, small_poses
@@ -33,6 +35,45 @@ def test_backgrounds_and_covars2d_add(rng, device, render_mode):
     scene["covars2d_add"] = (a @ a.transpose(-1, -2)).to(device)  # positive semi-definite stretch
     bg = torch.rand(3, 3, generator=rng, dtype=torch.float64).to(device)
     compare(rng, scene, w, h, ALL + ("covars2d_add",), backgrounds=bg, render_mode=render_mode)
+
+
+@pytest.mark.parametrize("render_mode", ["RGB", "RGB+ED"])
+def test_covars2d_add_conserving_energy(rng, device, render_mode):
+    w, h = 27, 19
+    scene = random_scene(rng, 40, 2, w, h, device)
+    a = torch.randn(2, 40, 2, 2, generator=rng, dtype=torch.float64)
+    scene["covars2d_add"] = (a @ a.transpose(-1, -2)).to(device)
+    compare(rng, scene, w, h, ALL + ("covars2d_add",), render_mode=render_mode, conserve_add_energy=True)
+
+
+def test_add_compensation_keeps_a_footprints_integral(device):
+    """One Gaussian alone (its alpha is its kernel: nothing to blend) sums over the image to its kernel's
+    integral where alpha >= 1/255: 2 pi sqrt(det S) (o - 1/255) for opacity o and covariance S (eps2d in).
+    With conserve_add_energy the widened footprint S + A keeps the sharp one's integral, o sqrt(det S)
+    (its opacity o sqrt(det S / det(S + A))); with the opacity kept ("peak") it grows with sqrt(det)."""
+    w, h = 64, 48
+    f64 = dict(dtype=torch.float64, device=device)
+    means = torch.tensor([[0.0, 0.0, 2.0]], **f64)
+    quats = torch.tensor([[1.0, 0.0, 0.0, 0.0]], **f64)
+    scales = torch.tensor([[0.06, 0.06, 0.06]], **f64)  # 3 px at f / z = 50
+    o, colors = 0.9, torch.ones(1, 3, **f64)
+    viewmats = torch.eye(4, **f64)[None]
+    Ks = torch.tensor([[[100.0, 0, 32.0], [0, 100.0, 24.0], [0, 0, 1]]], **f64)
+    add = torch.tensor([[[[12.0, 3.0], [3.0, 5.0]]]], **f64)  # [1, 1, 2, 2], px^2
+    sums = {}
+    for name, a, conserve in (("sharp", None, False), ("peak", add, False), ("conserve", add, True)):
+        _, alphas, _ = render.rasterization(means, quats, scales, torch.tensor([o], **f64), colors, viewmats, Ks,
+                                            w, h, covars2d_add=a, conserve_add_energy=conserve)
+        sums[name] = alphas.double().sum().item()
+    s_sharp = (9.0 + 0.3) * torch.eye(2, **f64)  # (50 * 0.06)^2 px^2 + eps2d
+    root_sharp, root_wide = (torch.linalg.det(m).sqrt().item() for m in (s_sharp, s_sharp + add[0, 0]))
+    gain = root_wide / root_sharp
+    assert gain > 1.8  # the addend matters at this size
+    integral = lambda root, opacity: 2 * math.pi * root * (opacity - 1 / 255)
+    assert sums["sharp"] == pytest.approx(integral(root_sharp, o), rel=2e-3)
+    assert sums["peak"] == pytest.approx(integral(root_wide, o), rel=2e-3)
+    assert sums["conserve"] == pytest.approx(integral(root_wide, o / gain), rel=2e-3)
+    assert sums["conserve"] == pytest.approx(sums["sharp"], rel=0.01)  # (less only by the 1/255 cut)
 
 
 def test_covars_replace_quats_and_scales(rng, device):

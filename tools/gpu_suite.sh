@@ -16,7 +16,8 @@
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
 # only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
 # arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder), SUITE_LIST
-# (the sequences: suite, the default, or suite_severe; configs/benchmark/). Everything lives in /tmp on the machine, which
+# (the sequences: suite, the default, or suite_severe; configs/benchmark/), REPORT (the report's name in
+# $OUT, default results: results.md and results_runs.tgz). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
 FRAMES=${FRAMES:-50}
@@ -60,9 +61,9 @@ case "${1:-}" in
     sets=()
     for kv in $SUITE_SET; do sets+=(--set "$kv"); done
     timeout $(( ${minutes%.*} * 60 + 90 )) python3 tools/run_suite.py --suite-dir "$SUITE" --suite-list "$SUITE_LIST" --out "$RUNS" \
-      --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/results.md" "${sets[@]}" ${SUITE_ARGS:-}
+      --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/${REPORT:-results}.md" "${sets[@]}" ${SUITE_ARGS:-}
     # the runs' small files (no renders, maps or checkpoints) come back for the record
-    tar czf "$OUT/suite_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
+    tar czf "$OUT/${REPORT:-results}_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
       --exclude='*.png' . && echo "packed $(du -h "$OUT/suite_runs.tgz" | cut -f1)"
     ;;
   start)

@@ -22,6 +22,7 @@ PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 LI_RESOLUTIONS = ("working", "sensor")  # EventConfig.li_resolution
 LI_GAINS = ("fixed", "fitted")  # EventConfig.li_gain
 LI_INTERPS = ("linear", "cubic")  # EventConfig.li_interp
+ADD_ENERGIES = ("peak", "conserve")  # EventConfig.add_energy
 
 
 @dataclass
@@ -83,6 +84,11 @@ class EventConfig:
     # Adam lr (px^2 per step) of the addend's streak variance in the window BA, learnt from the
     # measurement on (eq. 7's Delta-Sigma "learnt indirectly through the shape prior"); 0 = keep measured
     streak_lr: float = 0.1
+    # What the addend keeps of each Gaussian (the paper is silent): "peak" = its opacity, so a widened
+    # footprint holds more light than the sharp one; "conserve" = its integral, the opacity scaled by
+    # sqrt(det S / det(S + Delta-Sigma)) as a convolution with the streak scales the peak
+    # (reference.add_compensation), so the map is not made dimmer to pay for light blur does not add
+    add_energy: str = "peak"
     eps: float = 1e-6  # eq. 4 denominator guard
     contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
     grid_levels: int = 5  # hash-grid resolutions (cells 4..64 px, so large footprints stay O(few) cells)
@@ -427,6 +433,7 @@ def validate(cfg: Config) -> None:
          f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
         (cfg.events.li_gain in LI_GAINS, f"events.li_gain must be one of {', '.join(LI_GAINS)}"),
         (cfg.events.li_interp in LI_INTERPS, f"events.li_interp must be one of {', '.join(LI_INTERPS)}"),
+        (cfg.events.add_energy in ADD_ENERGIES, f"events.add_energy must be one of {', '.join(ADD_ENERGIES)}"),
         (0.0 < cfg.events.li_gain_bounds[0] <= 1.0 <= cfg.events.li_gain_bounds[1],
          "events.li_gain_bounds must be (low, high) with 0 < low <= 1 <= high"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),

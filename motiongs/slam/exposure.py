@@ -98,7 +98,8 @@ class CachedArgs:
 
 def raster_kwargs(cfg: Config) -> dict:
     r = cfg.render
-    return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": r.eps2d, "tile_size": r.tile_size}
+    return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": r.eps2d, "tile_size": r.tile_size,
+            "conserve_add_energy": cfg.events.add_energy == "conserve"}
 
 
 def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int, cfg: Config,
