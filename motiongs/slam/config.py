@@ -84,11 +84,13 @@ class EventConfig:
     # Adam lr (px^2 per step) of the addend's streak variance in the window BA, learnt from the
     # measurement on (eq. 7's Delta-Sigma "learnt indirectly through the shape prior"); 0 = keep measured
     streak_lr: float = 0.1
-    # What the addend keeps of each Gaussian (the paper is silent): "peak" = its opacity, so a widened
-    # footprint holds more light than the sharp one; "conserve" = its integral, the opacity scaled by
-    # sqrt(det S / det(S + Delta-Sigma)) as a convolution with the streak scales the peak
-    # (reference.add_compensation), so the map is not made dimmer to pay for light blur does not add
-    add_energy: str = "peak"
+    # What the addend keeps of each Gaussian (the paper is silent): "peak" = its opacity (the sessions
+    # before the eighteenth), so a widened footprint holds more light than the sharp one; "conserve" =
+    # its integral, the opacity scaled by sqrt(det S / det(S + Delta-Sigma)) as a convolution with the
+    # streak scales the peak (reference.add_compensation), so the map is not made dimmer to pay for
+    # light blur does not add: A5 at the true poses +0.25 / +0.38 dB on office / living_severe at
+    # 320x240, its darkening about halved (docs/results.md section 1, eighteenth session)
+    add_energy: str = "conserve"
     eps: float = 1e-6  # eq. 4 denominator guard
     contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
     grid_levels: int = 5  # hash-grid resolutions (cells 4..64 px, so large footprints stay O(few) cells)
