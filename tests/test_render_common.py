@@ -68,7 +68,8 @@ def call(fn, scene, width, height, **kw):
 
 
 def threshold_pixels(meta, opacities, width, height):
-    """opacities [N] or [C, N] (as each camera blends them) -> [C, H, W] bool, from the float64 reference's meta: pixels where some Gaussian's alpha lies within
+    """opacities [N] or [C, N] (as each camera blends them) -> [C, H, W] bool, from the float64
+    reference's meta: pixels where some Gaussian's alpha lies within
     ALPHA_BAND of the 1/255 skip threshold, or its T after blending within T_BAND (relative) of the 1e-4
     stop. There float32 may decide differently from float64 and the image model itself jumps."""
     out = []

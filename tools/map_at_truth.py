@@ -68,7 +68,7 @@ def start_poses(seq, i: int, vs: torch.Tensor, ve: torch.Tensor, start: str) -> 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
                  log=print, out: Path | None = None, start: str = "truth", score_every: int = 0) -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
-    keyframes' (after the first) exposure motion against the truth, ...}. ``out``: a folder for
+    keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, ...}. ``out``: a folder for
     OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
     or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
     "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
@@ -110,8 +110,10 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     if cfg.mapping.final_refine_iters > 0:
         mapper.final_refine(cfg.mapping.final_refine_iters)
     psnr = score(slam, cfg, targets, out)
-    return {"psnr": psnr, "mean": float(np.mean(list(psnr.values()))), "gaussians": len(mapper.gmap),
-            "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve}
+    mean = float(np.mean(list(psnr.values()))) if psnr else float("nan")  # (no eval frames: a map to use)
+    return {"psnr": psnr, "mean": mean, "gaussians": len(mapper.gmap),
+            "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
+            "map": mapper.gmap}
 
 
 def _chunks(iters: int, every: int) -> list[tuple[int, int]]:

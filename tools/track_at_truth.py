@@ -1,0 +1,134 @@
+"""Which tracker is more accurate when the map is right? On a sequence made by `motiongs simulate`, one
+map is built at the true exposure poses (`tools/map_at_truth.py`; by default from the sharp ground-truth
+frames with A0, seeded from the true depth: the best map the scene allows), frozen, and each variant's
+tracker then localises every frame against it as `motiongs track` does (constant-velocity prediction from
+its own estimates, per-frame brightness), from frame 0's true exposure poses. The map is metric and in
+the world frame, so the poses are compared with the truth as they are (no alignment): the mid-exposure
+pose's error per frame, and the motion inside the exposures (`motiongs.eval.exposure_motion`). No
+mapping, so a difference between variants is their trackers' alone.
+
+    python tools/track_at_truth.py data/suite/office_severe --variants a0,a1,a5 --frames 15 \\
+        --set system.downscale=2
+
+docs/results.md section 1 (eighteenth session) reports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motiongs import lie
+from motiongs.data.sequence import read_sequence
+from motiongs.data.tum import Trajectory
+from motiongs.errors import MotionGSError
+from motiongs.eval.exposure_motion import exposure_motion
+from motiongs.slam import exposure
+from motiongs.slam.config import load_config
+from motiongs.slam.system import SLAM, FrameRecord
+from motiongs.warp_bridge import resolve_device
+
+
+def _map_at_truth():
+    spec = importlib.util.spec_from_file_location("map_at_truth", Path(__file__).with_name("map_at_truth.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+MAP_AT_TRUTH = _map_at_truth()
+
+
+def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
+    """Track frames 0..n_frames-1 against the frozen ``gmap`` with ``cfg``'s tracker, frame 0 from its true
+    exposure poses (both at the true mid pose without the blur model). Returns {"trans_cm": [per frame],
+    "rot_deg": [...] (mid pose against the true mid pose), "motion": exposure_motion of the estimates,
+    "failures": frames flagged, "seconds"}."""
+    if not 1 <= n_frames <= len(seq.frames):
+        raise MotionGSError(f"{seq.root}: --frames must lie in 1..{len(seq.frames)}, not {n_frames}")
+    cfg.system.max_frames = n_frames
+    slam = SLAM(seq, cfg, device)
+    frozen = gmap.detached()
+    t0 = time.perf_counter()
+    vs, ve = MAP_AT_TRUTH.true_viewmats(seq, 0)
+    if not cfg.method.blur_model:
+        vs = ve = exposure.mid_pose(vs, ve)
+    f = seq.frames[0]
+    res = slam.tracker.track(frozen, slam.image(0), vs, ve, slam.events(0), f.t_start, f.t_end)
+    slam.state.records[0] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
+                                        res.inlier_ratio, res.iters, res.failed, res.n_samples)
+    for i in range(1, n_frames):
+        slam._track(i, slam.image(i), slam.events(i), frozen)
+    seconds = time.perf_counter() - t0
+    trans, rot, starts, ends = [], [], [], []
+    for i in range(n_frames):
+        r = slam.state.records[i]
+        pair = [v.detach().double().cpu() for v in (r.viewmat_start, r.viewmat_end)]
+        est = torch.linalg.inv(exposure.mid_pose(*pair))  # camera-to-world
+        true = torch.linalg.inv(exposure.mid_pose(*MAP_AT_TRUTH.true_viewmats(seq, i)).double())
+        trans.append(100.0 * float((est[:3, 3] - true[:3, 3]).norm()))
+        rot.append(float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
+        starts.append(torch.linalg.inv(pair[0]).numpy())
+        ends.append(torch.linalg.inv(pair[1]).numpy())
+    times = [(seq.frames[i].t_start, seq.frames[i].t_end) for i in range(n_frames)]
+    motion = exposure_motion(Trajectory(np.array([t for t, _ in times]), np.stack(starts)),
+                             Trajectory(np.array([t for _, t in times]), np.stack(ends)), seq.groundtruth, 1.0)
+    failures = [i for i, r in sorted(slam.state.records.items()) if r.failed]
+    return {"trans_cm": trans, "rot_deg": rot, "motion": motion, "failures": failures, "seconds": seconds}
+
+
+def rmse(values: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values else float("nan")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("sequence", help="a sequence folder written by `motiongs simulate` (sharp images, depth)")
+    p.add_argument("--variants", default="a0,a1,a5", help="comma list of configs/ablation/ names whose trackers run")
+    p.add_argument("--frames", type=int, default=15, help="frames tracked, from frame 0")
+    p.add_argument("--map-config", default="ablation/a0.yaml", help="the config the map is built with")
+    p.add_argument("--map-set", action="append", default=None, metavar="KEY=VALUE",
+                   help="override of the map's config (default: system.input=sharp)")
+    p.add_argument("--keyframes", default=None, help="the map's keyframes (default: every third tracked frame)")
+    p.add_argument("--iters", type=int, default=100, help="BA iterations after each of the map's keyframes")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override for the map and every tracker (e.g. system.downscale=2)")
+    p.add_argument("--device", default="auto")
+    args = p.parse_args(argv)
+    try:
+        device = resolve_device(args.device)
+        seq = read_sequence(args.sequence)
+        map_set = ["system.input=sharp"] if args.map_set is None else args.map_set
+        map_cfg = load_config(args.map_config,
+                              ["mapping.pose_window=0", "system.depth_input=true", *args.set, *map_set])
+        keyframes = ([int(v) for v in args.keyframes.split(",")] if args.keyframes
+                     else list(range(0, min(args.frames, len(seq.frames)), 3)))
+        built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], args.iters, log=lambda m: None)
+        print(f"map: {args.map_config} {map_set + args.set}, keyframes {keyframes}, {built['gaussians']} Gaussians, "
+              f"{built['seconds']:.0f} s", flush=True)
+        for v in args.variants.split(","):
+            cfg = load_config(f"ablation/{v.strip()}.yaml", list(args.set))
+            r = track_at_truth(seq, cfg, built["map"], device, args.frames)
+            mo = r["motion"]
+            num = lambda key, digits, mo=mo: "–" if mo.get(key) is None else f"{mo[key]:.{digits}f}"
+            inside = (f"rotation inside an exposure {num('rot_err_deg_median', 3)} deg off of "
+                      f"{num('rot_gt_deg_median', 3)}, translation ratio {num('trans_ratio_median', 2)}, "
+                      f"cos {num('trans_cos_median', 2)}")
+            print(f"{v}: mid pose RMSE {rmse(r['trans_cm']):.2f} cm / {rmse(r['rot_deg']):.3f} deg over "
+                  f"{args.frames} frames (last {r['trans_cm'][-1]:.2f} cm); {inside}; failures {r['failures']}; "
+                  f"{r['seconds']:.0f} s", flush=True)
+            print("  per frame cm: " + " ".join(f"{e:.2f}" for e in r["trans_cm"]), flush=True)
+    except (MotionGSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
