@@ -185,7 +185,8 @@ def add_compensation(covars2d, covars2d_add, radii, eps2d):
     Gaussian's 2D normalisers, sqrt(det(S - A + eps I) / det(S + eps I)), where S is the projected
     covariance with the addend A in it (as `project` returns it). Widening a kernel at the same peak adds
     light that motion blur never adds (a convolution keeps the integral); this rescales the opacity the
-    way a convolution with A scales the peak. 1 for culled Gaussians.
+    way a convolution with A scales the peak. 1 for culled Gaussians, and at most 1 (an addend that
+    narrows a footprint, which blur never does, is not compensated).
 
     covars2d [C, N, 2, 2], covars2d_add [C, N, 2, 2], radii [C, N, 2] -> [C, N]."""
     def det(m):  # of m + eps I, symmetrised as the projection's conic is
@@ -200,7 +201,7 @@ def add_compensation(covars2d, covars2d_add, radii, eps2d):
 
 def camera_opacities(opacities, covars2d, covars2d_add, radii, eps2d, conserve_add_energy):
     """Opacities [N] -> [C, N] as each camera blends them: times `add_compensation` when the addend is
-    to keep each footprint's integral (render.add_energy = "conserve"), else the same for every camera."""
+    to keep each footprint's integral (events.add_energy = "conserve"), else the same for every camera."""
     n_cams = radii.shape[0]
     if conserve_add_energy and covars2d_add is not None:
         return opacities[None] * add_compensation(covars2d, covars2d_add.to(covars2d.dtype), radii, eps2d)
