@@ -126,18 +126,20 @@ def test_alpha_clamp_at_0999(rng, device):
 
 
 def test_equal_depths_blend_in_index_order(rng, device):
-    # two overlapping Gaussians at exactly the same depth: the lower index is in front
-    w, h = 8, 8
+    # two overlapping Gaussians at exactly the same depth: the lower index is in front. 16x16, not 8x8:
+    # the pixels on the 1/255 contour (threshold_pixels) are a perimeter's worth, over 3 % of 64 at
+    # some rotations (seed 2452819994 flagged 2 of 64, with the code of 2026-12-16 as well)
+    w, h = 16, 16
     scene = random_scene(rng, 2, 1, w, h, device)
     scene["viewmats"] = torch.eye(4, dtype=torch.float64, device=device)[None]
     scene["means"][:, 2] = 2.0
-    scene["means"][0, :2] = 0.0  # on the optical axis, near pixel (4, 4)
+    scene["means"][0, :2] = 0.0  # on the optical axis, near pixel (8, 8)
     scene["means"][1, :2] = 0.01
     scene["scales"][:] = torch.tensor([0.2, 0.15, 0.1], dtype=torch.float64)
     scene["opacities"][:] = 0.8
     scene["colors"] = torch.tensor([[1.0, 0, 0], [0, 0, 1.0]], dtype=torch.float64, device=device)
     renders, _, _ = compare(rng, scene, w, h, ALL_GRADS)[0]
-    centre = renders[0, 4, 4]
+    centre = renders[0, 8, 8]
     assert centre[0] > centre[2]
 
 
