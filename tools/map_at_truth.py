@@ -159,14 +159,18 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
     ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))
     motion = exposure_motion(starts, ends, seq.groundtruth, 1.0)
     # where the exposures lie: the mid pose against the true mid pose (the BA's drift from the truth)
-    mid_err = [], []
-    for kf, pair in zip(kfs, views):
-        est = torch.linalg.inv(exposure.mid_pose(*pair))
-        true = torch.linalg.inv(exposure.mid_pose(*true_viewmats(seq, kf.frame_index)).double())
-        mid_err[0].append(100.0 * float((est[:3, 3] - true[:3, 3]).norm()))
-        mid_err[1].append(float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
-    motion["mid_cm_median"], motion["mid_deg_median"] = float(np.median(mid_err[0])), float(np.median(mid_err[1]))
+    cm, deg = zip(*(mid_pose_error(seq, kf.frame_index, pair) for kf, pair in zip(kfs, views)))
+    motion["mid_cm_median"], motion["mid_deg_median"] = float(np.median(cm)), float(np.median(deg))
     return motion
+
+
+def mid_pose_error(seq, i: int, pair) -> tuple[float, float]:
+    """Frame i's estimated mid-exposure pose, from its world-to-camera (start, end) [4, 4] float64, against
+    the true one: (translation error in cm, rotation error in degrees)."""
+    est = torch.linalg.inv(exposure.mid_pose(*pair))
+    true = torch.linalg.inv(exposure.mid_pose(*true_viewmats(seq, i)).double())
+    return (100.0 * float((est[:3, 3] - true[:3, 3]).norm()),
+            float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
 
 
 def main(argv=None) -> int:

@@ -24,14 +24,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from motiongs import lie
 from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
 from motiongs.eval.exposure_motion import exposure_motion
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
-from motiongs.slam.system import SLAM, FrameRecord
+from motiongs.slam.system import track_only
 from motiongs.warp_bridge import resolve_device
 
 
@@ -53,33 +52,25 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
     if not 1 <= n_frames <= len(seq.frames):
         raise MotionGSError(f"{seq.root}: --frames must lie in 1..{len(seq.frames)}, not {n_frames}")
     cfg.system.max_frames = n_frames
-    slam = SLAM(seq, cfg, device)
-    frozen = gmap.detached()
     t0 = time.perf_counter()
     vs, ve = MAP_AT_TRUTH.true_viewmats(seq, 0)
     if not cfg.method.blur_model:
         vs = ve = exposure.mid_pose(vs, ve)
-    f = seq.frames[0]
-    res = slam.tracker.track(frozen, slam.image(0), vs, ve, slam.events(0), f.t_start, f.t_end)
-    slam.state.records[0] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
-                                        res.inlier_ratio, res.iters, res.failed, res.n_samples)
-    for i in range(1, n_frames):
-        slam._track(i, slam.image(i), slam.events(i), frozen)
+    state = track_only(seq, cfg, gmap, device, first_pose=(vs, ve))
     seconds = time.perf_counter() - t0
     trans, rot, starts, ends = [], [], [], []
     for i in range(n_frames):
-        r = slam.state.records[i]
+        r = state.records[i]
         pair = [v.detach().double().cpu() for v in (r.viewmat_start, r.viewmat_end)]
-        est = torch.linalg.inv(exposure.mid_pose(*pair))  # camera-to-world
-        true = torch.linalg.inv(exposure.mid_pose(*MAP_AT_TRUTH.true_viewmats(seq, i)).double())
-        trans.append(100.0 * float((est[:3, 3] - true[:3, 3]).norm()))
-        rot.append(float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
+        cm, deg = MAP_AT_TRUTH.mid_pose_error(seq, i, pair)
+        trans.append(cm)
+        rot.append(deg)
         starts.append(torch.linalg.inv(pair[0]).numpy())
         ends.append(torch.linalg.inv(pair[1]).numpy())
     times = [(seq.frames[i].t_start, seq.frames[i].t_end) for i in range(n_frames)]
     motion = exposure_motion(Trajectory(np.array([t for t, _ in times]), np.stack(starts)),
                              Trajectory(np.array([t for _, t in times]), np.stack(ends)), seq.groundtruth, 1.0)
-    failures = [i for i, r in sorted(slam.state.records.items()) if r.failed]
+    failures = [i for i, r in sorted(state.records.items()) if r.failed]
     return {"trans_cm": trans, "rot_deg": rot, "motion": motion, "failures": failures, "seconds": seconds}
 
 

@@ -227,18 +227,21 @@ class SLAM:
         return int(state["next_frame"])
 
 
-def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.device, progress=None) -> RunState:
-    """Localise every frame against a frozen map (``motiongs track``); frame 0 starts at the identity
-    (the pose the map's first keyframe had)."""
+def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.device, progress=None,
+               first_pose: tuple[torch.Tensor, torch.Tensor] | None = None) -> RunState:
+    """Localise every frame against a frozen map (``motiongs track``); frame 0 starts at ``first_pose``
+    (world-to-camera [4, 4] at its exposure start and end), by default the identity (the pose the map's
+    first keyframe had)."""
     slam = SLAM(seq, cfg, device, progress)
     frozen = gmap.detached()
     eye = torch.eye(4, device=exposure.POSE_DEVICE)
+    start, end = first_pose if first_pose is not None else (eye, eye)
     t0 = time.perf_counter()
     for i in range(slam.n_frames):
         image, events = slam.image(i), slam.events(i)
         if i == 0:
             f = seq.frames[0]
-            res = slam.tracker.track(frozen, image, eye, eye, events, f.t_start, f.t_end)
+            res = slam.tracker.track(frozen, image, start, end, events, f.t_start, f.t_end)
             slam.state.records[0] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
                                                 res.inlier_ratio, res.iters, res.failed, res.n_samples)
         else:
