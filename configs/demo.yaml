@@ -1,5 +1,5 @@
 # The built-in demo (`motiongs map` with no sequence): the full system (A5) cut down to finish the
-# ~40-frame 128x96 demo in a few minutes on a 2-core CPU: tracking and mapping at half resolution
+# 128x96 demo in a few minutes on a 2-core CPU: tracking and mapping at half resolution
 # (evaluation renders stay full size), 5 sub-frames instead of 9, fewer iterations, a window of 5.
 # On a GPU, or for numbers to compare with the paper, use motiongs.yaml (the default for a SEQ).
 inherit_from: motiongs.yaml
@@ -20,4 +20,5 @@ mapping:
   final_refine_iters: 20
 system:
   sequential: true
+  max_frames: 30  # of the 40 generated: under 5 min on a 2-core CPU (40: 5.5-6.3 min)
   downscale: 2

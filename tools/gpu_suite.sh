@@ -64,7 +64,7 @@ case "${1:-}" in
       --device cuda --jobs "$JOBS" --budget-min "$minutes" --results "$OUT/${REPORT:-results}.md" "${sets[@]}" ${SUITE_ARGS:-}
     # the runs' small files (no renders, maps or checkpoints) come back for the record
     tar czf "$OUT/${REPORT:-results}_runs.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \
-      --exclude='*.png' . && echo "packed $(du -h "$OUT/suite_runs.tgz" | cut -f1)"
+      --exclude='*.png' . && echo "packed $(du -h "$OUT/${REPORT:-results}_runs.tgz" | cut -f1)"
     ;;
   start)
     # `run` in its own process session, so that it lives on after this call returns; its report and
