@@ -19,6 +19,7 @@ from motiongs.eval import lpips as L
 from motiongs.eval.ate import ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
 from motiongs.eval.protocol import blurred_input_baseline, eval_frame_indices, evaluate_run, measure_fps
+from motiongs.eval.rpe import rpe
 
 N, W, H = 12, 40, 32  # 40 x 32 is the smallest size LPIPS-Alex takes comfortably
 KEYFRAMES = [0, 3, 7, 10]
@@ -79,6 +80,9 @@ def test_evaluate_run_scores_the_protocol(tiny):
     assert m["ate_rmse_cm"] == m["ate_keyframes"]["rmse_cm"] == pytest.approx(kf.rmse_cm, rel=1e-9)
     assert m["ate_keyframes"]["n_pairs"] == len(KEYFRAMES)
     assert m["ate_rmse_cm"] < 2.0  # noise of 4 mm per axis, scaled by 2
+    want = rpe(est, gt, delta=1, scale=m["ate_all_frames"]["scale"])
+    assert m["rpe"]["trans_rmse_cm"] == pytest.approx(want.trans_rmse_cm, rel=1e-9)
+    assert m["rpe"]["n_pairs"] == N - 1 and m["rpe"]["rot_rmse_deg"] < 1e-6  # rotations are exact
 
     r = torch.from_numpy(load_image(run / "renders" / "frame_000005.png")).double()
     s = torch.from_numpy(load_image(seq / "sharp" / "frame_00000005.png")).double()
@@ -182,7 +186,7 @@ def test_cli_eval_uses_the_recorded_sequence_and_prints(tiny, capsys):
     assert out["sequence"] == str(seq) and out["ate_rmse_cm"] is not None
     assert main(["eval", str(run), "--gt", str(seq), "--no-lpips"]) == 0
     text = capsys.readouterr().out
-    assert "ATE RMSE" in text and "PSNR" in text
+    assert "ATE RMSE" in text and "PSNR" in text and "RPE RMSE" in text
     assert (run / "metrics.json").is_file()
 
 

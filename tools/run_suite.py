@@ -190,7 +190,9 @@ def report(names: list[str], args, status: dict) -> str:
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
-             "brackets); PSNR/SSIM/LPIPS of the final map at the estimated poses on every 5th non-keyframe "
+             "brackets); RPE: the TUM relative pose error between consecutive frames, translation / rotation "
+             "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
+             "estimated poses on every 5th non-keyframe "
              "frame against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
@@ -204,18 +206,18 @@ def report(names: list[str], args, status: dict) -> str:
     per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
-        lines += [f"## {name}", "", "| variant | ATE [cm] | PSNR [dB] | PSNR, poses refined [dB] | SSIM | LPIPS | fail "
-                  "| blur / truth | frames/s | status |", "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {name}", "", "| variant | ATE [cm] | RPE [cm / °] | PSNR [dB] | PSNR, poses refined [dB] "
+                  "| SSIM | LPIPS | fail | blur / truth | frames/s | status |", "|---" * 11 + "|"]
         b = blurred_rows.get(name)
         if b:
             per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
-            lines.append(f"| {LABELS['blurred']} | – | {fmt(b.get('psnr'), '.2f')} | – | {fmt(b.get('ssim'), '.3f')} | "
-                         f"{fmt(b.get('lpips'), '.3f')} | – | – | – | |")
+            lines.append(f"| {LABELS['blurred']} | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
+                         f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
             m = metrics_of(args.out / name / v)
             st = status.get((name, v), "")
             if not is_finished(m):
-                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             per_variant[v].append(m)
             finished[v][name] = m
@@ -223,7 +225,9 @@ def report(names: list[str], args, status: dict) -> str:
             skipped = [x for x in m.get("messages", []) if x.startswith("image metrics skipped")]
             st = "; ".join([st] * bool(st) + skipped)
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
+            rp = m.get("rpe") or {}
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
+                         f"{fmt(rp.get('trans_rmse_cm'), '.2f')} / {fmt(rp.get('rot_rmse_deg'), '.2f')} | "
                          f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "

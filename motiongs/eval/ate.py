@@ -71,6 +71,15 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[
     return s, R, t
 
 
+def relative_angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """[F] angle in radians of R = Ra^T Rb for rotation stacks [F, 3, 3], as atan2(|R - R^T| / 2,
+    (trace R - 1) / 2): exact near 0 (Ra = Rb gives a symmetric R, so exactly 0), where arccos of the
+    trace alone loses half the digits."""
+    R = np.einsum("fki,fkj->fij", Ra, Rb)
+    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    return np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+
+
 def associate(t_est: np.ndarray, t_gt: np.ndarray, max_dt: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
     """For each estimated stamp, the nearest ground-truth stamp within max_dt seconds (as evo).
 

@@ -56,6 +56,11 @@ def print_table(m: dict) -> None:
     table.add_row("ATE mean / median / max, cm",
                   " / ".join(_fmt(allf.get(k), ".3f") for k in ("mean_cm", "median_cm", "max_cm")), "frames")
     table.add_row("alignment scale", _fmt(allf.get("scale"), ".4f"), "frames")
+    rp = m.get("rpe")
+    if rp:  # the error of each step, without the drift before it
+        table.add_row("RPE RMSE: translation cm, rotation deg",
+                      f"{_fmt(rp.get('trans_rmse_cm'), '.3f')}, {_fmt(rp.get('rot_rmse_deg'), '.3f')}",
+                      f"{rp['n_pairs']} pairs {rp['delta_frames']} frame apart")
     em = m.get("exposure_motion")
     if em:  # the blur the run estimated: 1 = right, > 1 = longer than it was
         table.add_row("exposure motion / truth: rotation, translation",

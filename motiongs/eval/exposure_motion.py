@@ -23,21 +23,12 @@ import numpy as np
 
 from motiongs.data.tum import Trajectory
 from motiongs.errors import DataError
-from motiongs.eval.ate import AlignmentError, interpolate_poses
+from motiongs.eval.ate import AlignmentError, interpolate_poses, relative_angle
 
 START_NAME, END_NAME = "exposure_start.txt", "exposure_end.txt"
 MIN_ROT_RAD = 1e-4  # true rotation below this is not measured (ratio undefined)
 MIN_TRANS_M = 1e-4  # true translation below this: idem
 MAX_GT_STEP = 0.5  # the ground truth must be sampled at least twice per exposure
-
-
-def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """[F] angle in radians of R = Ra^T Rb for rotation stacks [F, 3, 3], as atan2(|R - R^T| / 2,
-    (trace R - 1) / 2): exact near 0 (Ra = Rb gives a symmetric R, so exactly 0), where arccos of the
-    trace alone loses half the digits."""
-    R = np.einsum("fki,fkj->fij", Ra, Rb)
-    skew = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
-    return np.arctan2(0.5 * np.linalg.norm(skew, axis=1), 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
 
 
 def true_exposure_c2w(seq, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -76,7 +67,7 @@ def exposure_motion(start: Trajectory, end: Trajectory, gt: Trajectory, scale: f
     ge = ge[np.searchsorted(keep_e, both)]
     es, ee = start.c2w[both], end.c2w[both]
 
-    rot_gt, rot_est = _angle(gs[:, :3, :3], ge[:, :3, :3]), _angle(es[:, :3, :3], ee[:, :3, :3])
+    rot_gt, rot_est = relative_angle(gs[:, :3, :3], ge[:, :3, :3]), relative_angle(es[:, :3, :3], ee[:, :3, :3])
     # [F, 3] displacements in the exposure-start camera frame: R_start^T (p_end - p_start)
     d_gt = np.einsum("fji,fj->fi", gs[:, :3, :3], ge[:, :3, 3] - gs[:, :3, 3])
     d_est = scale * np.einsum("fji,fj->fi", es[:, :3, :3], ee[:, :3, 3] - es[:, :3, 3])

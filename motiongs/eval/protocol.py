@@ -3,6 +3,9 @@
 - ATE: RMSE in cm of camera positions after Umeyama Sim(3) alignment (monocular; SE(3) on request),
   estimated poses matched to ground truth by nearest timestamp within `MAX_DT` seconds. Reported on
   keyframes (`ate_rmse_cm`, the headline number, as MonoGS reports it) and on all frames.
+- RPE (`rpe`, motiongs/eval/rpe.py): the TUM benchmark's relative pose error between consecutive
+  frames, translation (cm) and rotation (deg) RMSE, the estimate scaled as the ATE on all frames: how
+  well each step is tracked, apart from the drift before it.
 - Exposure motion (`exposure_motion`, motiongs/eval/exposure_motion.py): the estimated motion inside
   each exposure (the blur the model renders) against the truth, scaled as the ATE on all frames.
 - Images: PSNR / SSIM / LPIPS of the final map's render at each eval frame's estimated mid-exposure
@@ -37,13 +40,14 @@ from motiongs.data.images import load_image
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory, read_tum
 from motiongs.errors import DataError
-from motiongs.eval import exposure_motion
+from motiongs.eval import exposure_motion, rpe
 from motiongs.eval import lpips as lpips_mod
 from motiongs.eval.ate import ALIGNMENTS, AlignmentError, associate, ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
 
 EVAL_EVERY = 5  # MonoGS: every 5th frame, keyframes excluded
 MAX_DT = 0.01  # s, pose association tolerance (evo's default)
+RPE_DELTA = 1  # frames between the poses of an RPE pair (consecutive frames)
 TIME_TOL = 1e-6  # s, a trajectory row belongs to a frame when their timestamps agree this well
 RENDER_NAME = "renders/frame_{:06d}.png"
 WORKING_KEYS = ("working_downscale", "psnr_working", "ssim_working", "psnr_resolution_ceiling")
@@ -112,6 +116,17 @@ def _exposure_entry(run_dir: Path, gt: Trajectory, ate_all_frames: dict | None, 
         return exposure_motion.exposure_motion(read_tum(start), read_tum(end), gt, ate_all_frames["scale"])
     except AlignmentError as e:
         messages.append(f"exposure motion skipped: {e}")
+        return None
+
+
+def _rpe_entry(est: Trajectory, gt: Trajectory, ate_all_frames: dict | None, messages: list[str]) -> dict | None:
+    """RPE between consecutive frames (motiongs/eval/rpe.py), scaled as the ATE on all frames."""
+    if ate_all_frames is None:
+        return None
+    try:
+        return rpe.rpe(est, gt, delta=RPE_DELTA, scale=ate_all_frames["scale"], max_dt=MAX_DT).summary()
+    except AlignmentError as e:
+        messages.append(f"RPE skipped: {e}")
         return None
 
 
@@ -278,6 +293,7 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
                                                association, messages, "keyframes") if keyframes else None)
         metrics["ate_rmse_cm"] = (metrics["ate_keyframes"] or {}).get("rmse_cm")
         metrics["exposure_motion"] = _exposure_entry(run_dir, seq.groundtruth, metrics["ate_all_frames"], messages)
+        metrics["rpe"] = _rpe_entry(est, seq.groundtruth, metrics["ate_all_frames"], messages)
 
     frames = eval_frame_indices(n_run, keyframes)
     metrics["eval_frames"] = frames

@@ -1,0 +1,50 @@
+"""Relative pose error: the TUM benchmark's RPE (Sturm et al. 2012; evo's `evo_rpe`).
+
+For frame pairs (i, i + delta) of the associated trajectories, E_i = (Q_i^-1 Q_{i+delta})^-1 (P_i^-1 P_{i+delta})
+with P the estimate and Q the ground truth (camera-to-world): the error of the motion between the two
+frames, whatever went wrong before them. ATE mixes that with where the trajectory started to drift (in a
+monocular run, mostly the scale of its first map); RPE is how well each step is tracked. A monocular
+estimate's translations are multiplied by ``scale`` first (the ATE's Sim(3) scale), as `evo_rpe -as` does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motiongs.data.tum import Trajectory
+from motiongs.eval.ate import AlignmentError, associate, relative_angle
+
+
+@dataclass
+class RPEResult:
+    delta: int  # frames between the two poses of a pair
+    trans_rmse_cm: float  # RMSE of |translation of E_i|
+    rot_rmse_deg: float  # RMSE of the rotation angle of E_i
+    n_pairs: int
+
+    def summary(self) -> dict:
+        return {"delta_frames": self.delta, "trans_rmse_cm": self.trans_rmse_cm,
+                "rot_rmse_deg": self.rot_rmse_deg, "n_pairs": self.n_pairs}
+
+
+def rpe(est: Trajectory, gt: Trajectory, delta: int = 1, scale: float = 1.0, max_dt: float = 0.01) -> RPEResult:
+    """RPE over the estimate's poses that have a ground-truth pose within max_dt, paired delta apart."""
+    if delta < 1:
+        raise ValueError(f"delta must be at least 1, got {delta}")
+    if not np.isfinite(scale) or scale <= 0:
+        raise AlignmentError(f"scale must be a positive number, got {scale}")
+    ie, ig = associate(est.t, gt.t, max_dt)
+    if len(ie) <= delta:
+        raise AlignmentError(f"{len(ie)} poses with ground truth: too few for pairs {delta} frame(s) apart")
+    P = est.c2w[ie].copy()  # [M, 4, 4]
+    P[:, :3, 3] *= scale
+    Q = gt.c2w[ig]  # [M, 4, 4]
+    rel_est = np.linalg.inv(P[:-delta]) @ P[delta:]  # [M - delta, 4, 4]
+    rel_gt = np.linalg.inv(Q[:-delta]) @ Q[delta:]
+    E = np.linalg.inv(rel_gt) @ rel_est  # [M - delta, 4, 4]
+    trans = np.linalg.norm(E[:, :3, 3], axis=1) * 100.0
+    rot = np.degrees(relative_angle(rel_gt[:, :3, :3], rel_est[:, :3, :3]))  # angle of E's rotation
+    return RPEResult(delta=delta, trans_rmse_cm=float(np.sqrt(np.mean(trans ** 2))),
+                     rot_rmse_deg=float(np.sqrt(np.mean(rot ** 2))), n_pairs=len(E))
