@@ -27,6 +27,12 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
     assert result["motion"]["n_frames"] == 2  # keyframes 2 and 3 at the truth: their motion is the truth's
     assert result["motion"]["rot_err_deg_median"] < 1e-3 and result["motion"]["mid_cm_median"] < 1e-3
+    # without a blur model a keyframe is one sharp render at its exposure start pose, and the frame (sharp
+    # or blurred) shows the mid-exposure view: the A0 map must be built at the true MID poses
+    a0 = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
+                                          "system.input=sharp", "mapping.final_refine_iters=0"])
+    sharp = tool.map_at_truth(read_sequence(seq_dir), a0, device, [0, 2, 3], [1], iters=2, log=lambda m: None)
+    assert sharp["motion"]["mid_cm_median"] < 1e-3 and sharp["motion"]["mid_deg_median"] < 1e-3
     cfg.mapping.pose_window = 3  # from the mid pose, the BA moves the exposure poses
     moved = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                               start="mid")
