@@ -3,7 +3,9 @@ by `motiongs simulate`, the mapper alone is run at the true exposure poses (keyf
 `mapping.pose_window=0`; seeded from the true depth), keyframe after keyframe, with the variant's
 loss (A1: photometric; A2: + lambda_evt L_LI; ...), then scored by PSNR at the true mid-exposure
 poses of frames that are not keyframes, against the sharp ground truth at the working resolution.
-No tracking, so a PSNR difference between variants is the map's alone.
+No tracking, so a PSNR difference between variants is the map's alone. Without a blur model (A0) a
+keyframe has one pose, at which it renders one sharp view: the true MID-exposure pose, the view its
+frame shows (before the twentieth session it was the exposure start, half an exposure off).
 
 ``--start mid`` asks what the window BA recovers by itself: every keyframe after the first starts with
 both exposure poses at the true MID pose (no motion inside the exposure known) and, with

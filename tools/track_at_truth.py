@@ -10,7 +10,8 @@ mapping, so a difference between variants is their trackers' alone.
     python tools/track_at_truth.py data/suite/office_severe --variants a0,a1,a5 --frames 15 \\
         --set system.downscale=2
 
-docs/results.md section 1 (eighteenth session) reports it.
+docs/results.md section 1 (twentieth session) reports it; the eighteenth and nineteenth sessions'
+tables were made before map_at_truth built an A0 map at the true mid poses (it used the exposure starts).
 """
 
 from __future__ import annotations
