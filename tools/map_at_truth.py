@@ -51,6 +51,15 @@ def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     return vs, ve
 
 
+def as_rendered(cfg, vs: torch.Tensor, ve: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A frame's exposure poses (start, end) [4, 4] as ``cfg``'s variant uses them: without a blur model
+    one sharp render at T_start, so both at the mid pose, the view the frame (sharp or blurred) shows."""
+    if cfg.method.blur_model:
+        return vs, ve
+    mid = exposure.mid_pose(vs, ve)
+    return mid, mid
+
+
 STARTS = ("truth", "mid", "velocity")
 
 
@@ -94,8 +103,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
         if start != "truth" and n > 0:
             vs, ve = start_poses(seq, i, vs, ve, start)
-        if not cfg.method.blur_model:  # one sharp render at T_start (A0): the frame's pose is its mid pose
-            vs = ve = exposure.mid_pose(vs, ve)
+        vs, ve = as_rendered(cfg, vs, ve)
         if n == 0:
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
             mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
@@ -158,8 +166,6 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
     if not kfs:
         return None
     views = [[v.detach().double().cpu() for v in kf.viewmats(cfg)] for kf in kfs]  # world-to-camera pairs
-    if not cfg.method.blur_model:  # A0 renders a keyframe at its start pose alone
-        views = [[start, start] for start, _ in views]
     c2w = [[torch.linalg.inv(v).numpy() for v in pair] for pair in views]
     starts = Trajectory(np.array([kf.t_start for kf in kfs]), np.stack([c[0] for c in c2w]))
     ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))

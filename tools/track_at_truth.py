@@ -29,7 +29,6 @@ from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
 from motiongs.eval.exposure_motion import exposure_motion
-from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import track_only
 from motiongs.warp_bridge import resolve_device
@@ -54,9 +53,7 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
         raise MotionGSError(f"{seq.root}: --frames must lie in 1..{len(seq.frames)}, not {n_frames}")
     cfg.system.max_frames = n_frames
     t0 = time.perf_counter()
-    vs, ve = MAP_AT_TRUTH.true_viewmats(seq, 0)
-    if not cfg.method.blur_model:
-        vs = ve = exposure.mid_pose(vs, ve)
+    vs, ve = MAP_AT_TRUTH.as_rendered(cfg, *MAP_AT_TRUTH.true_viewmats(seq, 0))
     state = track_only(seq, cfg, gmap, device, first_pose=(vs, ve))
     seconds = time.perf_counter() - t0
     trans, rot, starts, ends = [], [], [], []

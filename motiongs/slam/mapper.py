@@ -47,17 +47,16 @@ class Keyframe:
         self.brightness = self.brightness.detach().clone().requires_grad_(not self.fixed_brightness)
 
     def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
+        """(start, end) world-to-camera [4, 4] as rendered; without the blur model one pose, the start."""
         T = lie.apply_delta(self.base, exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg))
-        if self.fixed_start:  # gauge: the first exposure start stays where it is
-            return self.base[0], T[1]
-        return T[0], T[1]
+        start = self.base[0] if self.fixed_start else T[0]  # gauge: the first exposure start stays where it is
+        return start, (T[1] if cfg.method.blur_model else start)
 
     def fold(self, cfg: Config) -> None:
         """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
-        Without the blur model the exposure has one pose: the end follows the start."""
+        Without the blur model the exposure has one pose: the end follows the start (``viewmats``)."""
         with torch.no_grad():
-            T = torch.stack(self.viewmats(cfg))
-            self.base = (T if cfg.method.blur_model else T[:1].expand(2, 4, 4)).detach().clone()
+            self.base = torch.stack(self.viewmats(cfg)).detach().clone()
             self.rho.zero_()
             self.omega.zero_()
 
@@ -277,8 +276,6 @@ class Mapper:
         """(viewmat_start, viewmat_end, event context) of a keyframe as the BA renders it."""
         cfg = self.cfg
         vs, ve = kf.viewmats(self.cfg)
-        if not cfg.method.blur_model:
-            ve = vs
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
             kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg)
