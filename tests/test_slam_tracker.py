@@ -134,6 +134,26 @@ def test_tracker_flags_failure_on_unrelated_image(rng, device):
     assert res.failed and res.inlier_ratio < cfg.tracking.min_inlier_ratio
 
 
+def test_tracker_flags_failure_when_the_map_covers_little_of_the_frame(rng, device):
+    # the frame shows the whole wall, the map holds only its right edge (8-18 % of the informative
+    # pixels in 20 seeded draws): the covered pixels fit, so the inlier ratio (of covered pixels) passes,
+    # but a pose that sees so little of the map is not a tracked pose
+    cfg = Config()
+    cfg.method.blur_model = False
+    cfg.tracking.iters = 5
+    cfg.tracking.min_coverage = 0.3  # above what this edge covers, far below the whole wall's
+    K, g, T0 = intrinsics(device), wall(rng, device), torch.eye(4, device=device)
+    with torch.no_grad():
+        target = blur.render_blurred(*g.render_args(), T0, T0, K, W, H, 1).image
+    edge = g.detached()
+    edge.keep(g.means[:, 0] / g.means[:, 2] > 0.6)  # the grid's three rightmost columns
+    res = Tracker(cfg, K, W, H).track(edge, target, T0, T0, None, 0.0, 0.01)
+    assert res.inlier_ratio >= cfg.tracking.min_inlier_ratio, res.inlier_ratio  # the old signal passes it
+    assert res.coverage < cfg.tracking.min_coverage and res.failed, res.coverage
+    whole = Tracker(cfg, K, W, H).track(g, target, T0, T0, None, 0.0, 0.01)
+    assert whole.coverage > 0.8 and not whole.failed, (whole.coverage, whole.inlier_ratio)
+
+
 def test_constant_velocity_prediction(device):
     Ta, Tb = pose([0, 0, 0, 0, 0, 0], device), pose([0.1, 0, 0, 0, 0.05, 0], device)
     # two frames at mid times 0.005 and 0.105, no blur model: the next mid pose continues the motion

@@ -181,6 +181,9 @@ class TrackingConfig:
     constant_velocity: bool = True
     inlier_residual: float = 0.1  # a masked pixel whose |residual| is below this counts as an inlier
     min_inlier_ratio: float = 0.3  # below this the frame is flagged as a tracking failure
+    # and below this share of the masked pixels covered by the map: the inlier ratio counts covered pixels
+    # only, so a pose that looks past the map would otherwise pass on the few it still sees
+    min_coverage: float = 0.1
     visible_alpha: float = 0.5  # a pixel counts as covered by the map above this opacity (inliers, mean depth)
 
 

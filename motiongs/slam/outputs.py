@@ -79,6 +79,7 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
         "tracking_failures": failures, "n_tracking_failures": len(failures),
         "tracking_iters_mean": float(np.mean([r.iters for r in records.values()])),
         "tracking_inlier_ratio_min": float(min(r.inlier_ratio for r in records.values())),
+        "tracking_coverage_min": float(min(r.coverage for r in records.values())),
         "subframes_mean": float(np.mean([r.n_samples for r in records.values()])),
     }
     protocol.write_metrics(run_dir / "metrics.json", run_metrics)

@@ -41,10 +41,16 @@ class FrameRecord:
     brightness: torch.Tensor  # [2]
     loss: float = 0.0
     inlier_ratio: float = 1.0
+    coverage: float = 1.0  # share of the informative pixels the map covers (TrackResult.coverage)
     iters: int = 0
     failed: bool = False
     n_samples: int = 1
     keyframe: bool = False
+
+    @classmethod
+    def tracked(cls, res: TrackResult) -> FrameRecord:
+        return cls(res.viewmat_start, res.viewmat_end, res.brightness, res.loss, res.inlier_ratio, res.coverage,
+                   res.iters, res.failed, res.n_samples)
 
 
 @dataclass
@@ -183,8 +189,7 @@ class SLAM:
             init_s, init_e = prev[-1][0], prev[-1][1]
         brightness = self.state.records[max(self.state.records)].brightness
         res = self.tracker.track(gmap, image, init_s, init_e, events, f.t_start, f.t_end, brightness)
-        self.state.records[i] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
-                                            res.inlier_ratio, res.iters, res.failed, res.n_samples)
+        self.state.records[i] = FrameRecord.tracked(res)
         return res
 
     def _sync_keyframe_poses(self) -> None:
@@ -242,8 +247,7 @@ def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.devi
         if i == 0:
             f = seq.frames[0]
             res = slam.tracker.track(frozen, image, start, end, events, f.t_start, f.t_end)
-            slam.state.records[0] = FrameRecord(res.viewmat_start, res.viewmat_end, res.brightness, res.loss,
-                                                res.inlier_ratio, res.iters, res.failed, res.n_samples)
+            slam.state.records[0] = FrameRecord.tracked(res)
         else:
             slam._track(i, image, events, frozen)
         slam.state.seconds = time.perf_counter() - t0

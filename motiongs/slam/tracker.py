@@ -5,7 +5,9 @@ Parameters are left perturbations Exp(xi) T0 of the constant-velocity prediction
 T_start and one for T_end (or a common and a span delta: ``tracking.exposure_params``, one home in
 ``exposure.exposure_deltas``; A0: a single sharp pose, T_start = T_end), plus a per-frame affine
 brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
-``converge_eps``. The result carries a quality signal (final loss, inlier ratio) for failure detection.
+``converge_eps``. The result carries a quality signal for failure detection: the final loss, the inlier
+ratio over the pixels the map covers, and that coverage itself (a pose that drifted off the map sees
+few covered pixels, however well they fit).
 ``tracking.event_moves: span`` keeps L_LI from moving the exposure as a whole: its gradient then
 changes only the motion inside it (a second backward pass; docs/method.md).
 """
@@ -29,10 +31,11 @@ class TrackResult:
     viewmat_end: torch.Tensor  # [4, 4] at the exposure end (equal to start without the blur model)
     brightness: torch.Tensor  # [2] affine (a, b): e^a C + b
     loss: float  # final total loss
-    inlier_ratio: float  # masked pixels whose photometric residual is below tracking.inlier_residual
+    inlier_ratio: float  # covered masked pixels whose photometric residual is below tracking.inlier_residual
+    coverage: float  # masked pixels the map covers (rendered opacity above tracking.visible_alpha)
     iters: int
     converged: bool
-    failed: bool  # inlier_ratio below tracking.min_inlier_ratio
+    failed: bool  # inlier_ratio below tracking.min_inlier_ratio or coverage below tracking.min_coverage
     visible: torch.Tensor  # [N] bool, Gaussians touched in the final exposure render
     mean_depth: float  # mean rendered depth at the mid-exposure pose (keyframe translation test)
     n_samples: int
@@ -130,14 +133,16 @@ class Tracker:
             total, result, residual = self._loss(gmap, vs, ve, ab, image, mask, ctx)
             seen = mask * (result.alpha[..., 0] > tc.visible_alpha).float()
             inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
+            coverage = float(seen.sum() / mask.sum().clamp_min(1))
             visible = (result.meta["n_touched"] > 0).any(0)
             depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve), self.K, self.width,
                                                     self.height, cfg, render_mode="ED")
             solid = alpha[..., 0] > tc.visible_alpha
             mean_depth = float(depth[..., 0][solid].mean()) if bool(solid.any()) else 1.0
         ratio = float(inliers)
-        return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, done, converged,
-                           ratio < tc.min_inlier_ratio, visible, mean_depth, ctx.n_samples)
+        failed = ratio < tc.min_inlier_ratio or coverage < tc.min_coverage
+        return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, coverage, done, converged,
+                           failed, visible, mean_depth, ctx.n_samples)
 
     def _event_weight(self) -> float:  # of L_LI in eq. 10
         return self.cfg.loss.lambda_evt * self.cfg.loss.event_tracking_scale
