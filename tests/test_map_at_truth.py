@@ -21,6 +21,7 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     result = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                                out=tmp_path / "frames")
     assert result["mean"] > 15.0 and result["gaussians"] > 0
+    assert set(result["blurred"]) == {1} and 10.0 < result["blurred"][1] < 80.0  # the do-nothing reference
     import numpy as np
 
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
@@ -47,7 +48,8 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     assert tool.main([str(seq_dir), "--keyframes", "0,2,3", "--eval-frames", "1", "--iters", "2", "--start", "velocity",
                       "--set", "mapping.pose_window=3", "--set", "mapping.final_refine_iters=1",
                       "--device", str(device)]) == 0
-    assert "mid pose" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "mid pose" in printed and "blurred input on those frames" in printed
     assert tool.main([str(seq_dir), "--keyframes", "0,1", "--start", "velocity", "--device", str(device)]) == 2
     assert "two frames before" in capsys.readouterr().err
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from motiongs import lie
-from motiongs.data.sequence import load_sharp_image, read_sequence
+from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
 from motiongs.eval.exposure_motion import exposure_motion, true_exposure_c2w
@@ -123,7 +123,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         mapper.final_refine(cfg.mapping.final_refine_iters)
     psnr = score(slam, cfg, targets, out)
     mean = float(np.mean(list(psnr.values()))) if psnr else float("nan")  # (no eval frames: a map to use)
-    return {"psnr": psnr, "mean": mean, "gaussians": len(mapper.gmap),
+    return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
+            "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
             "map": mapper.gmap}
 
@@ -156,6 +157,16 @@ def score(slam, cfg, targets: dict, out: Path | None = None) -> dict[int, float]
             if out is not None:
                 out.mkdir(parents=True, exist_ok=True)
                 np.savez(out / f"frame_{i:04d}.npz", render=render[..., :3].float().cpu().numpy(), gt=gt.numpy())
+    return psnr
+
+
+def blurred_input(seq, targets: dict, downscale: int) -> dict[int, float]:
+    """PSNR [dB] of each scored frame's (blurred) input against its sharp ground truth, both at the working
+    resolution: the "do nothing" reference a map must beat for its blur model to show."""
+    psnr = {}
+    for i, (_, gt) in targets.items():
+        frame = to_working_resolution(load_frame_image(seq, seq.frames[i]), downscale)
+        psnr[i] = float(psnr_per_image(torch.from_numpy(np.ascontiguousarray(frame)).double()[None], gt.double()[None])[0])
     return psnr
 
 
@@ -214,6 +225,9 @@ def main(argv=None) -> int:
     per = "  ".join(f"{i}: {v:.2f}" for i, v in result["psnr"].items())
     print(f"{args.config} {args.set or ''}: PSNR at the true poses {result['mean']:.2f} dB ({per}); "
           f"{result['gaussians']} Gaussians, {result['seconds']:.0f} s")
+    if result["blurred"]:
+        per = "  ".join(f"{i}: {v:.2f}" for i, v in result["blurred"].items())
+        print(f"blurred input on those frames: {np.mean(list(result['blurred'].values())):.2f} dB ({per})")
     mo = result["motion"]
     keys = ("rot_err_deg_median", "rot_ratio_median", "trans_ratio_median", "trans_cos_median")
     if mo is not None and all(mo[k] is not None for k in keys):  # None: no measurable true motion
