@@ -165,8 +165,9 @@ def blurred_input(seq, targets: dict, downscale: int) -> dict[int, float]:
     resolution: the "do nothing" reference a map must beat for its blur model to show."""
     psnr = {}
     for i, (_, gt) in targets.items():
-        frame = to_working_resolution(load_frame_image(seq, seq.frames[i]), downscale)
-        psnr[i] = float(psnr_per_image(torch.from_numpy(np.ascontiguousarray(frame)).double()[None], gt.double()[None])[0])
+        frame = torch.from_numpy(np.ascontiguousarray(to_working_resolution(load_frame_image(seq, seq.frames[i]),
+                                                                            downscale)))
+        psnr[i] = float(psnr_per_image(frame.double()[None], gt.double()[None])[0])
     return psnr
 
 
