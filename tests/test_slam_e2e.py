@@ -69,6 +69,7 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     assert ate_cm < 0.5 * spread_cm(seq), (ate_cm, spread_cm(seq))
     assert metrics["psnr"] is not None and metrics["psnr"] > 12.0
     assert metrics["n_tracking_failures"] <= 2
+    assert metrics["tracking_coverage_min"] > 0.5  # the map covers the frames it tracked
     motion = metrics["exposure_motion"]  # the blur the run estimated, against the truth
     assert motion["n_frames"] == len(seq.frames) and motion["rot_gt_deg_median"] > 0
     if config == "a0":  # one sharp pose per frame: no motion inside the exposure
