@@ -45,6 +45,7 @@ class Progress:
             "fps": f"{fps:.2f}",
             "track loss": f"{rec.loss:.4f}",
             "inliers": f"{rec.inlier_ratio:.2f}",
+            "coverage": f"{rec.coverage:.2f}",
             "failures": str(sum(r.failed for r in slam.state.records.values())),
         }
         if self.live is not None:
