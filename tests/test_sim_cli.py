@@ -74,6 +74,9 @@ def test_severe_suite_is_the_suite_under_persistent_blur():
         assert (p.seed, p.camera.noise, p.camera.gain) == (twin.seed, twin.camera.noise, twin.camera.gain)
         assert p.camera.exposure_s == pytest.approx(1.0 / p.camera.fps)  # the exposure fills the interval
         assert p.trajectory.speed > hard.trajectory.speed and p.trajectory.aggressive_segments == 0
+    office, harsh = load_params("benchmark/office_severe.yaml"), load_params("benchmark/office_harsh.yaml")
+    assert (harsh.seed, harsh.scene.name, harsh.camera.exposure_s) == (office.seed, "office", office.camera.exposure_s)
+    assert harsh.trajectory.speed > office.trajectory.speed and harsh.trajectory.shake_deg > office.trajectory.shake_deg
 
 
 def test_suite_list_of_ones_own(tmp_path, capsys, device):
