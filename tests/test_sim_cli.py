@@ -74,9 +74,19 @@ def test_severe_suite_is_the_suite_under_persistent_blur():
         assert (p.seed, p.camera.noise, p.camera.gain) == (twin.seed, twin.camera.noise, twin.camera.gain)
         assert p.camera.exposure_s == pytest.approx(1.0 / p.camera.fps)  # the exposure fills the interval
         assert p.trajectory.speed > hard.trajectory.speed and p.trajectory.aggressive_segments == 0
-    office, harsh = load_params("benchmark/office_severe.yaml"), load_params("benchmark/office_harsh.yaml")
-    assert (harsh.seed, harsh.scene.name, harsh.camera.exposure_s) == (office.seed, "office", office.camera.exposure_s)
-    assert harsh.trajectory.speed > office.trajectory.speed and harsh.trajectory.shake_deg > office.trajectory.shake_deg
+
+
+def test_harsh_suite_is_the_severe_suite_under_a_harsher_motion():
+    severe = {load_params(c).scene.name: load_params(c) for _, c in suite_sequences("suite_severe")}
+    harsh = suite_sequences("suite_harsh")
+    assert len(harsh) == len(severe) and all(n.endswith("_harsh") for n, _ in harsh)
+    for _, cfg in harsh:
+        p = load_params(cfg)
+        twin = severe[p.scene.name]
+        assert (p.seed, p.camera.noise, p.camera.gain, p.camera.exposure_s) == (
+            twin.seed, twin.camera.noise, twin.camera.gain, twin.camera.exposure_s)
+        t, s = p.trajectory, twin.trajectory
+        assert t.speed > s.speed and t.yaw_step_deg > s.yaw_step_deg and t.shake_deg > s.shake_deg
 
 
 def test_suite_list_of_ones_own(tmp_path, capsys, device):

@@ -33,10 +33,25 @@ def test_path_in_free_space_and_valid(name, rng):
     assert speed.mean() == pytest.approx(params.speed, rel=0.02)
     # smooth: no jumps in velocity or in rotation rate between 2 ms samples
     assert np.abs(np.diff(speed)).max() < 0.05
-    rot_rate = np.arccos(np.clip((np.einsum("tij,tij->t", R[1:], R[:-1]) - 1) / 2, -1, 1)) / np.diff(t)
+    rot_rate = _rotation_rate(path, t)
     assert rot_rate.max() < np.deg2rad(360) and np.abs(np.diff(rot_rate)).max() < np.deg2rad(10)
     # OpenCV camera: y (down) points roughly to -z of the world (z up)
     assert np.all(R[:, 2, 1] < 0)
+
+
+def _rotation_rate(path, t):  # [T] -> [T-1] rad/s between samples
+    R = path.c2w(t)[:, :3, :3]
+    return np.arccos(np.clip((np.einsum("tij,tij->t", R[1:], R[:-1]) - 1) / 2, -1, 1)) / np.diff(t)
+
+
+def test_heading_has_no_cusp_where_control_points_bunch():
+    # kitchen, seed 12: where its position spline's control points bunch up the
+    # heading (then driven by the position spline's parameter) swept 2.8 rad/s with a 0.28 rad/s jump
+    # between 2 ms samples; the heading now runs along the arc length
+    scene = build_scene(SceneParams(name="kitchen", texture_size=8), 12)
+    path = CameraPath(scene, TrajectoryParams(aggressive_segments=0, shake_m=0.0), 6.0, np.random.default_rng(12))
+    rate = _rotation_rate(path, np.linspace(0.0, 6.0, 3001))
+    assert np.abs(np.diff(rate)).max() < np.deg2rad(2) and rate.max() < 1.0
 
 
 def test_aggressive_segments_speed_up(rng):

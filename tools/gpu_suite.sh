@@ -16,7 +16,7 @@
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
 # only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
 # arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder), SUITE_LIST
-# (the sequences: suite, the default, or suite_severe; configs/benchmark/), REPORT (the report's name in
+# (the sequences: suite, the default, suite_severe or suite_harsh; configs/benchmark/), REPORT (the report's name in
 # $OUT, default results: results.md and results_runs.tgz). Everything lives in /tmp on the machine, which
 # stays while it is warm; each call copies the report and the runs' small files to $OUT.
 set -uo pipefail
@@ -69,16 +69,18 @@ case "${1:-}" in
   start)
     # `run` in its own process session, so that it lives on after this call returns; its report and
     # runs land in /tmp/suite-bg-out, which `collect` copies to the calling command's $OUT
+    # several may run at once under other REPORT names (one RUNS folder holds them all)
     mkdir -p /tmp/suite-bg-out
-    OUT=/tmp/suite-bg-out setsid nohup bash "$0" run "${2:-24}" > /tmp/suite-bg.log 2>&1 < /dev/null &
-    echo "suite started in the background (pid $!), log /tmp/suite-bg.log"
+    log=/tmp/suite-bg-${REPORT:-results}.log
+    OUT=/tmp/suite-bg-out setsid nohup bash "$0" run "${2:-24}" > "$log" 2>&1 < /dev/null &
+    echo "suite started in the background (pid $!), log $log"
     ;;
   collect)
     # wait until the background suite ends or ${2} seconds pass, then bring back what it has so far
     waited=0
     while pgrep -f "tools/run_suite.py" >/dev/null && (( waited < ${2:-540} )); do sleep 10; waited=$((waited + 10)); done
     pgrep -f "tools/run_suite.py" >/dev/null && echo "suite still running after ${waited} s" || echo "suite ended"
-    cp /tmp/suite-bg.log "$OUT/" 2>/dev/null
+    cp /tmp/suite-bg-*.log "$OUT/" 2>/dev/null
     cp /tmp/suite-bg-out/* "$OUT/" 2>/dev/null
     for log in "$RUNS"/*/*/suite.log; do [[ -f $log ]] && echo "== $log: $(grep -v Warp "$log" | tail -1)"; done
     tar czf "$OUT/suite_runs_now.tgz" -C "$RUNS" --exclude=renders --exclude='*.ply' --exclude='*.pt' \

@@ -79,7 +79,7 @@ class CameraPath:
         self.u_dense = u
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         self.s_dense = np.concatenate([[0.0], np.cumsum(seg)])
-        self.look = self._look_points(ctrl, rng)
+        self.look = self._look_directions(ctrl, rng)
         self.shake = [(rng.uniform(0.5, 1.5, (3, 3)) * p.shake_hz, rng.uniform(0, 2 * np.pi, (3, 3)),
                        rng.uniform(0.5, 1.0, (3, 3))) for _ in range(2)]  # rotation, translation
 
@@ -126,7 +126,7 @@ class CameraPath:
         pts = bspline(ctrl, np.linspace(0.0, len(ctrl) - 3, 50 * len(ctrl)))
         return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
-    def _look_points(self, ctrl: np.ndarray, rng) -> np.ndarray:
+    def _look_directions(self, ctrl: np.ndarray, rng) -> np.ndarray:  # [n, 3] -> [n, 3]
         """Headings as a random walk (yaw_step_deg per control point), preferring views with depth."""
         p = self.params
         yaw = rng.uniform(0, 2 * np.pi)
@@ -143,7 +143,7 @@ class CameraPath:
             yaw = best
             pitch = np.deg2rad(rng.uniform(-p.pitch_range_deg, 0.5 * p.pitch_range_deg))
             d = np.array([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), np.sin(pitch)])
-            out.append(c + p.look_distance * d)
+            out.append(p.look_distance * d)
         return np.array(out)
 
     def _distance_to_walls(self, c, yaw) -> float:
@@ -162,7 +162,11 @@ class CameraPath:
         s = np.interp(t, self.t_grid, self.s_grid)
         u = np.interp(s, self.s_dense, self.u_dense)
         pos = bspline(self.ctrl, u)
-        R = look_rotation(bspline(self.look, u) - pos)
+        # the heading spline runs uniformly along the arc length, not at the position spline's u: u
+        # races where control points bunch up (|dp/du| dips) and the heading swept with it (a cusp in
+        # the rotation rate)
+        v = s / self.s_dense[-1] * (len(self.look) - 3)
+        R = look_rotation(bspline(self.look, v))
         R = R @ so3_exp(np.deg2rad(self.params.shake_deg) * self._sines(0, t))
         out = np.zeros((len(t), 4, 4))
         out[:, :3, :3] = R
