@@ -32,6 +32,7 @@ keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and ou
   overlap: 0.95
   translation: 0.04
   min_translation: 0.02
+  min_rotation_deg: 0.0   # > 0: this rotation also gives the overlap clause its baseline (panning)
   window: 10
 mapping:
   init_iters: 1050

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from motiongs.slam.config import KeyframeConfig
@@ -25,6 +26,24 @@ def test_keyframe_rules():
     assert is_new_keyframe(same, same, translation=0.2, mean_depth=2.0, cfg=cfg)  # 0.1 x depth > 0.08
     assert is_new_keyframe(half, same, translation=0.12, mean_depth=2.0, cfg=cfg)  # IoU 0.5, moved 0.06
     assert not is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg)  # no baseline
+    # a rotation counts as the overlap clause's baseline only when min_rotation_deg is set
+    assert not is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=30.0)
+    cfg.min_rotation_deg = 10.0
+    assert is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=12.0)
+    assert not is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=8.0)
+    assert not is_new_keyframe(same, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=30.0)  # overlap
+
+
+def test_rotation_between_viewmats():
+    from motiongs import lie
+    from motiongs.slam.system import _angle_deg
+
+    axis = torch.tensor([0.3, -0.5, 0.8], dtype=torch.float64)
+    a, b = torch.eye(4, dtype=torch.float64), torch.eye(4, dtype=torch.float64)
+    a[:3, :3] = lie.so3_exp(0.2 * axis / axis.norm())
+    b[:3, :3] = lie.so3_exp(-0.15 * axis / axis.norm())
+    b[:3, 3] = torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)  # translation does not count
+    assert _angle_deg(a, b) == pytest.approx(float(torch.rad2deg(torch.tensor(0.35))), rel=1e-9)
 
 
 def test_window_evicts_most_redundant_and_protects_newest():

@@ -193,6 +193,10 @@ class KeyframeConfig:
     overlap: float = 0.95  # tau_overlap: IoU of visible Gaussians with the last keyframe
     translation: float = 0.04  # tau_trans, as a fraction of the mean depth
     min_translation: float = 0.02
+    # A rotation of this many degrees since the last keyframe also gives the overlap clause its baseline
+    # (0: off, as MonoGS). Under panning the map's views run out while the camera barely translates, and
+    # a monocular run's translation scale can shrink below min_translation (docs/results.md section 1)
+    min_rotation_deg: float = 0.0
     window: int = 10
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
     protect_newest: int = 2  # the newest keyframes are never evicted

@@ -35,15 +35,17 @@ def _same_length(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.
 
 
 def is_new_keyframe(visible: torch.Tensor, kf_visible: torch.Tensor, translation: float, mean_depth: float,
-                    cfg: KeyframeConfig) -> bool:
+                    cfg: KeyframeConfig, rotation_deg: float = 0.0) -> bool:
     """Paper: insert when the IoU of visible Gaussians with the last keyframe drops below tau_overlap,
     or when the camera moved more than tau_trans x mean depth. As in MonoGS, the overlap clause also
-    needs a minimal baseline (min_translation x mean depth), so that a camera standing still in front
-    of a changing map (Gaussians being added) does not spawn keyframes without parallax."""
+    needs a minimal baseline (min_translation x mean depth, or with ``cfg.min_rotation_deg`` > 0 that
+    many degrees of rotation), so that a camera standing still in front of a changing map (Gaussians
+    being added) does not spawn keyframes."""
     moved = translation / max(mean_depth, 1e-9)
     if moved > cfg.translation:
         return True
-    return iou(visible, kf_visible) < cfg.overlap and moved > cfg.min_translation
+    baseline = moved > cfg.min_translation or 0 < cfg.min_rotation_deg < rotation_deg
+    return baseline and iou(visible, kf_visible) < cfg.overlap
 
 
 @dataclass

@@ -157,11 +157,12 @@ class SLAM:
         res = self._track(i, image, events, self.mapper.snapshot())
         last = self.state.keyframes[-1]
         kf_record = self.state.records[last]
-        moved = _distance(exposure.mid_pose(res.viewmat_start, res.viewmat_end),
-                          exposure.mid_pose(kf_record.viewmat_start, kf_record.viewmat_end))
+        mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end)
+        kf_mid = exposure.mid_pose(kf_record.viewmat_start, kf_record.viewmat_end)
         # a flagged frame may still become a keyframe: refusing it would freeze the map exactly where it
         # is too poor to track against (relocalisation is the robustness layer's job)
-        if is_new_keyframe(res.visible, self._last_kf_visible, moved, res.mean_depth, self.cfg.keyframes):
+        if is_new_keyframe(res.visible, self._last_kf_visible, _distance(mid, kf_mid), res.mean_depth,
+                           self.cfg.keyframes, _angle_deg(mid, kf_mid)):
             self.state.records[i].keyframe = True
             self.state.keyframes.append(i)
             self._last_kf_visible = res.visible
@@ -304,3 +305,8 @@ class Backend(threading.Thread):
 def _distance(a: torch.Tensor, b: torch.Tensor) -> float:
     """Distance between the camera centres of two viewmats [4, 4]."""
     return float((lie.se3_inverse(a)[:3, 3] - lie.se3_inverse(b)[:3, 3]).norm())
+
+
+def _angle_deg(a: torch.Tensor, b: torch.Tensor) -> float:
+    """Rotation angle between the orientations of two viewmats [4, 4], in degrees."""
+    return float(torch.rad2deg(lie.so3_log(a[:3, :3] @ b[:3, :3].T).norm()))
