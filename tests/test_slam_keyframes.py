@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 
@@ -43,7 +45,7 @@ def test_rotation_between_viewmats():
     a[:3, :3] = lie.so3_exp(0.2 * axis / axis.norm())
     b[:3, :3] = lie.so3_exp(-0.15 * axis / axis.norm())
     b[:3, 3] = torch.tensor([1.0, 2.0, 3.0], dtype=torch.float64)  # translation does not count
-    assert _angle_deg(a, b) == pytest.approx(float(torch.rad2deg(torch.tensor(0.35))), rel=1e-9)
+    assert _angle_deg(a, b) == pytest.approx(math.degrees(0.35), rel=1e-9)
 
 
 def test_window_evicts_most_redundant_and_protects_newest():
