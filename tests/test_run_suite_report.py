@@ -72,6 +72,32 @@ def test_a_run_without_psnr_says_why(tmp_path):
     (run / "metrics.json").write_text(json.dumps({"n_frames": 30, "ate_rmse_cm": 1.5, "psnr": None,
                                                   "messages": ["something else", note]}))
     args = Namespace(out=tmp_path, variants=["A0"], set=[], max_frames=0, device="cpu", refine_poses=0)
-    row = next(line for line in tool.report(["seq_a"], args, {("seq_a", "A0"): "done in 5 s"}).splitlines()
+    row = next(line for line in tool.report(["seq_a"], args, {("seq_a", "A0", 0): "done in 5 s"}).splitlines()
                if line.startswith("| A0 baseline"))
     assert row.endswith(f"| done in 5 s; {note} |") and "something else" not in row
+
+
+def test_several_seeds_report_their_mean_and_spread(tmp_path):
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    assert tool.run_dir(tmp_path, "s", "A5", 0) == tmp_path / "s" / "A5"  # single-seed suites keep their folders
+    runs = {0: (12.0, 13.0, 4, [1, 2]), 1: (18.0, None, 0, []), 2: (15.0, 14.0, 2, [5])}
+    for k, (ate, psnr, fails, flagged) in runs.items():
+        run = tool.run_dir(tmp_path, "s", "A0", k)
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps({
+            "n_frames": 30, "ate_rmse_cm": ate, "psnr": psnr, "n_tracking_failures": fails,
+            "tracking_failures": flagged, "ate_all_frames": {"rmse_cm": ate / 2, "alignment": "sim3"},
+            "messages": [f"seed {k}"]}))
+    m = tool.mean_metrics([tool.metrics_of(tool.run_dir(tmp_path, "s", "A0", k)) for k in runs])
+    assert m["seeds"] == 3 and m["ate_rmse_cm"] == 15.0 and m["spread"]["ate_rmse_cm"] == 3.0
+    assert m["psnr"] == 13.5 and m["n_tracking_failures"] == 2.0  # PSNR over the seeds that have one
+    assert m["ate_all_frames"] == {"rmse_cm": 7.5, "alignment": "sim3"} and m["tracking_failures"] is None
+    assert m["messages"] == ["seed 0", "seed 1", "seed 2"]
+    args = Namespace(out=tmp_path, variants=["A0"], set=[], max_frames=0, device="cpu", refine_poses=0,
+                     seeds=[0, 1, 2, 3])
+    row = next(line for line in tool.report(["s"], args, {}).splitlines() if line.startswith("| A0 baseline"))
+    assert "| 15.00 ± 3.00 (7.50) |" in row and "| 13.50 ± 0.71 |" in row and "| 2 |" in row
+    assert "3 of 4 seeds" in row

@@ -9,7 +9,10 @@ run folder; a folder whose metrics.json holds an ATE is done and skipped, so the
 it stopped. ``--budget-min`` bounds the wall time: no run starts after it, and a running one is
 stopped at it (and reported as such). ``--jobs N`` runs N at once (one GPU is shared: the SLAM loop is
 bound by per-iteration overhead, not by the card), sequence by sequence so a stopped suite leaves
-whole sequences. ``--report-only`` rewrites the tables from what exists.
+whole sequences. ``--report-only`` rewrites the tables from what exists. ``--seeds 0,1,2`` runs each
+row with each ``system.seed`` (the monocular map's random initial depths and seeds; folders
+OUT/<seq>/<variant> for seed 0, OUT/<seq>/<variant>.seed<k> otherwise) and reports the mean, with the
+spread, over the seeds that finished: single runs of a monocular system differ by several cm.
 """
 
 from __future__ import annotations
@@ -80,6 +83,41 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
 REPO = Path(__file__).resolve().parents[1]
 
 
+def run_dir(out: Path, name: str, variant: str, seed: int) -> Path:
+    """The run folder of one row and seed (seed 0 keeps the folder of single-seed suites)."""
+    return out / name / (variant if seed == 0 else f"{variant}.seed{seed}")
+
+
+def mean_metrics(ms: list[dict]) -> dict:
+    """The metrics of several seeds as one row: the mean of every number (over the seeds that have it),
+    recursively into dicts; other values where all seeds agree, else None. ``seeds`` counts them and
+    ``spread`` holds the sample standard deviation of the keyframe ATE and of the PSNR."""
+    if len(ms) == 1:
+        return {**ms[0], "seeds": 1, "spread": {}}
+
+    def mean(vals: list):
+        if all(isinstance(v, dict) for v in vals):
+            return {k: mean([v.get(k) for v in vals]) for k in set().union(*vals)}
+        nums = [v for v in vals if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        if nums and len(nums) == sum(v is not None for v in vals):
+            return sum(nums) / len(nums)
+        return vals[0] if all(v == vals[0] for v in vals) else None
+
+    def sd(key: str) -> float | None:
+        v = [m[key] for m in ms if m.get(key) is not None]
+        return (sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1)) ** 0.5 if len(v) > 1 else None
+
+    out = mean(ms)
+    out["messages"] = sorted({msg for m in ms for msg in m.get("messages", [])})
+    return {**out, "seeds": len(ms), "spread": {"ate_rmse_cm": sd("ate_rmse_cm"), "psnr": sd("psnr")}}
+
+
+def _pm(m: dict, key: str) -> str:
+    """" ± sd" after a mean over several seeds."""
+    v = (m.get("spread") or {}).get(key)
+    return "" if v is None else f" ± {v:.2f}"
+
+
 def is_finished(m: dict | None) -> bool:
     return m is not None and "n_frames" in m  # written by the evaluation, the last step of a run
 
@@ -118,12 +156,13 @@ def refined_eval(run: Path, args, deadline: float) -> str:
     return "" if rc == 0 else f"pose-refined eval failed (exit {rc}, see {run / 'eval.log'})"
 
 
-def run_one(seq: Path, run: Path, variant: str, args, deadline: float) -> str:
+def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int = 0) -> str:
     config, extra = VARIANTS[variant]
     # sequential front-end/back-end: deterministic, so that rows differ by their method switches only
     cmd = [sys.executable, "-m", "motiongs.cli", "map", str(seq), "--out", str(run), "--config", config,
            "--device", args.device, "--resume", "--set", "system.progress=false", "--set", "system.sequential=true"]
-    for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []):
+    seeded = [f"system.seed={seed}"] if seed else []
+    for kv in extra + args.set + ([f"system.max_frames={args.max_frames}"] if args.max_frames else []) + seeded:
         cmd += ["--set", kv]
     run.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -198,7 +237,10 @@ def report(names: list[str], args, status: dict) -> str:
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
              "model). "
-             "Runs are sequential (deterministic), one seed.",
+             "Runs are sequential (deterministic); "
+             + ("one seed." if len(getattr(args, "seeds", [0])) == 1 else
+                f"seeds {', '.join(map(str, args.seeds))} (`system.seed`): each row is the mean over the seeds "
+                "that finished, ± the sample standard deviation, with their number in the status column."),
              ""]
     if args.set or args.max_frames:
         lines += [f"Overrides for every run: `{' '.join(args.set)}`"
@@ -214,11 +256,15 @@ def report(names: list[str], args, status: dict) -> str:
             lines.append(f"| {LABELS['blurred']} | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
-            m = metrics_of(args.out / name / v)
-            st = status.get((name, v), "")
-            if not is_finished(m):
+            seeds = getattr(args, "seeds", [0])
+            ms = [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
+            st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
+            if not ms:
                 lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
+            m = mean_metrics(ms)
+            if len(seeds) > 1:
+                st = "; ".join([f"{len(ms)} of {len(seeds)} seeds"] + [st] * bool(st))
             per_variant[v].append(m)
             finished[v][name] = m
             # why a finished run has no PSNR (e.g. no eval frame under fast motion) goes in its status
@@ -226,12 +272,14 @@ def report(names: list[str], args, status: dict) -> str:
             st = "; ".join([st] * bool(st) + skipped)
             all_frames = (m.get("ate_all_frames") or {}).get("rmse_cm")
             rp = m.get("rpe") or {}
-            lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')} ({fmt(all_frames, '.2f')}) | "
+            lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')}{_pm(m, 'ate_rmse_cm')} "
+                         f"({fmt(all_frames, '.2f')}) | "
                          f"{fmt(rp.get('trans_rmse_cm'), '.2f')} / {fmt(rp.get('rot_rmse_deg'), '.2f')} | "
-                         f"{fmt(m.get('psnr'), '.2f')}{work(m)} | {fmt(m.get('psnr_pose_refined'), '.2f')} | "
+                         f"{fmt(m.get('psnr'), '.2f')}{_pm(m, 'psnr')}{work(m)} | "
+                         f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
-                         f"{m.get('n_tracking_failures', '–')} | {blur(m)} | {fmt(m.get('fps'), '.2f')} | {st} |")
+                         f"{fmt(m.get('n_tracking_failures'), 'g')} | {blur(m)} | {fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
     lines += ["## Average over the sequences that completed", "",
               "| variant | sequences | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail |", "|---|---|---|---|---|---|---|"]
@@ -287,6 +335,8 @@ def main(argv=None) -> int:
                    help="the sequences: a suite list of configs/benchmark/ (suite, suite_severe) or a YAML file")
     p.add_argument("--sequences", default=None, help="comma list (default: those of --suite-list)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every run")
+    p.add_argument("--seeds", default="0", metavar="K,...",
+                   help="run every row with each system.seed and report the mean ± sd (default: 0 only)")
     p.add_argument("--max-frames", type=int, default=0, help="only the first N frames of each sequence")
     p.add_argument("--budget-min", type=float, default=25.0, help="wall-time budget in minutes")
     p.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
@@ -295,6 +345,10 @@ def main(argv=None) -> int:
     p.add_argument("--results", type=Path, default=REPO / "docs" / "results.md")
     args = p.parse_args(argv)
     args.variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    try:
+        args.seeds = sorted({int(k) for k in args.seeds.split(",") if k.strip()}) or [0]
+    except ValueError:
+        p.error(f"--seeds: expected a comma list of integers, got {args.seeds!r}")
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown:
         p.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
@@ -313,29 +367,30 @@ def main(argv=None) -> int:
                        timeout=max(1.0, deadline - time.time()))
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
-    todo = []  # (sequence name, folder, variant), in sequence order
+    todo = []  # (sequence name, folder, variant, seed), in sequence order
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
         blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
-        runs = {v: args.out / name / v for v in args.variants}
-        todo += [(name, seq, v) for v, run in runs.items()
+        runs = {(v, k): run_dir(args.out, name, v, k) for v in args.variants for k in args.seeds}
+        todo += [(name, seq, v, k) for (v, k), run in runs.items()
                  if not args.report_only and (not done(run) or needs_refined_eval(run, args))]
     lock = threading.Lock()
 
     def work(item) -> None:
-        name, seq, v = item
+        name, seq, v, k = item
+        run = run_dir(args.out, name, v, k)
         if time.time() >= deadline:
             result = "not started: time budget spent"
-        elif done(args.out / name / v):  # only the pose-refined evaluation is missing
-            result = refined_eval(args.out / name / v, args, deadline) or "pose-refined eval done"
+        elif done(run):  # only the pose-refined evaluation is missing
+            result = refined_eval(run, args, deadline) or "pose-refined eval done"
         else:
-            result = run_one(seq, args.out / name / v, v, args, deadline)
+            result = run_one(seq, run, v, args, deadline, k)
         with lock:
-            status[(name, v)] = result
-            print(f"{name} {v}: {result}", flush=True)
+            status[(name, v, k)] = result
+            print(f"{name} {v}" + (f" seed {k}" if k else "") + f": {result}", flush=True)
             args.results.parent.mkdir(parents=True, exist_ok=True)
             args.results.write_text(report(names, args, status))  # partial tables survive an interruption
 
