@@ -374,7 +374,8 @@ def main(argv=None) -> int:
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
         blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
-        runs = {(v, k): run_dir(args.out, name, v, k) for v in args.variants for k in args.seeds}
+        # seed by seed: a suite stopped early leaves every row of the first seeds
+        runs = {(v, k): run_dir(args.out, name, v, k) for k in args.seeds for v in args.variants}
         todo += [(name, seq, v, k) for (v, k), run in runs.items()
                  if not args.report_only and (not done(run) or needs_refined_eval(run, args))]
     lock = threading.Lock()
