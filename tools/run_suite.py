@@ -279,7 +279,8 @@ def report(names: list[str], args, status: dict) -> str:
                          f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
-                         f"{fmt(m.get('n_tracking_failures'), '.3g')} | {blur(m)} | {fmt(m.get('fps'), '.2f')} | {st} |")
+                         f"{fmt(m.get('n_tracking_failures'), '.3g')} | {blur(m)} | "
+                         f"{fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
     lines += ["## Average over the sequences that completed", "",
               "| variant | sequences | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail |", "|---|---|---|---|---|---|---|"]
