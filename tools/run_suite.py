@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import threading
@@ -105,7 +106,7 @@ def mean_metrics(ms: list[dict]) -> dict:
 
     def sd(key: str) -> float | None:
         v = [m[key] for m in ms if m.get(key) is not None]
-        return (sum((x - sum(v) / len(v)) ** 2 for x in v) / (len(v) - 1)) ** 0.5 if len(v) > 1 else None
+        return statistics.stdev(v) if len(v) > 1 else None
 
     out = mean(ms)
     out["messages"] = sorted({msg for m in ms for msg in m.get("messages", [])})
@@ -225,6 +226,7 @@ def blur(m: dict) -> str:
 
 
 def report(names: list[str], args, status: dict) -> str:
+    seeds = getattr(args, "seeds", [0])  # a Namespace of an older caller has no seeds
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
@@ -238,8 +240,8 @@ def report(names: list[str], args, status: dict) -> str:
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
              "model). "
              "Runs are sequential (deterministic); "
-             + ("one seed." if len(getattr(args, "seeds", [0])) == 1 else
-                f"seeds {', '.join(map(str, args.seeds))} (`system.seed`): each row is the mean over the seeds "
+             + ("one seed." if len(seeds) == 1 else
+                f"seeds {', '.join(map(str, seeds))} (`system.seed`): each row is the mean over the seeds "
                 "that finished, ± the sample standard deviation, with their number in the status column."),
              ""]
     if args.set or args.max_frames:
@@ -256,7 +258,6 @@ def report(names: list[str], args, status: dict) -> str:
             lines.append(f"| {LABELS['blurred']} | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
-            seeds = getattr(args, "seeds", [0])
             ms = [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
@@ -368,7 +369,7 @@ def main(argv=None) -> int:
                        timeout=max(1.0, deadline - time.time()))
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
-    todo = []  # (sequence name, folder, variant, seed), in sequence order
+    todo = []  # (sequence name, folder, variant, seed, run folder), in sequence order
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
@@ -377,13 +378,12 @@ def main(argv=None) -> int:
         blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
         # seed by seed: a suite stopped early leaves every row of the first seeds
         runs = {(v, k): run_dir(args.out, name, v, k) for k in args.seeds for v in args.variants}
-        todo += [(name, seq, v, k) for (v, k), run in runs.items()
+        todo += [(name, seq, v, k, run) for (v, k), run in runs.items()
                  if not args.report_only and (not done(run) or needs_refined_eval(run, args))]
     lock = threading.Lock()
 
     def work(item) -> None:
-        name, seq, v, k = item
-        run = run_dir(args.out, name, v, k)
+        name, seq, v, k, run = item
         if time.time() >= deadline:
             result = "not started: time budget spent"
         elif done(run):  # only the pose-refined evaluation is missing
