@@ -83,6 +83,11 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
         assert row["path"][1][1] != row["path"][0][1]
         assert all(np.isfinite(c[1]) and c[1] > 0 and c[2] is None for c in row["est"] + row["gt"] + row["path"])
         assert row["rot_gt_deg"] > 0
+        # tools/term_pull.py: no event term in A1, so no event gradient; a tracker held still does not move
+        (pull,) = load_tool("term_pull").pull(run, [3], device=str(device), overrides=("tracking.iters=0",))
+        assert pull["grad"]["event_rho"] is None and pull["grad"]["photo_rho"] > 0
+        assert all(t["moved"] < 1e-6 and t["err_after"] == pytest.approx(t["err_before"], abs=1e-6)
+                   for t in pull["trackers"].values())
 
 
 def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):
@@ -97,7 +102,17 @@ def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):
     metrics = check_run(run, seq)
     assert metrics["ate_all_frames"]["rmse_cm"] < spread_cm(seq)
     assert metrics["subframes_mean"] >= 3
+    # tools/term_pull.py on the run: both terms pull the pose; the two trackers move it differently
+    tool = load_tool("term_pull")
+    (pull,) = tool.pull(run, [4], device=str(device))
+    g = pull["grad"]
+    assert g["photo_rho"] > 0 and g["event_rho"] > 0 and g["event_omega"] > 0 and -1 <= g["rho_cos"] <= 1
+    moved = {name: t["moved"] for name, t in pull["trackers"].items()}
+    assert set(moved) == {"run's", "no L_LI"} and all(m > 0 for m in moved.values())
+    assert moved["run's"] != moved["no L_LI"]
     capsys.readouterr()
+    assert tool.main([str(run), "--frames", "1"]) == 1
+    assert "frame 1 needs two frames before it" in capsys.readouterr().err
     assert main(["track", str(tiny_sequence), "--map", str(run), "--out", str(out), "--device", str(device),
                  *TINY]) == 0
     printed = capsys.readouterr().out  # no keyframes: the ATE over all frames is the one shown
