@@ -34,6 +34,11 @@ def test_keyframe_rules():
     assert is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=12.0)
     assert not is_new_keyframe(half, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=8.0)
     assert not is_new_keyframe(same, same, translation=0.02, mean_depth=2.0, cfg=cfg, rotation_deg=30.0)  # overlap
+    # max_frame_gap: a keyframe that many frames after the last whatever the motion; off at 0
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, frames_since=50)
+    cfg.max_frame_gap = 4
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, frames_since=3)
+    assert is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, frames_since=4)
 
 
 def test_rotation_between_viewmats():

@@ -197,6 +197,10 @@ class KeyframeConfig:
     # (0: off, as MonoGS). Under panning the map's views run out while the camera barely translates, and
     # a monocular run's translation scale can shrink below min_translation (docs/results.md section 1)
     min_rotation_deg: float = 0.0
+    # A keyframe at the latest this many frames after the last one (0: off, as the paper and MonoGS; ORB-SLAM
+    # has such a bound). Keeps the map growing when a monocular run's translation scale, which both other
+    # clauses read, shrinks (the event rows of docs/results.md section 1, twenty-second session)
+    max_frame_gap: int = 0
     window: int = 10
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
     protect_newest: int = 2  # the newest keyframes are never evicted
