@@ -28,6 +28,7 @@ tracking:
   lr_trans: 0.001
   lr_exposure: 0.01
   converge_eps: 1.0e-4
+  event_start_iter: 0     # > 0: lambda_evt L_LI joins eq. 10 from this iteration (L_photo first)
 keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and our suite)
   overlap: 0.95
   translation: 0.04

@@ -245,6 +245,31 @@ def test_without_common_motion_keeps_only_what_changes_the_span():
     assert torch.equal(out[0], torch.zeros(3, dtype=torch.float64)) and torch.equal(out[1], g[1])
 
 
+def test_event_term_waits_for_its_start_iteration(rng, device):
+    """tracking.event_start_iter: before it the tracker is the photometric one exactly, and a frame whose
+    pose moves by L_LI alone stays put (without stopping as converged while L_LI is still to come)."""
+    cfg, K, g, T0, T1, sub, events = event_case(rng, device)
+    cfg.tracking.iters, cfg.tracking.converge_eps = 8, 0.0
+    s0, s1 = lie.interpolate(T0, T1, 0.4), lie.interpolate(T0, T1, 0.6)
+
+    def track(**changes):
+        for key, value in changes.items():
+            section, name = key.split("__")
+            setattr(getattr(cfg, section), name, value)
+        return Tracker(cfg, K, W, H).track(g, sub.mean(0), s0, s1, events, 0.0, 0.01)
+
+    waited = track(tracking__event_start_iter=8)
+    plain = track(loss__event_in_tracking=False)
+    assert torch.equal(waited.viewmat_start, plain.viewmat_start) and torch.equal(waited.viewmat_end, plain.viewmat_end)
+    cfg.loss.event_in_tracking, cfg.loss.lambda_photo = True, 0.0
+    still = track(tracking__event_start_iter=8)
+    assert torch.equal(still.viewmat_start, s0) and torch.equal(still.viewmat_end, s1)
+    # a zero step during the wait is no convergence: with any step "converged", it stops at the first
+    # step L_LI takes (the fifth), having moved
+    late = track(tracking__event_start_iter=4, tracking__converge_eps=1.0)
+    assert late.converged and late.iters == 5 and position_error(late.viewmat_start, s0) > 1e-4
+
+
 @pytest.mark.parametrize("params", ["start_end", "mid_span"])
 def test_span_only_event_term_leaves_where_the_exposure_lies_to_the_image(rng, device, params):
     """L_LI alone (lambda_photo 0): with ``event_moves: span`` the start and end poses move by opposite

@@ -174,6 +174,10 @@ class TrackingConfig:
     # only the motion inside the exposure, the photometric term alone placing it (L_LI's common-motion
     # gradient removed): at a good map L_LI has no minimum near the right mid pose (docs/results.md)
     event_moves: str = "exposure"
+    # lambda_evt L_LI joins eq. 10 from this iteration on (0: from the first, as the paper). L_photo on a
+    # blurred image has the wide basin, L_LI the sharp one (10-50x the curvature at the true map):
+    # the photometric term moves the prediction first (docs/results.md section 1, twenty-third session)
+    event_start_iter: int = 0
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels

@@ -108,10 +108,11 @@ class Tracker:
         span_only = blur_model and tc.event_moves == "span"
         lam = self._event_weight()
         converged, done = False, 0
-        for _ in range(tc.iters):
+        for it in range(tc.iters):
             done += 1
             opt.zero_grad(set_to_none=True)
-            photo, event, _, _ = self._terms(gmap, *poses(), ab, image, mask, ctx)
+            warmup = it < tc.event_start_iter  # L_photo alone (the event term waits)
+            photo, event, _, _ = self._terms(gmap, *poses(), ab, image, mask, ctx, with_event=not warmup)
             if event is None or not span_only:
                 (photo if event is None else photo + lam * event).backward()
             else:  # L_LI moves only the motion inside the exposure; the photometric term places it
@@ -124,7 +125,8 @@ class Tracker:
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
                 step = deltas() - before  # [P, 6], of the poses whatever the parameters
-            if (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
+            events_pending = warmup and ctx.events is not None and cfg.loss.event_in_tracking
+            if not events_pending and (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
 
@@ -147,9 +149,9 @@ class Tracker:
     def _event_weight(self) -> float:  # of L_LI in eq. 10
         return self.cfg.loss.lambda_evt * self.cfg.loss.event_tracking_scale
 
-    def _terms(self, gmap, vs, ve, ab, image, mask, ctx):
+    def _terms(self, gmap, vs, ve, ab, image, mask, ctx, with_event: bool = True):
         """(lambda_photo L_photo, L_LI or None, the exposure render, its brightness-corrected image
-        [H, W, 3]) at the poses vs, ve [4, 4]."""
+        [H, W, 3]) at the poses vs, ve [4, 4]; ``with_event`` False leaves L_LI out."""
         cfg = self.cfg
         result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
         pred = losses.apply_brightness(result.image[..., :3], ab)
@@ -157,7 +159,8 @@ class Tracker:
         # lower the loss by looking away from the map
         weight = mask * result.alpha[..., 0].detach()
         photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, ctx, cfg, image, shape=False, event=cfg.loss.event_in_tracking)
+        terms = exposure.event_terms(result, ctx, cfg, image, shape=False,
+                                     event=cfg.loss.event_in_tracking and with_event)
         return photo, terms.get("event"), result, pred
 
     def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
