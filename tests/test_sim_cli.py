@@ -87,6 +87,7 @@ def test_harsh_suite_is_the_severe_suite_under_a_harsher_motion():
             twin.seed, twin.camera.noise, twin.camera.gain, twin.camera.exposure_s)
         t, s = p.trajectory, twin.trajectory
         assert t.speed > s.speed and t.yaw_step_deg > s.yaw_step_deg and t.shake_deg > s.shake_deg
+        assert t.speed_change > s.speed_change == 0  # and the speed changes within the first frames
 
 
 def test_suite_list_of_ones_own(tmp_path, capsys, device):

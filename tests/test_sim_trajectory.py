@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from motiongs.sim.params import SceneParams, TrajectoryParams
+from motiongs.errors import ConfigError
+from motiongs.sim.params import SceneParams, SimParams, TrajectoryParams, validate
 from motiongs.sim.scenes import SCENES, build_scene
 from motiongs.sim.trajectory import CameraPath
 
@@ -62,6 +63,30 @@ def test_aggressive_segments_speed_up(rng):
     speed = np.linalg.norm(np.diff(path.c2w(t)[:, :3, 3], axis=0), axis=1) / np.diff(t)
     assert speed.max() == pytest.approx(3.0 * params.speed, rel=0.05)
     assert np.percentile(speed, 20) == pytest.approx(params.speed, rel=0.05)
+
+
+def test_speed_changes_from_the_first_frame_when_asked(rng):
+    """trajectory.speed_change: the speed varies within (1 -/+ a) x from t = 0 (no burst waits 2 s), so a
+    constant-velocity prediction is wrong by the acceleration; 0 leaves the path as it was, draw for draw."""
+    scene = build_scene(SceneParams(name="office", texture_size=8), 0)
+    seed = _seed(rng)
+    t = np.linspace(0.0, 2.0, 2001)
+
+    def speed(**kw):
+        path = CameraPath(scene, TrajectoryParams(aggressive_segments=0, shake_m=0.0, **kw), 4.0,
+                          np.random.default_rng(seed))
+        return path, np.linalg.norm(np.diff(path.c2w(t)[:, :3, 3], axis=0), axis=1) / np.diff(t)
+
+    plain, v0 = speed()
+    _, v_off = speed(speed_change=0.0)
+    assert np.array_equal(v0, v_off) and np.ptp(v0) < 0.02 * v0.mean()  # constant speed before a burst
+    changed, v = speed(speed_change=0.5)
+    base = plain.params.speed
+    assert v.max() <= 1.5 * base * 1.02 and v.min() >= 0.5 * base * 0.98
+    # within the first 0.6 s (12 frames at 20 fps) a sine of at most 1.04 Hz spans at least 1 - cos(0.34 pi)
+    assert np.ptp(v[:600]) > 0.5 * 0.5 * base
+    with pytest.raises(ConfigError, match="speed_change"):
+        validate(SimParams(trajectory=TrajectoryParams(speed_change=1.0)))
 
 
 def test_scenes_are_distinct_and_deterministic():

@@ -4,3 +4,5 @@ trajectory:
   speed: 1.0
   yaw_step_deg: 60.0
   shake_deg: 1.0
+  # and its speed changes from the first frame on (0.5-1.5 m/s): a held velocity is not the truth
+  speed_change: 0.5

@@ -41,6 +41,12 @@ class TrajectoryParams:
     aggressive_segments: int = 1  # bursts of fast motion
     aggressive_gain: float = 2.5  # speed multiplier at the peak of a burst
     aggressive_duration_s: float = 1.0
+    # a smooth change of speed from the first frame on, as a fraction of the speed: a sine of random phase
+    # and a frequency within 30 % of speed_change_hz, so speed in [1 - a, 1 + a] x. 0: none, the speed only
+    # changes in the bursts, which start after 2 s, so a 30-frame run saw a constant speed, which a
+    # constant-velocity prediction holds exactly (docs/results.md section 1, twenty-third session)
+    speed_change: float = 0.0
+    speed_change_hz: float = 0.8
 
 
 @dataclass
@@ -110,6 +116,8 @@ def validate(p: SimParams) -> SimParams:
         (p.events.max_step_motion_px > 0, "events.max_step_motion_px: must be > 0"),
         (p.events.format in ("h5", "npz", "txt"), "events.format: must be h5, npz or txt"),
         (p.trajectory.speed > 0, "trajectory.speed: must be > 0"),
+        (0 <= p.trajectory.speed_change < 1, "trajectory.speed_change: must be in [0, 1)"),
+        (p.trajectory.speed_change_hz > 0, "trajectory.speed_change_hz: must be > 0"),
         (p.trajectory.waypoint_spacing > 0.05, "trajectory.waypoint_spacing: must be > 0.05 m"),
         (p.trajectory.height_range[0] < p.trajectory.height_range[1], "trajectory.height_range: must be increasing"),
         (p.gt_rate_hz > 0, "gt_rate_hz: must be > 0"),

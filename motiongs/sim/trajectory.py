@@ -92,7 +92,12 @@ class CameraPath:
             c = rng.uniform(lo, max(lo, 0.9 * self.duration))
             x = np.clip((t - c) / p.aggressive_duration_s, -0.5, 0.5)
             boost = np.maximum(boost, np.cos(np.pi * x) ** 2)
-        return p.speed * (1 + (p.aggressive_gain - 1) * boost)
+        speed = p.speed * (1 + (p.aggressive_gain - 1) * boost)
+        if p.speed_change > 0:  # (drawn only when on: sequences without it keep their random draws)
+            # one sine (two could cancel), its frequency within +-30 % of speed_change_hz, random phase
+            freq, phase = rng.uniform(0.7, 1.3) * p.speed_change_hz, rng.uniform(0.0, 2 * np.pi)
+            speed = speed * (1 + p.speed_change * np.sin(2 * np.pi * freq * t + phase))
+        return speed
 
     def _clear(self, pts: np.ndarray) -> bool:
         return not any(np.any(np.all((pts > lo) & (pts < hi), axis=1)) for lo, hi in self.tall)
