@@ -175,7 +175,7 @@ class TrackingConfig:
     # gradient removed): at a good map L_LI has no minimum near the right mid pose (docs/results.md)
     event_moves: str = "exposure"
     # lambda_evt L_LI joins eq. 10 from this iteration on (0: from the first, as the paper). L_photo on a
-    # blurred image has the wide basin, L_LI the sharp one (10-50x the curvature at the true map):
+    # blurred image has the wide basin, L_LI the sharp one (it rises 2-70x more near the truth):
     # the photometric term moves the prediction first (docs/results.md section 1, twenty-third session)
     event_start_iter: int = 0
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information

@@ -1,0 +1,36 @@
+"""tools/scan_at_truth.py: the tracker's two loss terms around the true exposure at a true-pose map."""
+
+import math
+
+from conftest import load_tool
+
+from motiongs.cli import main as motiongs_main
+from motiongs.data.sequence import read_sequence
+from motiongs.slam.config import load_config
+
+
+def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, capsys):
+    """Every axis is scanned at every shift; A2 has an event term and A1 none; the zero shift is the
+    same exposure on every axis; a shift changes the loss; a frame outside the sequence is named."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("scan_at_truth")
+    seq = read_sequence(seq_dir)
+    map_cfg = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
+                                               "system.input=sharp", "mapping.final_refine_iters=5"])
+    gmap = tool.MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, [0, 2], [], iters=5, log=lambda m: None)["map"]
+    shifts = (-0.01, 0.0, 0.01)
+    (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
+    assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z"}
+    cells = [c for axis in row["axes"].values() for c in axis]
+    assert [c[0] for c in row["axes"]["x"]] == list(shifts)
+    assert all(math.isfinite(c[1]) and c[1] > 0 and c[2] is not None and math.isfinite(c[2]) for c in cells)
+    at_zero = {(axis[1][1], axis[1][2]) for axis in row["axes"].values()}
+    assert len(at_zero) == 1  # the unshifted exposure, whichever axis
+    assert row["axes"]["x"][0][1] != row["axes"]["x"][1][1]
+    (plain,) = tool.scan(seq, load_config("ablation/a1.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
+    assert all(c[2] is None for axis in plain["axes"].values() for c in axis)
+    assert tool.main([str(seq_dir), "--frames", "7", "--iters", "1", "--device", str(device),
+                      "--set", "mapping.final_refine_iters=0"]) == 1
+    assert "frame 7 outside 0..3" in capsys.readouterr().err

@@ -1,0 +1,118 @@
+"""Where do L_photo and L_LI have their minimum when the map is right? On a sequence made by `motiongs
+simulate`, a map is built at the true poses from the sharp frames (`tools/map_at_truth.py`: A0,
+seeded from the true depth), frozen, and for each frame given both terms of the tracker's loss (eq. 10,
+the variant's config) are evaluated with the true exposure shifted as a whole along the camera's own
+x, y and z axes (a common left delta of both exposure poses, metres). A term whose minimum lies at 0
+is unbiased there; how much it rises over the scan is how sharply it localises.
+
+    python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
+
+docs/results.md section 1 (twenty-third session) reports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from motiongs import lie
+from motiongs.data.sequence import read_sequence
+from motiongs.errors import MotionGSError
+from motiongs.slam import exposure, losses
+from motiongs.slam.config import load_config
+from motiongs.slam.system import SLAM
+from motiongs.slam.tracker import Tracker
+from motiongs.warp_bridge import resolve_device
+
+SHIFTS_M = (-0.02, -0.01, -0.005, 0.0, 0.005, 0.01, 0.02)
+
+
+def _map_at_truth():
+    spec = importlib.util.spec_from_file_location("map_at_truth", Path(__file__).with_name("map_at_truth.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+MAP_AT_TRUTH = _map_at_truth()
+
+
+def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M) -> list[dict]:
+    """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)]}}
+    at the frozen map ``gmap`` (a GaussianMap in the world frame, metric)."""
+    slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
+    tracker, tc = Tracker(cfg, slam.K, slam.width, slam.height), cfg.tracking
+    cached = exposure.CachedArgs(gmap.detached())
+    rows = []
+    for i in frames:
+        if not 0 <= i < len(seq.frames):
+            raise MotionGSError(f"{seq.root}: frame {i} outside 0..{len(seq.frames) - 1}")
+        f = seq.frames[i]
+        vs, ve = MAP_AT_TRUTH.as_rendered(cfg, *MAP_AT_TRUTH.true_viewmats(seq, i))
+        image, events = slam.image(i), slam.events(i)
+        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
+                                       tc.grad_min).float()
+        ctx = exposure.prepare_exposure(cached, vs, ve, slam.K, slam.width, slam.height, events, f.t_start, f.t_end,
+                                        cfg)
+        axes = {}
+        for a, name in enumerate("xyz"):
+            cells = []
+            for s in shifts:
+                delta = torch.zeros(2, 6)
+                delta[:, a] = float(s)
+                shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
+                with torch.no_grad():
+                    photo, event, _, _ = tracker._terms(cached, shifted[0], shifted[1], torch.zeros(2, device=device),
+                                                        image, mask, ctx)
+                cells.append((float(s), float(photo),
+                              None if event is None else tracker._event_weight() * float(event)))
+            axes[name] = cells
+        rows.append({"frame": i, "axes": axes})
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("sequence", type=Path, help="a sequence written by `motiongs simulate` (sharp frames, depth)")
+    p.add_argument("--frames", default="8,14", help="frames to scan, comma-separated")
+    p.add_argument("--keyframes", default="", help="the true-pose map's keyframes (default: every 4th frame)")
+    p.add_argument("--iters", type=int, default=60, help="window BA iterations per keyframe of that map")
+    p.add_argument("--config", default="ablation/a2.yaml", help="the tracker whose loss is scanned")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="config overrides for the map and the scanned loss alike, e.g. system.downscale=2")
+    p.add_argument("--device", default="cpu")
+    args = p.parse_args(argv)
+    try:
+        device = resolve_device(args.device)
+        seq = read_sequence(args.sequence)
+        frames = [int(x) for x in args.frames.split(",")]
+        keyframes = ([int(x) for x in args.keyframes.split(",")] if args.keyframes
+                     else list(range(0, len(seq.frames), 4)))
+        map_cfg = load_config("ablation/a0.yaml", [*args.overrides, "mapping.pose_window=0", "system.depth_input=true",
+                                                   "system.input=sharp"])
+        built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], iters=args.iters,
+                                          log=lambda m: print(m, file=sys.stderr))
+        rows = scan(seq, load_config(args.config, args.overrides), built["map"], device, frames)
+    except (MotionGSError, OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    for r in rows:
+        print(f"frame {r['frame']}:")
+        for name, cells in r["axes"].items():
+            shifts = [c[0] for c in cells]
+            line = f"  {name}: L_photo lowest at {shifts[int(np.argmin([c[1] for c in cells]))] * 1000:+.0f} mm"
+            line += f" (rise {max(c[1] for c in cells) - min(c[1] for c in cells):.4f})"
+            if cells[0][2] is not None:
+                ev = [c[2] for c in cells]
+                line += f", lambda L_LI at {shifts[int(np.argmin(ev))] * 1000:+.0f} mm (rise {max(ev) - min(ev):.4f})"
+            print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
