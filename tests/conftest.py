@@ -21,6 +21,25 @@ def load_tool(name: str):
     return mod
 
 
+def true_pose_map(tmp_path: Path, device: torch.device):
+    """A 4-frame 32x24 simulated sequence and a map built at its true poses from the sharp frames
+    (tools/map_at_truth.py, keyframes 0 and 2): (sequence folder, Sequence, GaussianMap, the tool module)."""
+    from motiongs.cli import main as motiongs_main
+    from motiongs.data.sequence import read_sequence
+    from motiongs.slam.config import load_config
+
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    seq = read_sequence(seq_dir)
+    map_cfg = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
+                                               "system.input=sharp", "mapping.final_refine_iters=5"])
+    built = tool.map_at_truth(seq, map_cfg, device, [0, 2], [], iters=5, log=lambda m: None)
+    assert len(built["map"]) > 0
+    return seq_dir, seq, built, tool
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _warp():
     warp_bridge.init()

@@ -2,24 +2,16 @@
 
 import math
 
-from conftest import load_tool
+from conftest import load_tool, true_pose_map
 
-from motiongs.cli import main as motiongs_main
-from motiongs.data.sequence import read_sequence
 from motiongs.slam.config import load_config
 
 
 def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, capsys):
     """Every axis is scanned at every shift; A2 has an event term and A1 none; the zero shift is the
     same exposure on every axis; a shift changes the loss; a frame outside the sequence is named."""
-    seq_dir = tmp_path / "seq"
-    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
-                          "--set", "scene.texture_size=16"]) == 0
-    tool = load_tool("scan_at_truth")
-    seq = read_sequence(seq_dir)
-    map_cfg = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
-                                               "system.input=sharp", "mapping.final_refine_iters=5"])
-    gmap = tool.MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, [0, 2], [], iters=5, log=lambda m: None)["map"]
+    seq_dir, seq, built, _ = true_pose_map(tmp_path, device)
+    tool, gmap = load_tool("scan_at_truth"), built["map"]
     shifts = (-0.01, 0.0, 0.01)
     (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
     assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z"}

@@ -13,7 +13,6 @@ docs/results.md section 1 (twenty-third session) reports it.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -29,17 +28,10 @@ from motiongs.slam.system import SLAM
 from motiongs.slam.tracker import Tracker
 from motiongs.warp_bridge import resolve_device
 
+sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a sibling script imports so
+import map_at_truth as MAP_AT_TRUTH  # noqa: E402
+
 SHIFTS_M = (-0.02, -0.01, -0.005, 0.0, 0.005, 0.01, 0.02)
-
-
-def _map_at_truth():
-    spec = importlib.util.spec_from_file_location("map_at_truth", Path(__file__).with_name("map_at_truth.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-MAP_AT_TRUTH = _map_at_truth()
 
 
 def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M) -> list[dict]:
