@@ -9,7 +9,8 @@ brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update f
 ratio over the pixels the map covers, and that coverage itself (a pose that drifted off the map sees
 few covered pixels, however well they fit).
 ``tracking.event_moves: span`` keeps L_LI from moving the exposure as a whole: its gradient then
-changes only the motion inside it (a second backward pass; docs/method.md).
+changes only the motion inside it (a second backward pass; docs/method.md). ``tracking.event_start_iter``
+= k lets L_photo alone move the first k iterations (coarse basin first), L_LI joining after.
 """
 
 from __future__ import annotations
