@@ -23,7 +23,7 @@ def load_tool(name: str):
 
 def true_pose_map(tmp_path: Path, device: torch.device):
     """A 4-frame 32x24 simulated sequence and a map built at its true poses from the sharp frames
-    (tools/map_at_truth.py, keyframes 0 and 2): (sequence folder, Sequence, GaussianMap, the tool module)."""
+    (tools/map_at_truth.py, keyframes 0 and 2): (sequence folder, Sequence, map_at_truth's result)."""
     from motiongs.cli import main as motiongs_main
     from motiongs.data.sequence import read_sequence
     from motiongs.slam.config import load_config
@@ -37,7 +37,7 @@ def true_pose_map(tmp_path: Path, device: torch.device):
                                                "system.input=sharp", "mapping.final_refine_iters=5"])
     built = tool.map_at_truth(seq, map_cfg, device, [0, 2], [], iters=5, log=lambda m: None)
     assert len(built["map"]) > 0
-    return seq_dir, seq, built, tool
+    return seq_dir, seq, built
 
 
 @pytest.fixture(scope="session", autouse=True)

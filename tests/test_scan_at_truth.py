@@ -10,7 +10,7 @@ from motiongs.slam.config import load_config
 def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, capsys):
     """Every axis is scanned at every shift; A2 has an event term and A1 none; the zero shift is the
     same exposure on every axis; a shift changes the loss; a frame outside the sequence is named."""
-    seq_dir, seq, built, _ = true_pose_map(tmp_path, device)
+    seq_dir, seq, built = true_pose_map(tmp_path, device)
     tool, gmap = load_tool("scan_at_truth"), built["map"]
     shifts = (-0.01, 0.0, 0.01)
     (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)

@@ -11,7 +11,7 @@ def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys)
     """A map from the sharp frames at the true poses; a tracker that does not move (0 iterations) keeps
     frame 0's true exposure poses, so its error there is 0; the A1 tracker reports every frame's error and
     the motion inside the exposures; a bad frame count is named."""
-    seq_dir, seq, built, _ = true_pose_map(tmp_path, device)
+    seq_dir, seq, built = true_pose_map(tmp_path, device)
     tool = load_tool("track_at_truth")
     assert math.isnan(built["mean"])  # no eval frames: a map to track against
     still = tool.track_at_truth(seq, load_config("ablation/a1.yaml", ["tracking.iters=0"]), built["map"], device, 4)

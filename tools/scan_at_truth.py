@@ -22,7 +22,7 @@ import torch
 from motiongs import lie
 from motiongs.data.sequence import read_sequence
 from motiongs.errors import MotionGSError
-from motiongs.slam import exposure, losses
+from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
 from motiongs.slam.tracker import Tracker
@@ -38,7 +38,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
     """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)]}}
     at the frozen map ``gmap`` (a GaussianMap in the world frame, metric)."""
     slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
-    tracker, tc = Tracker(cfg, slam.K, slam.width, slam.height), cfg.tracking
+    tracker = Tracker(cfg, slam.K, slam.width, slam.height)
     cached = exposure.CachedArgs(gmap.detached())
     rows = []
     for i in frames:
@@ -47,10 +47,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         f = seq.frames[i]
         vs, ve = MAP_AT_TRUTH.as_rendered(cfg, *MAP_AT_TRUTH.true_viewmats(seq, i))
         image, events = slam.image(i), slam.events(i)
-        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
-                                       tc.grad_min).float()
-        ctx = exposure.prepare_exposure(cached, vs, ve, slam.K, slam.width, slam.height, events, f.t_start, f.t_end,
-                                        cfg)
+        ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
         axes = {}
         for a, name in enumerate("xyz"):
             cells = []

@@ -29,14 +29,13 @@ from motiongs.errors import MotionGSError
 from motiongs.eval.ate import ate
 from motiongs.eval.exposure_motion import END_NAME, START_NAME, true_exposure_c2w
 from motiongs.gaussians import GaussianMap
-from motiongs.slam import exposure, losses
+from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
 from motiongs.slam.tracker import Tracker, predict
 
-
-def viewmat(c2w: np.ndarray) -> torch.Tensor:  # [4, 4] camera-to-world -> world-to-camera float32
-    return torch.linalg.inv(torch.from_numpy(c2w)).float()
+sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a sibling script imports so
+from span_scan import viewmat  # noqa: E402
 
 
 def centre(V: torch.Tensor) -> torch.Tensor:  # [4, 4] world-to-camera -> [3] camera centre
@@ -60,10 +59,8 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
     """Gradient norms of L_photo and lambda_evt L_LI on the pose parameters (translation rho, rotation
     omega, as the tracker parametrises them) at the exposure poses vs, ve [4, 4]; the event entries are
     None when the tracker has no event term."""
-    cfg, tc = tracker.cfg, tracker.cfg.tracking
-    ctx = exposure.prepare_exposure(gmap, vs, ve, tracker.K, tracker.width, tracker.height, events, t_start, t_end,
-                                    cfg)
-    mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block, tc.grad_min).float()
+    cfg = tracker.cfg
+    ctx, mask = tracker.frame_inputs(gmap, vs, ve, image, events, t_start, t_end)
     rho = torch.zeros(2, 3, requires_grad=True)
     omega = torch.zeros(2, 3, requires_grad=True)
     T = lie.apply_delta(torch.stack([vs, ve]), exposure.exposure_deltas(torch.cat([rho, omega], -1), cfg))

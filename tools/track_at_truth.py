@@ -17,7 +17,6 @@ tables were made before map_at_truth built an A0 map at the true mid poses (it u
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import time
 from pathlib import Path
@@ -33,15 +32,8 @@ from motiongs.slam.config import load_config
 from motiongs.slam.system import track_only
 from motiongs.warp_bridge import resolve_device
 
-
-def _map_at_truth():
-    spec = importlib.util.spec_from_file_location("map_at_truth", Path(__file__).with_name("map_at_truth.py"))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-MAP_AT_TRUTH = _map_at_truth()
+sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a sibling script imports so
+import map_at_truth as MAP_AT_TRUTH  # noqa: E402
 
 
 def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:

@@ -81,10 +81,7 @@ class Tracker:
         init_start, init_end = init_start.detach(), (init_end if blur_model else init_start).detach()
         if not any(p.requires_grad for p in gmap.params.values()):  # the usual case: a detached snapshot
             gmap = exposure.CachedArgs(gmap)  # activations once per frame
-        ctx = exposure.prepare_exposure(gmap, init_start, init_end, self.K, self.width, self.height, events,
-                                        t_start, t_end, cfg)
-        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
-                                       tc.grad_min).float()
+        ctx, mask = self.frame_inputs(gmap, init_start, init_end, image, events, t_start, t_end)
 
         n_poses = 2 if blur_model else 1
         # the pose parameters live with the initial poses (the SLAM system keeps them on the host: the
@@ -108,6 +105,7 @@ class Tracker:
 
         span_only = blur_model and tc.event_moves == "span"
         lam = self._event_weight()
+        uses_event = ctx.events is not None and cfg.loss.event_in_tracking
         converged, done = False, 0
         for it in range(tc.iters):
             done += 1
@@ -126,7 +124,7 @@ class Tracker:
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
                 step = deltas() - before  # [P, 6], of the poses whatever the parameters
-            events_pending = warmup and ctx.events is not None and cfg.loss.event_in_tracking
+            events_pending = warmup and uses_event  # a zero step while L_LI waits is no convergence
             if not events_pending and (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
@@ -146,6 +144,17 @@ class Tracker:
         failed = ratio < tc.min_inlier_ratio or coverage < tc.min_coverage
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, coverage, done, converged,
                            failed, visible, mean_depth, ctx.n_samples)
+
+    def frame_inputs(self, gmap, vs: torch.Tensor, ve: torch.Tensor, image: torch.Tensor, events,
+                     t_start: float, t_end: float) -> tuple[exposure.ExposureContext, torch.Tensor]:
+        """What stays fixed while one frame's poses are optimised: the exposure context prepared at the
+        poses vs, ve [4, 4] and the mask [H, W] of informative pixels of image [H, W, 3]."""
+        tc = self.cfg.tracking
+        ctx = exposure.prepare_exposure(gmap, vs, ve, self.K, self.width, self.height, events, t_start, t_end,
+                                        self.cfg)
+        mask = losses.information_mask(image, tc.rgb_boundary, tc.grad_mask_factor, tc.grad_block,
+                                       tc.grad_min).float()
+        return ctx, mask
 
     def _event_weight(self) -> float:  # of L_LI in eq. 10
         return self.cfg.loss.lambda_evt * self.cfg.loss.event_tracking_scale
