@@ -58,6 +58,7 @@ def test_every_row_has_a_config_that_loads():
     assert load_config(*tool.VARIANTS["A5-interval"]).events.li_window == "interval"
     assert load_config(*tool.VARIANTS["A2-sensor"]).events.li_resolution == "sensor"
     assert load_config(*tool.VARIANTS["A5-gain"]).events.li_gain == "fitted"
+    assert load_config(*tool.VARIANTS["A5-late"]).tracking.event_start_iter == 50
     assert load_config(*tool.VARIANTS["A5-geometry"]).mapping.event_moves == "geometry"
 
 

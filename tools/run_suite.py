@@ -68,6 +68,10 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # L_LI at each exposure's fitted contrast threshold (events.li_gain: fitted, events/loss.py)
     "A2-gain": ("ablation/a2.yaml", ["events.li_gain=fitted"]),
     "A5-gain": ("ablation/a5.yaml", ["events.li_gain=fitted"]),
+    # L_photo alone for the first half of the paper's 100 tracking iterations, then eq. 10 (the tracker
+    # reaches the photometric basin before L_LI's pull; docs/results.md section 1, twenty-third session)
+    "A2-late": ("ablation/a2.yaml", ["tracking.event_start_iter=50"]),
+    "A5-late": ("ablation/a5.yaml", ["tracking.event_start_iter=50"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -80,7 +84,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-span": "A2, L_LI moves the span only", "A5-span": "A5, L_LI moves the span only",
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
           "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution",
-          "A2-gain": "A2, L_LI at a fitted threshold", "A5-gain": "A5, L_LI at a fitted threshold"}
+          "A2-gain": "A2, L_LI at a fitted threshold", "A5-gain": "A5, L_LI at a fitted threshold",
+          "A2-late": "A2, L_LI from tracking iteration 50", "A5-late": "A5, L_LI from tracking iteration 50"}
 REPO = Path(__file__).resolve().parents[1]
 
 
