@@ -107,6 +107,28 @@ def test_blurred_input_baseline_scores_the_input_frames(tiny):
     assert blurred_input_baseline(seq, use_lpips=False)["eval_frames"] == [0, 5, 10]
 
 
+def test_a_run_with_another_eval_stride_is_scored_on_its_frames(tiny, rng):
+    """system.eval_every in RUN/config.yaml: frames 0, k, 2k, ... less the keyframes, and the baseline alike."""
+    seq, run = tiny
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    yaml.safe_dump({**cfg, "system": {**cfg["system"], "eval_every": 2}}, (run / "config.yaml").open("w"))
+    frames = [2, 4, 6, 8]  # 0 and 10 are keyframes
+    g = _np(rng)
+    errors = {}
+    for i in frames:
+        s = load_image(seq / "sharp" / f"frame_{i:08d}.png")
+        save_image(run / "renders" / f"frame_{i:06d}.png", np.clip(s + g.normal(scale=0.05, size=s.shape), 0, 1))
+        r = torch.from_numpy(load_image(run / "renders" / f"frame_{i:06d}.png")).double()
+        errors[i] = float(psnr_per_image(r, torch.from_numpy(s).double())[0])
+    m = evaluate_run(run, seq, use_lpips=False, write=False)
+    assert m["eval_every"] == 2 and m["eval_frames"] == frames and m["n_eval_frames"] == 4
+    assert m["psnr"] == pytest.approx(np.mean([errors[i] for i in frames]), rel=1e-9)
+    assert blurred_input_baseline(seq, KEYFRAMES, use_lpips=False, every=2)["eval_frames"] == frames
+    yaml.safe_dump({**cfg, "system": {**cfg["system"], "eval_every": 0}}, (run / "config.yaml").open("w"))
+    with pytest.raises(DataError, match="config.yaml.*eval_every"):
+        evaluate_run(run, seq, use_lpips=False, write=False)
+
+
 def test_interpolated_association_equals_nearest_on_a_shared_clock(tiny):
     seq, run = tiny
     near = evaluate_run(run, seq, use_lpips=False, write=False)

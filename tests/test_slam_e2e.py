@@ -59,8 +59,9 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     """Frames only (A0: one sharp pose; A1: the exposure integral): tracking succeeds, i.e. the ATE
     is under half that of a camera standing still, with CPU-test-sized iteration counts."""
     run = tmp_path / "run"
+    stride = ["--set", "system.eval_every=2"] if config == "a0" else []  # the A0 run: every 2nd frame scored
     assert main(["map", str(tiny_sequence), "--out", str(run), "--config", config, "--device", str(device),
-                 *TINY]) == 0
+                 *TINY, *stride]) == 0
     printed = capsys.readouterr().out
     assert "ATE RMSE" in printed and "PSNR" in printed
     seq = read_sequence(tiny_sequence, load_events=False)
@@ -68,6 +69,11 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     ate_cm = metrics["ate_all_frames"]["rmse_cm"]
     assert ate_cm < 0.5 * spread_cm(seq), (ate_cm, spread_cm(seq))
     assert metrics["psnr"] is not None and metrics["psnr"] > 12.0
+    every = 2 if config == "a0" else 5
+    keyframes = {int(k) for k in (run / "keyframes.txt").read_text().split()}
+    assert metrics["eval_every"] == every
+    assert metrics["eval_frames"] == [i for i in range(0, len(seq.frames), every) if i not in keyframes]
+    assert metrics["n_eval_frames"] == len(metrics["eval_frames"])  # a render was saved for each
     assert metrics["n_tracking_failures"] <= 2
     assert metrics["tracking_coverage_min"] > 0.5  # the map covers the frames it tracked
     motion = metrics["exposure_motion"]  # the blur the run estimated, against the truth

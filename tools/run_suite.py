@@ -181,13 +181,21 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 
 
-def blurred_row(seq: Path, out: Path, device: str) -> dict:
-    path = out / "blurred_input.json"
+def eval_every(args) -> int:
+    """The eval-frame stride the runs use (``system.eval_every``, the protocol's 5 unless overridden)."""
+    from motiongs.slam.config import load_config
+
+    return load_config(None, args.set).system.eval_every
+
+
+def blurred_row(seq: Path, out: Path, device: str, every: int) -> dict:
+    """The blurred input scored on frames 0, every, 2 every, ... (cached per stride in the run folder)."""
+    from motiongs.eval.protocol import EVAL_EVERY, blurred_input_baseline
+
+    path = out / ("blurred_input.json" if every == EVAL_EVERY else f"blurred_input_every{every}.json")
     if path.is_file():
         return json.loads(path.read_text())
-    from motiongs.eval.protocol import blurred_input_baseline
-
-    row = blurred_input_baseline(seq, device="cpu" if device == "auto" else device)
+    row = blurred_input_baseline(seq, device="cpu" if device == "auto" else device, every=every)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row, indent=2, default=str))
     return row
@@ -238,8 +246,8 @@ def report(names: list[str], args, status: dict) -> str:
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
              "brackets); RPE: the TUM relative pose error between consecutive frames, translation / rotation "
              "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
-             "estimated poses on every 5th non-keyframe "
-             "frame against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
+             f"estimated poses on frames 0, {eval_every(args)}, {2 * eval_every(args)}, ... less the keyframes, "
+             "against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
@@ -375,12 +383,13 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant, seed, run folder), in sequence order
+    every = eval_every(args)
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
-        blurred_rows[name] = blurred_row(seq, args.out / name, args.device)
+        blurred_rows[name] = blurred_row(seq, args.out / name, args.device, every)
         # seed by seed: a suite stopped early leaves every row of the first seeds
         runs = {(v, k): run_dir(args.out, name, v, k) for k in args.seeds for v in args.variants}
         todo += [(name, seq, v, k, run) for (v, k), run in runs.items()

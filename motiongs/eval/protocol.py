@@ -44,8 +44,9 @@ from motiongs.eval import exposure_motion, rpe
 from motiongs.eval import lpips as lpips_mod
 from motiongs.eval.ate import ALIGNMENTS, AlignmentError, associate, ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
+from motiongs.slam.config import SystemConfig
 
-EVAL_EVERY = 5  # MonoGS: every 5th frame, keyframes excluded
+EVAL_EVERY = SystemConfig.eval_every  # MonoGS: every 5th frame, keyframes excluded
 MAX_DT = 0.01  # s, pose association tolerance (evo's default)
 RPE_DELTA = 1  # frames between the poses of an RPE pair (consecutive frames)
 TIME_TOL = 1e-6  # s, a trajectory row belongs to a frame when their timestamps agree this well
@@ -178,11 +179,11 @@ def _frames_with_gt(seq, frames: list[int], messages: list[str]) -> list[int]:
 
 
 def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, use_lpips: bool,
-                  messages: list[str], downscale: int = 1) -> dict:
+                  messages: list[str], downscale: int = 1, every: int = EVAL_EVERY) -> dict:
     """PSNR/SSIM/LPIPS of the run's renders against the sequence's sharp images on the given frames,
     plus the working-resolution metrics when the run mapped at 1/``downscale`` (module docstring)."""
     if not frames:  # fast motion: the run made a keyframe of every frame 0, 5, 10, ...
-        messages.append(f"image metrics skipped: no eval frame (every {EVAL_EVERY}th frame is a keyframe)")
+        messages.append(f"image metrics skipped: no eval frame (frames 0, {every}, {2 * every}, ... are keyframes)")
         return {}
     if not (run_dir / "renders").is_dir():
         messages.append(f"image metrics skipped: {run_dir / 'renders'} not found (the run saved no renders)")
@@ -198,19 +199,29 @@ def image_metrics(run_dir: Path, seq, frames: list[int], device: torch.device, u
     return out
 
 
-def run_downscale(run_dir: Path) -> int:
-    """The run's working-resolution divisor, ``system.downscale`` of RUN/config.yaml (1 when unstated)."""
+def _run_system_int(run_dir: Path, key: str, default: int) -> int:
+    """A positive integer ``system.<key>`` of RUN/config.yaml (``default`` when the file or key is absent)."""
     path = run_dir / "config.yaml"
     if not path.is_file():
-        return 1
+        return default
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as e:
         raise DataError(path, f"not valid YAML ({e})") from None
-    value = (data.get("system") or {}).get("downscale", 1) if isinstance(data, dict) else 1
-    if not (isinstance(value, int) and value >= 1):
-        raise DataError(path, f"system.downscale must be a positive integer, got {value!r}")
+    value = (data.get("system") or {}).get(key, default) if isinstance(data, dict) else default
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+        raise DataError(path, f"system.{key} must be a positive integer, got {value!r}")
     return value
+
+
+def run_downscale(run_dir: Path) -> int:
+    """The run's working-resolution divisor, ``system.downscale`` of RUN/config.yaml (1 when unstated)."""
+    return _run_system_int(run_dir, "downscale", 1)
+
+
+def run_eval_every(run_dir: Path) -> int:
+    """The run's eval-frame stride, ``system.eval_every`` of RUN/config.yaml (the protocol's 5 when unstated)."""
+    return _run_system_int(run_dir, "eval_every", EVAL_EVERY)
 
 
 def to_working_resolution(img: np.ndarray, s: int) -> np.ndarray:
@@ -236,12 +247,13 @@ def working_resolution_metrics(pairs: list[tuple[np.ndarray, np.ndarray]], s: in
 
 
 def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[int] = (), *,
-                           device: torch.device | str = "cpu", use_lpips: bool = True) -> dict:
+                           device: torch.device | str = "cpu", use_lpips: bool = True,
+                           every: int = EVAL_EVERY) -> dict:
     """The "do nothing" reference row: the sequence's (blurred) input frames scored against the sharp
     ground truth on the eval frames (pass a run's keyframes to use exactly that run's eval frames)."""
     seq = read_sequence(sequence_dir, load_events=False)
     messages: list[str] = []
-    frames = _frames_with_gt(seq, eval_frame_indices(len(seq.frames), keyframe_indices), messages)
+    frames = _frames_with_gt(seq, eval_frame_indices(len(seq.frames), keyframe_indices, every), messages)
     pairs = ((i, seq.frames[i].image_path, load_frame_image(seq, seq.frames[i]),
               load_sharp_image(seq, seq.frames[i])) for i in frames)
     out = score_images(pairs, torch.device(device), use_lpips, messages) if frames else {}
@@ -295,9 +307,11 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         metrics["exposure_motion"] = _exposure_entry(run_dir, seq.groundtruth, metrics["ate_all_frames"], messages)
         metrics["rpe"] = _rpe_entry(est, seq.groundtruth, metrics["ate_all_frames"], messages)
 
-    frames = eval_frame_indices(n_run, keyframes)
-    metrics["eval_frames"] = frames
-    img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages, run_downscale(run_dir))
+    every = run_eval_every(run_dir)
+    frames = eval_frame_indices(n_run, keyframes, every)
+    metrics["eval_every"], metrics["eval_frames"] = every, frames
+    img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages, run_downscale(run_dir),
+                        every)
     metrics.update({k: img.get(k) for k in ("psnr", "psnr_gt_positive", "ssim", "lpips", "n_eval_frames")})
     metrics.update({k: img[k] for k in WORKING_KEYS if k in img})  # downscaled runs only
     metrics["per_frame"] = img.get("per_frame", [])

@@ -285,6 +285,8 @@ class SystemConfig:
     seed: int = 0
     sequential: bool = True  # deterministic single-thread front-end/back-end (tests); False = concurrent
     save_renders: bool = True
+    # eval frames: 0, k, 2k, ... less the keyframes (MonoGS' protocol, k = 5); 1 scores every non-keyframe
+    eval_every: int = 5
     input: str = "blurred"  # "blurred" frames, or "sharp" ground truth (the upper-bound reference row)
     max_frames: int = 0  # 0 = all frames
     # RGB-D mode: seed new Gaussians at the sequence's depth maps (metres) instead of random (frame 0)
@@ -440,6 +442,7 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
+        (cfg.system.eval_every >= 1, "system.eval_every must be >= 1"),
         (cfg.mapping.min_covisible >= 0 and cfg.mapping.unconfirmed_keyframes >= 1,
          "mapping: need min_covisible >= 0 and unconfirmed_keyframes >= 1"),
         (cfg.events.streak_lr >= 0.0, "events.streak_lr must be >= 0"),

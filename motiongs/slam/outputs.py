@@ -67,7 +67,7 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     keyframes = sorted(slam.state.keyframes)
     (run_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in keyframes))
     slam.mapper.gmap.save_ply(run_dir / "map.ply")
-    eval_frames = protocol.eval_frame_indices(slam.n_frames, keyframes)
+    eval_frames = protocol.eval_frame_indices(slam.n_frames, keyframes, cfg.system.eval_every)
     if cfg.system.save_renders:
         for i in eval_frames:
             save_image(run_dir / protocol.RENDER_NAME.format(i), render_frame(slam, i))
