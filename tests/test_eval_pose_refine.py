@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+import pytest
 import torch
 from test_render_common import random_scene
 
@@ -52,3 +54,34 @@ def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
     m = json.loads(capsys.readouterr().out)
     assert m["pose_refine_iters"] == 3 and 0.0 < m["psnr_pose_refined"] < 100.0 and 0.0 < m["ssim_pose_refined"] <= 1.0
     assert json.loads((run / "metrics.json").read_text())["psnr_pose_refined"] == m["psnr_pose_refined"]
+
+    # tools/common_frames.py: the frames no run made a keyframe, the map at the estimated poses
+    import shutil
+
+    from conftest import load_tool
+
+    tool = load_tool("common_frames")
+    other = tmp_path / "other"
+    shutil.copytree(run, other)
+    keyframes = [int(k) for k in (run / "keyframes.txt").read_text().split()]
+    (other / "keyframes.txt").write_text("".join(f"{k}\n" for k in sorted(set(keyframes) | {3})))
+    r = tool.score([run, other], str(device))
+    assert r["frames"] == [i for i in range(11) if i not in set(keyframes) | {3}]
+    assert r["runs"][str(run)] == r["runs"][str(other)]  # the same map and poses
+    # at full resolution the protocol's renders are the same images: its PSNR on a shared frame agrees
+    per_frame = {row["frame"]: row["psnr"] for row in m["per_frame"]}
+    alone = tool.score([run], str(device))
+    assert set(per_frame) & set(alone["frames"])  # frames 5 and 10 are eval frames and no keyframes
+    for i in set(per_frame) & set(alone["frames"]):
+        one = tool.pose_refined_metrics(run, tool.read_sequence(seq, load_events=False), [i], 1, device,
+                                        tool.PoseRefineConfig(iters=0))
+        assert one["psnr_pose_refined"] == pytest.approx(per_frame[i], abs=0.05)
+    # the blurred input against its sharp ground truth, PSNR from its definition
+    from motiongs.data.images import load_image
+
+    want = np.mean([10 * np.log10(1.0 / np.mean((load_image(seq / "images" / f"frame_{i:08d}.png").astype(np.float64)
+                                                  - load_image(seq / "sharp" / f"frame_{i:08d}.png")) ** 2))
+                    for i in r["frames"]])
+    assert r["blurred"]["psnr"] == pytest.approx(want, rel=1e-6)
+    assert tool.main([str(run), str(tmp_path / "nowhere")]) == 1  # a missing run: an error, no traceback
+    assert "error:" in capsys.readouterr().err
