@@ -240,13 +240,14 @@ def blur(m: dict) -> str:
 
 def report(names: list[str], args, status: dict) -> str:
     seeds = getattr(args, "seeds", [0])  # a Namespace of an older caller has no seeds
+    every = eval_every(args)
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              f"device: **{card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
              "brackets); RPE: the TUM relative pose error between consecutive frames, translation / rotation "
              "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
-             f"estimated poses on frames 0, {eval_every(args)}, {2 * eval_every(args)}, ... less the keyframes, "
+             f"estimated poses on frames 0, {every}, {2 * every}, ... less the keyframes, "
              "against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
