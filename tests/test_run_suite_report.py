@@ -44,6 +44,9 @@ def test_report_shows_pose_refined_psnr_and_asks_only_for_the_missing_eval(tmp_p
     row = next(line for line in text.splitlines() if line.startswith("| A0 baseline"))
     assert "| 20.00 | 23.25 |" in row and "| 2.40 / 1.10 |" in row and "| 0.75 / 0.12 |" in row
     assert "A2, L_LI in mapping only | – | – | – |" in text  # an optional row, not run
+    assert "on frames 0, 5, 10, ... less the keyframes" in text  # the protocol's stride ...
+    stride = tool.report(["seq_a"], Namespace(**{**vars(args), "set": ["system.eval_every=1"]}), {})
+    assert "on frames 0, 1, 2, ... less the keyframes" in stride  # ... or the one the runs were given
 
 
 def test_every_row_has_a_config_that_loads():
