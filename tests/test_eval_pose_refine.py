@@ -68,14 +68,14 @@ def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
     r = tool.score([run, other], str(device))
     assert r["frames"] == [i for i in range(11) if i not in set(keyframes) | {3}]
     assert r["runs"][str(run)] == r["runs"][str(other)]  # the same map and poses
-    # at full resolution the protocol's renders are the same images: its PSNR on a shared frame agrees
+    # at full resolution the protocol's renders are the same images (16-bit PNGs): its PSNR agrees
     per_frame = {row["frame"]: row["psnr"] for row in m["per_frame"]}
     alone = tool.score([run], str(device))
     assert set(per_frame) & set(alone["frames"])  # frames 5 and 10 are eval frames and no keyframes
     for i in set(per_frame) & set(alone["frames"]):
         one = tool.pose_refined_metrics(run, tool.read_sequence(seq, load_events=False), [i], 1, device,
                                         tool.PoseRefineConfig(iters=0))
-        assert one["psnr_pose_refined"] == pytest.approx(per_frame[i], abs=0.05)
+        assert one["psnr_pose_refined"] == pytest.approx(per_frame[i], abs=1e-4)
     # the blurred input against its sharp ground truth, PSNR from its definition
     from motiongs.data.images import load_image
 
