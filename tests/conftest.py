@@ -33,8 +33,7 @@ def true_pose_map(tmp_path: Path, device: torch.device):
                           "--set", "scene.texture_size=16"]) == 0
     tool = load_tool("map_at_truth")
     seq = read_sequence(seq_dir)
-    map_cfg = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
-                                               "system.input=sharp", "mapping.final_refine_iters=5"])
+    map_cfg = load_config("ablation/a0.yaml", [*tool.AT_TRUTH, "system.input=sharp", "mapping.final_refine_iters=5"])
     built = tool.map_at_truth(seq, map_cfg, device, [0, 2], [], iters=5, log=lambda m: None)
     assert len(built["map"]) > 0
     return seq_dir, seq, built

@@ -16,8 +16,7 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     tool = load_tool("map_at_truth")
     from motiongs.slam.config import load_config
 
-    cfg = load_config("ablation/a2.yaml", ["mapping.pose_window=0", "system.depth_input=true",
-                                           "mapping.final_refine_iters=5"])
+    cfg = load_config("ablation/a2.yaml", [*tool.AT_TRUTH, "mapping.final_refine_iters=5"])
     result = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                                out=tmp_path / "frames")
     assert result["mean"] > 15.0 and result["gaussians"] > 0
@@ -30,8 +29,7 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     assert result["motion"]["rot_err_deg_median"] < 1e-3 and result["motion"]["mid_cm_median"] < 1e-3
     # without a blur model a keyframe is one sharp render at its exposure start pose, and the frame (sharp
     # or blurred) shows the mid-exposure view: the A0 map must be built at the true MID poses
-    a0 = load_config("ablation/a0.yaml", ["mapping.pose_window=0", "system.depth_input=true",
-                                          "system.input=sharp", "mapping.final_refine_iters=0"])
+    a0 = load_config("ablation/a0.yaml", [*tool.AT_TRUTH, "system.input=sharp", "mapping.final_refine_iters=0"])
     sharp = tool.map_at_truth(read_sequence(seq_dir), a0, device, [0, 2, 3], [1], iters=2, log=lambda m: None)
     assert sharp["motion"]["mid_cm_median"] < 1e-3 and sharp["motion"]["mid_deg_median"] < 1e-3
     cfg.mapping.pose_window = 3  # from the mid pose, the BA moves the exposure poses
@@ -67,8 +65,7 @@ def test_map_at_truth_score_every_gives_the_curve_of_the_same_run(tmp_path, devi
     assert tool._chunks(3, 5) == [(3, 3)]
     from motiongs.slam.config import load_config
 
-    overrides = ["mapping.pose_window=0", "system.depth_input=true", "mapping.final_refine_iters=0",
-                 "mapping.densify_every=4"]
+    overrides = [*tool.AT_TRUTH, "mapping.final_refine_iters=0", "mapping.densify_every=4"]
     seq = read_sequence(seq_dir)
     whole = tool.map_at_truth(seq, load_config("ablation/a2.yaml", overrides), device, [0], [1, 2], iters=9,
                               log=lambda m: None)

@@ -60,6 +60,9 @@ def as_rendered(cfg, vs: torch.Tensor, ve: torch.Tensor) -> tuple[torch.Tensor, 
     return mid, mid
 
 
+# what makes a map "at the truth": the BA leaves the keyframes' true poses alone, and Gaussians are
+# seeded at the true depth
+AT_TRUTH = ("mapping.pose_window=0", "system.depth_input=true")
 STARTS = ("truth", "mid", "velocity")
 
 
@@ -214,7 +217,7 @@ def main(argv=None) -> int:
                    help="score the map every N BA iterations of the last keyframe (a convergence curve)")
     args = p.parse_args(argv)
     try:
-        cfg = load_config(args.config, ["mapping.pose_window=0", "system.depth_input=true", *args.set])
+        cfg = load_config(args.config, [*AT_TRUTH, *args.set])
         keyframes = [int(v) for v in args.keyframes.split(",")]
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,

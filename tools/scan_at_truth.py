@@ -40,6 +40,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
     slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
     tracker = Tracker(cfg, slam.K, slam.width, slam.height)
     cached = exposure.CachedArgs(gmap.detached())
+    lam = tracker._event_weight()  # lambda_evt of eq. 10 as the tracker weighs it
     rows = []
     for i in frames:
         if not 0 <= i < len(seq.frames):
@@ -59,7 +60,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
                     photo, event, _, _ = tracker._terms(cached, shifted[0], shifted[1], torch.zeros(2, device=device),
                                                         image, mask, ctx)
                 cells.append((float(s), float(photo),
-                              None if event is None else tracker._event_weight() * float(event)))
+                              None if event is None else lam * float(event)))
             axes[name] = cells
         rows.append({"frame": i, "axes": axes})
     return rows
@@ -82,8 +83,7 @@ def main(argv=None) -> int:
         frames = [int(x) for x in args.frames.split(",")]
         keyframes = ([int(x) for x in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, len(seq.frames), 4)))
-        map_cfg = load_config("ablation/a0.yaml", [*args.overrides, "mapping.pose_window=0", "system.depth_input=true",
-                                                   "system.input=sharp"])
+        map_cfg = load_config("ablation/a0.yaml", [*args.overrides, *MAP_AT_TRUTH.AT_TRUTH, "system.input=sharp"])
         built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], iters=args.iters,
                                           log=lambda m: print(m, file=sys.stderr))
         rows = scan(seq, load_config(args.config, args.overrides), built["map"], device, frames)

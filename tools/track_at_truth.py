@@ -87,7 +87,7 @@ def main(argv=None) -> int:
         seq = read_sequence(args.sequence)
         map_set = ["system.input=sharp"] if args.map_set is None else args.map_set
         map_cfg = load_config(args.map_config,
-                              ["mapping.pose_window=0", "system.depth_input=true", *args.set, *map_set])
+                              [*MAP_AT_TRUTH.AT_TRUTH, *args.set, *map_set])
         keyframes = ([int(v) for v in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, min(args.frames, len(seq.frames)), 3)))
         built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], args.iters, log=lambda m: None)
