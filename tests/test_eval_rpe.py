@@ -88,3 +88,43 @@ def test_rpe_bad_input(rng):
         rpe(gt, gt, scale=float("nan"))
     with pytest.raises(ValueError, match="delta"):
         rpe(gt, gt, delta=0)
+
+
+def test_step_ratios_tell_rotation_from_translation(rng):
+    """An estimate whose steps turn m times and move k times as far as the truth's (in another world
+    frame and scale) has median step ratios m and k, whatever its RMSEs."""
+    g = _np_rng(rng)
+    n = 15
+    axis = g.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    angles = np.cumsum(g.uniform(0.01, 0.05, size=n))  # radians, every step turns
+    k, m, s = float(g.uniform(0.3, 0.8)), float(g.uniform(1.2, 2.5)), float(g.uniform(2.0, 4.0))
+
+    def about_axis(a):  # [n] angles -> [n, 3, 3]
+        return quat_wxyz_to_matrix(np.stack([np.cos(a / 2), *(np.sin(a / 2)[None] * axis[:, None])], -1))
+
+    positions = np.cumsum(g.normal(scale=0.05, size=(n, 3)), axis=0)
+    gt = Trajectory(t=0.5 + 0.05 * np.arange(n), c2w=np.tile(np.eye(4), (n, 1, 1)))
+    gt.c2w[:, :3, :3], gt.c2w[:, :3, 3] = about_axis(angles), positions
+    est = Trajectory(t=gt.t.copy(), c2w=gt.c2w.copy())
+    est.c2w[:, :3, :3] = about_axis(m * angles)
+    # each step's translation in the camera frame is k times the truth's
+    steps_cam = np.einsum("nji,nj->ni", gt.c2w[:-1, :3, :3], np.diff(positions, axis=0))
+    steps_world = np.einsum("nij,nj->ni", est.c2w[:-1, :3, :3], k * steps_cam)
+    est.c2w[:, :3, 3] = np.concatenate([positions[:1], positions[:1] + np.cumsum(steps_world, axis=0)]) / s
+    est = _left(_rigid(g), est)
+    r = rpe(est, gt, scale=s)
+    assert r.trans_ratio_median == pytest.approx(k, rel=1e-9)
+    assert r.rot_ratio_median == pytest.approx(m, rel=1e-6)
+    assert r.trans_rmse_cm > 0.1 and r.rot_rmse_deg > 0.1
+    same = rpe(gt, gt)
+    assert same.trans_ratio_median == pytest.approx(1.0) and same.rot_ratio_median == pytest.approx(1.0)
+
+
+def test_step_ratios_without_true_motion_are_none(rng):
+    g = _np_rng(rng)
+    gt = _trajectory(g, 6)
+    gt.c2w[:] = gt.c2w[0]  # a camera at rest: no step to compare with
+    r = rpe(gt, gt)
+    assert r.trans_ratio_median is None and r.rot_ratio_median is None
+    assert "trans_ratio_median" in r.summary()

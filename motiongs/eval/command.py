@@ -61,6 +61,11 @@ def print_table(m: dict) -> None:
         table.add_row("RPE RMSE: translation cm, rotation deg",
                       f"{_fmt(rp.get('trans_rmse_cm'), '.3f')}, {_fmt(rp.get('rot_rmse_deg'), '.3f')}",
                       f"{rp['n_pairs']} pairs {rp['delta_frames']} frame apart")
+        if rp.get("trans_ratio_median") is not None or rp.get("rot_ratio_median") is not None:
+            # 1 = right; a rotation above 1 with a translation below: translation explained by rotation
+            table.add_row("step length / truth: rotation, translation",
+                          f"{_fmt(rp.get('rot_ratio_median'), '.2f')}, {_fmt(rp.get('trans_ratio_median'), '.2f')}",
+                          "median over pairs")
     em = m.get("exposure_motion")
     if em:  # the blur the run estimated: 1 = right, > 1 = longer than it was
         table.add_row("exposure motion / truth: rotation, translation",
