@@ -38,11 +38,12 @@ def test_report_shows_pose_refined_psnr_and_asks_only_for_the_missing_eval(tmp_p
                                                   "psnr_pose_refined": 23.25, "exposure_motion": {
                                                       "n_frames": 30, "rot_ratio_median": 2.4,
                                                       "trans_ratio_median": 1.1},
-                                                  "rpe": {"trans_rmse_cm": 0.75, "rot_rmse_deg": 0.125}}))
+                                                  "rpe": {"trans_rmse_cm": 0.75, "rot_rmse_deg": 0.125,
+                                                          "rot_ratio_median": 1.875, "trans_ratio_median": 0.5}}))
     assert not tool.needs_refined_eval(run, args)
     text = tool.report(["seq_a"], args, {})
     row = next(line for line in text.splitlines() if line.startswith("| A0 baseline"))
-    assert "| 20.00 | 23.25 |" in row and "| 2.40 / 1.10 |" in row and "| 0.75 / 0.12 |" in row
+    assert "| 20.00 | 23.25 |" in row and "| 2.40 / 1.10 |" in row and "| 0.75 / 0.12 | 1.88 / 0.50 |" in row
     assert "A2, L_LI in mapping only | – | – | – |" in text  # an optional row, not run
     assert "on frames 0, 5, 10, ... less the keyframes" in text  # the protocol's stride ...
     stride = tool.report(["seq_a"], Namespace(**{**vars(args), "set": ["system.eval_every=1"]}), {})

@@ -252,7 +252,9 @@ def report(names: list[str], args, status: dict) -> str:
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
-             "model). "
+             "model). `steps / truth`: each frame-to-frame step's length against the truth's, rotation / "
+             "translation (medians; a rotation above 1 with a translation at or below it: motion explained "
+             "by turning). "
              "Runs are sequential (deterministic); "
              + ("one seed." if len(seeds) == 1 else
                 f"seeds {', '.join(map(str, seeds))} (`system.seed`): each row is the mean over the seeds "
@@ -264,18 +266,19 @@ def report(names: list[str], args, status: dict) -> str:
     per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
-        lines += [f"## {name}", "", "| variant | ATE [cm] | RPE [cm / °] | PSNR [dB] | PSNR, poses refined [dB] "
-                  "| SSIM | LPIPS | fail | blur / truth | frames/s | status |", "|---" * 11 + "|"]
+        lines += [f"## {name}", "", "| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
+                  "| PSNR, poses refined [dB] | SSIM | LPIPS | fail | blur / truth | frames/s | status |",
+                  "|---" * 12 + "|"]
         b = blurred_rows.get(name)
         if b:
             per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
-            lines.append(f"| {LABELS['blurred']} | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
+            lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
             ms = [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
-                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | – | {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | – | – | {st or 'not run'} |")
                 continue
             m = mean_metrics(ms)
             if len(seeds) > 1:
@@ -290,6 +293,7 @@ def report(names: list[str], args, status: dict) -> str:
             lines.append(f"| {LABELS[v]} | {fmt(m.get('ate_rmse_cm'), '.2f')}{_pm(m, 'ate_rmse_cm')} "
                          f"({fmt(all_frames, '.2f')}) | "
                          f"{fmt(rp.get('trans_rmse_cm'), '.2f')} / {fmt(rp.get('rot_rmse_deg'), '.2f')} | "
+                         f"{fmt(rp.get('rot_ratio_median'), '.2f')} / {fmt(rp.get('trans_ratio_median'), '.2f')} | "
                          f"{fmt(m.get('psnr'), '.2f')}{_pm(m, 'psnr')}{work(m)} | "
                          f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
