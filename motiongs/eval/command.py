@@ -62,7 +62,7 @@ def print_table(m: dict) -> None:
                       f"{_fmt(rp.get('trans_rmse_cm'), '.3f')}, {_fmt(rp.get('rot_rmse_deg'), '.3f')}",
                       f"{rp['n_pairs']} pairs {rp['delta_frames']} frame apart")
         if rp.get("trans_ratio_median") is not None or rp.get("rot_ratio_median") is not None:
-            # 1 = right; a rotation above 1 with a translation below: translation explained by rotation
+            # 1 = right; a rotation above 1 with a translation at or below 1: translation explained by rotation
             table.add_row("step length / truth: rotation, translation",
                           f"{_fmt(rp.get('rot_ratio_median'), '.2f')}, {_fmt(rp.get('trans_ratio_median'), '.2f')}",
                           "median over pairs")

@@ -8,7 +8,7 @@ estimate's translations are multiplied by ``scale`` first (the ATE's Sim(3) scal
 
 Beside the errors, the median ratio of each step's length to the truth's, for translation and rotation
 apart: a run that explains a translation by a rotation (the monocular ambiguity of a flat or misplaced
-map) shows a rotation ratio above 1 and a translation ratio below, which the RMSEs do not tell apart.
+map) shows a rotation ratio above 1 with a translation ratio at or below 1, which the RMSEs do not tell apart.
 """
 
 from __future__ import annotations
