@@ -6,7 +6,7 @@
 #
 #   bash tools/gpu_session.sh 'bash tools/gpu_quick.sh'
 #
-# Environment: SEQUENCES (default living_harsh office_harsh), VARIANTS (default A0,A2,A2-map,A5-map),
+# Environment: SEQUENCES (default living_harsh office_harsh), VARIANTS (default A0,A1,A2-map,A2,A5-map),
 # SEEDS (default 0,1,2), JOBS (default 16), BUDGET_MIN (minutes after which no run starts and running ones
 # stop, resumable; default 6), DEVICE (default cuda), SUITE (a folder that already holds the sequences:
 # no simulation). Writes $OUT/results.md, $OUT/runs.tgz (the runs' small files) and
@@ -27,7 +27,7 @@ for kv in blur.n0=5 tracking.iters=100 keyframes.overlap=0.9 keyframes.translati
   system.downscale=2 system.max_frames=15 system.eval_every=1; do sets+=(--set "$kv"); done
 python3 tools/run_suite.py --suite-dir "$suite" --suite-list "$list" --out "$runs" --device "$DEVICE" \
   --jobs "${JOBS:-16}" --budget-min "${BUDGET_MIN:-6}" --results "$OUT/results.md" \
-  --variants "${VARIANTS:-A0,A2,A2-map,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" 2>&1 | grep -v Warp | tail -30
+  --variants "${VARIANTS:-A0,A1,A2-map,A2,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" 2>&1 | grep -v Warp | tail -30
 tar czf "$OUT/runs.tgz" -C "$runs" --exclude=renders --exclude='*.ply' --exclude='*.pt' --exclude='*.png' .
 for s in $SEQUENCES; do
   finished=()
