@@ -16,16 +16,14 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.command import recorded_sequence
-from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
 from motiongs.eval.pose_refine import PoseRefineConfig, pose_refined_metrics
-from motiongs.eval.protocol import frame_rows, read_keyframes, run_downscale, to_working_resolution
+from motiongs.eval.protocol import frame_rows, read_keyframes, run_downscale, working_resolution_metrics
 
 
 def common_frames(runs: list[Path], seq) -> list[int]:
@@ -58,10 +56,10 @@ def score(runs: list[Path], device: str = "cpu") -> dict:
     for run in runs:
         m = pose_refined_metrics(run, seq, frames, s, torch.device(device), PoseRefineConfig(iters=0))
         out["runs"][str(run)] = {"psnr": m["psnr_pose_refined"], "ssim": m["ssim_pose_refined"]}
-    pairs = [[torch.from_numpy(np.ascontiguousarray(to_working_resolution(load(seq, seq.frames[i]), s))).double()
-              for load in (load_frame_image, load_sharp_image)] for i in frames]
-    out["blurred"] = {"psnr": float(np.mean([float(psnr_per_image(b, g)[0]) for b, g in pairs])),
-                      "ssim": float(np.mean([float(ssim_per_image(b, g)[0]) for b, g in pairs]))}
+    # the blurred input as the protocol scores a downscaled run's renders (mean per image at 1/s)
+    blurred = working_resolution_metrics([(load_frame_image(seq, seq.frames[i]), load_sharp_image(seq, seq.frames[i]))
+                                          for i in frames], s)
+    out["blurred"] = {"psnr": blurred["psnr_working"], "ssim": blurred["ssim_working"]}
     return out
 
 
