@@ -93,7 +93,8 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
         (pull,) = load_tool("term_pull").pull(run, [3], device=str(device), overrides=("tracking.iters=0",))
         assert pull["grad"]["event_rho"] is None and pull["grad"]["photo_rho"] > 0
         assert all(t["moved"] < 1e-6 and t["err_after"] == pytest.approx(t["err_before"], abs=1e-6)
-                   for t in pull["trackers"].values())
+                   and t["rot_after"] == pytest.approx(pull["rot_need"], abs=1e-3) for t in pull["trackers"].values())
+        assert pull["turn_gt"] > 0
 
 
 def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):

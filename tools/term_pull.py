@@ -50,6 +50,11 @@ def into_run_frame(c2w: np.ndarray, align) -> np.ndarray:
     return out
 
 
+def turn_deg(Va: torch.Tensor, Vb: torch.Tensor) -> float:
+    """The rotation angle (degrees) between two world-to-camera poses [4, 4]."""
+    return float(lie.so3_log(Vb[:3, :3].double() @ Va[:3, :3].double().T).norm().rad2deg())
+
+
 def _cos(a: torch.Tensor, b: torch.Tensor) -> float:
     return float((a * b).sum() / (a.norm() * b.norm()).clamp_min(1e-20))
 
@@ -76,8 +81,13 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
 
 
 def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str, ...] = ()) -> list[dict]:
-    """Per frame {"frame", "need" (the centre move the truth needs), "trackers": {name: {"moved", "cos",
-    "err_before", "err_after", "iters"}}, "grad": gradients_at(...)}; ``overrides`` apply to both trackers."""
+    """Per frame {"frame", "need" (the centre move the truth needs), "rot_need" (degrees between the
+    prediction's and the true mid orientation), "turn_gt" (degrees the truth turns from frame i - 1 to i),
+    "trackers": {name: {"moved", "cos", "err_before", "err_after", "rot_after" (degrees off the true mid
+    orientation), "turn" (degrees from the run's frame i - 1 to the result), "iters"}}, "grad":
+    gradients_at(...)}; ``overrides`` apply to both trackers. Orientations are compared in the run's
+    frame (the truth through the ATE's Sim(3) rotation), which fits the camera centres only: "turn"
+    against "turn_gt" needs no alignment, "rot_after" carries the alignment's rotation error."""
     cfg = load_config(str(run / "config.yaml"), list(overrides))
     plain = load_config(str(run / "config.yaml"), [*overrides, "loss.event_in_tracking=false"])
     if not cfg.method.blur_model:
@@ -102,18 +112,23 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
                 for j in (i - 2, i - 1)]
         ps, pe = predict(prev, f.t_start, f.t_end, True)
         start_gt, end_gt = true_exposure_c2w(seq, i)
-        truth = centre(exposure.mid_pose(viewmat(into_run_frame(start_gt, align)),
-                                         viewmat(into_run_frame(end_gt, align))))
-        need = truth - centre(exposure.mid_pose(ps, pe))
+        true_mid = exposure.mid_pose(viewmat(into_run_frame(start_gt, align)), viewmat(into_run_frame(end_gt, align)))
+        prev_gt = exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, i - 1)))
+        run_prev = exposure.mid_pose(prev[-1][0], prev[-1][1])
+        need = centre(true_mid) - centre(exposure.mid_pose(ps, pe))
         image, events = slam.image(i), slam.events(i)
-        row = {"frame": i, "need": float(need.norm()), "trackers": {},
+        row = {"frame": i, "need": float(need.norm()), "rot_need": turn_deg(exposure.mid_pose(ps, pe), true_mid),
+               "turn_gt": turn_deg(prev_gt, exposure.mid_pose(*(viewmat(c) for c in (start_gt, end_gt)))),
+               "trackers": {},
                "grad": gradients_at(trackers["run's"], exposure.CachedArgs(gmap), ps, pe, image, events, f.t_start,
                                     f.t_end)}
         for name, tracker in trackers.items():
             res = tracker.track(gmap, image, ps, pe, events, f.t_start, f.t_end, torch.zeros(2, device=dev))
-            moved = centre(exposure.mid_pose(res.viewmat_start, res.viewmat_end)) - centre(exposure.mid_pose(ps, pe))
+            mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end)
+            moved = centre(mid) - centre(exposure.mid_pose(ps, pe))
             row["trackers"][name] = {"moved": float(moved.norm()), "cos": _cos(moved, need),
                                      "err_before": float(need.norm()), "err_after": float((need - moved).norm()),
+                                     "rot_after": turn_deg(mid, true_mid), "turn": turn_deg(run_prev, mid),
                                      "iters": res.iters}
         rows.append(row)
     return rows
@@ -134,10 +149,13 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     for r in rows:
         g = r["grad"]
-        print(f"frame {r['frame']}: the truth's centre is {r['need']:.4f} from the prediction")
+        print(f"frame {r['frame']}: the truth's centre is {r['need']:.4f} from the prediction, its orientation "
+              f"{r['rot_need']:.2f} deg; the truth turns {r['turn_gt']:.2f} deg from the frame before")
         for name, t in r["trackers"].items():
             print(f"  {name:8s} tracker moved {t['moved']:.4f} (cos with the truth's move {t['cos']:+.2f}), "
-                  f"centre error {t['err_before']:.4f} -> {t['err_after']:.4f}, {t['iters']} iterations")
+                  f"centre error {t['err_before']:.4f} -> {t['err_after']:.4f}, orientation off "
+                  f"{t['rot_after']:.2f} deg, turned {t['turn']:.2f} deg from the run's frame before, "
+                  f"{t['iters']} iterations")
         line = f"  gradient at the prediction: L_photo rho {g['photo_rho']:.3e} omega {g['photo_omega']:.3e}"
         if g["event_rho"] is not None:
             line += (f"; lambda L_LI rho {g['event_rho']:.3e} omega {g['event_omega']:.3e}; "
