@@ -83,11 +83,12 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
 def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str, ...] = ()) -> list[dict]:
     """Per frame {"frame", "need" (the centre move the truth needs), "rot_need" (degrees between the
     prediction's and the true mid orientation), "turn_gt" (degrees the truth turns from frame i - 1 to i),
-    "trackers": {name: {"moved", "cos", "err_before", "err_after", "rot_after" (degrees off the true mid
-    orientation), "turn" (degrees from the run's frame i - 1 to the result), "iters"}}, "grad":
-    gradients_at(...)}; ``overrides`` apply to both trackers. Orientations are compared in the run's
-    frame (the truth through the ATE's Sim(3) rotation), which fits the camera centres only: "turn"
-    against "turn_gt" needs no alignment, "rot_after" carries the alignment's rotation error."""
+    "turn_pred" (degrees the prediction turns from the run's frame i - 1), "trackers": {name: {"moved",
+    "cos", "err_before", "err_after", "rot_after" (degrees off the true mid orientation), "turn" (degrees
+    from the run's frame i - 1 to the result), "iters"}}, "grad": gradients_at(...)}; ``overrides`` apply
+    to both trackers. Orientations are compared relative to frame 0 (the run's estimate and the truth
+    each), which needs no world alignment: the Sim(3) of the ATE, fitted to the centres of a nearly
+    straight path, leaves the rotation about it free."""
     cfg = load_config(str(run / "config.yaml"), list(overrides))
     plain = load_config(str(run / "config.yaml"), [*overrides, "loss.event_in_tracking=false"])
     if not cfg.method.blur_model:
@@ -100,6 +101,7 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
     gmap = GaussianMap.load_ply(run / "map.ply", dev).detached()
     starts, ends = read_tum(run / START_NAME), read_tum(run / END_NAME)
     align = ate(read_tum(run / "trajectory.txt"), seq.groundtruth)
+    run_first = exposure.mid_pose(viewmat(starts.c2w[0]), viewmat(ends.c2w[0]))
     trackers = {"run's": Tracker(cfg, slam.K, slam.width, slam.height),
                 "no L_LI": Tracker(plain, slam.K, slam.width, slam.height)}
     rows = []
@@ -111,24 +113,27 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
         prev = [(viewmat(starts.c2w[j]), viewmat(ends.c2w[j]), seq.frames[j].t_start, seq.frames[j].t_end)
                 for j in (i - 2, i - 1)]
         ps, pe = predict(prev, f.t_start, f.t_end, True)
+        pred_mid = exposure.mid_pose(ps, pe)
         start_gt, end_gt = true_exposure_c2w(seq, i)
         true_mid = exposure.mid_pose(viewmat(into_run_frame(start_gt, align)), viewmat(into_run_frame(end_gt, align)))
-        prev_gt = exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, i - 1)))
+        need = centre(true_mid) - centre(pred_mid)
+        gt_mid = {j: exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, j))) for j in (0, i - 1, i)}
         run_prev = exposure.mid_pose(prev[-1][0], prev[-1][1])
-        need = centre(true_mid) - centre(exposure.mid_pose(ps, pe))
+        gt_rel = gt_mid[i] @ torch.linalg.inv(gt_mid[0])  # frame 0's camera -> frame i's, truth
+        inv_first = torch.linalg.inv(run_first)
         image, events = slam.image(i), slam.events(i)
-        row = {"frame": i, "need": float(need.norm()), "rot_need": turn_deg(exposure.mid_pose(ps, pe), true_mid),
-               "turn_gt": turn_deg(prev_gt, exposure.mid_pose(*(viewmat(c) for c in (start_gt, end_gt)))),
+        row = {"frame": i, "need": float(need.norm()), "rot_need": turn_deg(pred_mid @ inv_first, gt_rel),
+               "turn_gt": turn_deg(gt_mid[i - 1], gt_mid[i]), "turn_pred": turn_deg(run_prev, pred_mid),
                "trackers": {},
                "grad": gradients_at(trackers["run's"], exposure.CachedArgs(gmap), ps, pe, image, events, f.t_start,
                                     f.t_end)}
         for name, tracker in trackers.items():
             res = tracker.track(gmap, image, ps, pe, events, f.t_start, f.t_end, torch.zeros(2, device=dev))
             mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end)
-            moved = centre(mid) - centre(exposure.mid_pose(ps, pe))
+            moved = centre(mid) - centre(pred_mid)
             row["trackers"][name] = {"moved": float(moved.norm()), "cos": _cos(moved, need),
                                      "err_before": float(need.norm()), "err_after": float((need - moved).norm()),
-                                     "rot_after": turn_deg(mid, true_mid), "turn": turn_deg(run_prev, mid),
+                                     "rot_after": turn_deg(mid @ inv_first, gt_rel), "turn": turn_deg(run_prev, mid),
                                      "iters": res.iters}
         rows.append(row)
     return rows
@@ -150,7 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         g = r["grad"]
         print(f"frame {r['frame']}: the truth's centre is {r['need']:.4f} from the prediction, its orientation "
-              f"{r['rot_need']:.2f} deg; the truth turns {r['turn_gt']:.2f} deg from the frame before")
+              f"{r['rot_need']:.2f} deg (relative to frame 0); from the frame before the truth turns "
+              f"{r['turn_gt']:.2f} deg, the prediction {r['turn_pred']:.2f}")
         for name, t in r["trackers"].items():
             print(f"  {name:8s} tracker moved {t['moved']:.4f} (cos with the truth's move {t['cos']:+.2f}), "
                   f"centre error {t['err_before']:.4f} -> {t['err_after']:.4f}, orientation off "
