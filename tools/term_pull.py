@@ -3,8 +3,10 @@ each frame is tracked again from the constant-velocity prediction out of the run
 frames: by the run's tracker and by the same tracker without L_LI. Printed per frame: how far each moved
 the camera centre from the prediction, the cosine of that move with the move the truth needs (the true
 mid-exposure centre mapped into the run's frame by the ATE's Sim(3) alignment), the centre's error
-before and after; and, at the prediction, the gradient norms of L_photo and of lambda_evt L_LI on the
-translation and rotation parameters, with the cosine between the two translation gradients.
+before and after; how far each turned from the run's previous frame (against the truth's turn) and its
+orientation error relative to frame 0; and, at the prediction, the gradient norms of L_photo and of
+lambda_evt L_LI on the translation and rotation parameters, with the cosine between the two
+translation gradients.
 
 Adam scales each parameter's step by its gradient's running size, so a term whose gradient is tens of
 times the other's decides the direction alone: a large event gradient at a cosine near -1 means L_LI
@@ -82,9 +84,9 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
 
 def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str, ...] = ()) -> list[dict]:
     """Per frame {"frame", "need" (the centre move the truth needs), "rot_need" (degrees between the
-    prediction's and the true mid orientation), "turn_gt" (degrees the truth turns from frame i - 1 to i),
+    prediction's mid orientation and the truth's), "turn_gt" (degrees the truth turns from frame i - 1 to i),
     "turn_pred" (degrees the prediction turns from the run's frame i - 1), "trackers": {name: {"moved",
-    "cos", "err_before", "err_after", "rot_after" (degrees off the true mid orientation), "turn" (degrees
+    "cos", "err_before", "err_after", "rot_after" (the result's, likewise), "turn" (degrees
     from the run's frame i - 1 to the result), "iters"}}, "grad": gradients_at(...)}; ``overrides`` apply
     to both trackers. Orientations are compared relative to frame 0 (the run's estimate and the truth
     each), which needs no world alignment: the Sim(3) of the ATE, fitted to the centres of a nearly
