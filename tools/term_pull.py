@@ -103,7 +103,9 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
     gmap = GaussianMap.load_ply(run / "map.ply", dev).detached()
     starts, ends = read_tum(run / START_NAME), read_tum(run / END_NAME)
     align = ate(read_tum(run / "trajectory.txt"), seq.groundtruth)
-    run_first = exposure.mid_pose(viewmat(starts.c2w[0]), viewmat(ends.c2w[0]))
+    inv_first = torch.linalg.inv(exposure.mid_pose(viewmat(starts.c2w[0]), viewmat(ends.c2w[0])))
+    true_mid_pose = lambda j: exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, j)))  # noqa: E731
+    inv_first_gt = torch.linalg.inv(true_mid_pose(0))
     trackers = {"run's": Tracker(cfg, slam.K, slam.width, slam.height),
                 "no L_LI": Tracker(plain, slam.K, slam.width, slam.height)}
     rows = []
@@ -119,13 +121,12 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
         start_gt, end_gt = true_exposure_c2w(seq, i)
         true_mid = exposure.mid_pose(viewmat(into_run_frame(start_gt, align)), viewmat(into_run_frame(end_gt, align)))
         need = centre(true_mid) - centre(pred_mid)
-        gt_mid = {j: exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, j))) for j in (0, i - 1, i)}
+        gt_mid = exposure.mid_pose(viewmat(start_gt), viewmat(end_gt))
         run_prev = exposure.mid_pose(prev[-1][0], prev[-1][1])
-        gt_rel = gt_mid[i] @ torch.linalg.inv(gt_mid[0])  # frame 0's camera -> frame i's, truth
-        inv_first = torch.linalg.inv(run_first)
+        gt_rel = gt_mid @ inv_first_gt  # frame 0's camera -> frame i's, truth
         image, events = slam.image(i), slam.events(i)
         row = {"frame": i, "need": float(need.norm()), "rot_need": turn_deg(pred_mid @ inv_first, gt_rel),
-               "turn_gt": turn_deg(gt_mid[i - 1], gt_mid[i]), "turn_pred": turn_deg(run_prev, pred_mid),
+               "turn_gt": turn_deg(true_mid_pose(i - 1), gt_mid), "turn_pred": turn_deg(run_prev, pred_mid),
                "trackers": {},
                "grad": gradients_at(trackers["run's"], exposure.CachedArgs(gmap), ps, pe, image, events, f.t_start,
                                     f.t_end)}
