@@ -45,6 +45,8 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # optional rows (not in the default --variants): L_LI in the window BA only, not in the tracker
     # (docs/results.md section 5: on the CPU the tracker's event term cost ATE and PSNR)
     "A2-map": ("ablation/a2.yaml", ["loss.event_in_tracking=false"]),
+    "A3-map": ("ablation/a3.yaml", ["loss.event_in_tracking=false"]),
+    "A4-map": ("ablation/a4.yaml", ["loss.event_in_tracking=false"]),
     "A5-map": ("ablation/a5.yaml", ["loss.event_in_tracking=false"]),
     # L_LI in the tracker only: events for the motion inside the exposures, the map from the photometric
     # loss (docs/results.md section 1, eleventh session: the event term costs the map at the true poses)
@@ -77,7 +79,8 @@ PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
           "A5": "A5 full (ours)", "sharp": "sharp input (upper bound)",
-          "A2-map": "A2, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
+          "A2-map": "A2, L_LI in mapping only", "A3-map": "A3, L_LI in mapping only",
+          "A4-map": "A4, L_LI in mapping only", "A5-map": "A5, L_LI in mapping only",
           "A2-track": "A2, L_LI in tracking only", "A5-track": "A5, L_LI in tracking only",
           "A2-bapose": "A2, L_LI moves the BA's poses only", "A5-bapose": "A5, L_LI moves the BA's poses only",
           "A2-geometry": "A2, L_LI moves no colour", "A5-geometry": "A5, L_LI moves no colour",
