@@ -83,5 +83,12 @@ def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
                                                   - load_image(seq / "sharp" / f"frame_{i:08d}.png")) ** 2))
                     for i in r["frames"]])
     assert r["blurred"]["psnr"] == pytest.approx(want, rel=1e-6)
+    # --refine-poses: each run's poses refined on the shared frames, as pose_refined_metrics refines them
+    refined = tool.score([run, other], str(device), refine_poses=3)
+    assert refined["runs"][str(run)]["psnr"] == r["runs"][str(run)]["psnr"]
+    want = tool.pose_refined_metrics(run, tool.read_sequence(seq, load_events=False), r["frames"], 1, device,
+                                     tool.PoseRefineConfig(iters=3))
+    assert refined["runs"][str(run)]["psnr_refined"] == pytest.approx(want["psnr_pose_refined"], abs=1e-4)
+    assert "psnr_refined" not in r["runs"][str(run)]
     assert tool.main([str(run), str(tmp_path / "nowhere")]) == 1  # a missing run: an error, no traceback
     assert "error:" in capsys.readouterr().err
