@@ -82,6 +82,11 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
     return out
 
 
+def true_mid_viewmat(seq, i: int) -> torch.Tensor:
+    """World-to-camera [4, 4] at frame i's true mid-exposure pose."""
+    return exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, i)))
+
+
 def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str, ...] = ()) -> list[dict]:
     """Per frame {"frame", "need" (the centre move the truth needs), "rot_need" (degrees between the
     prediction's mid orientation and the truth's), "turn_gt" (degrees the truth turns from frame i - 1 to i),
@@ -104,8 +109,7 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
     starts, ends = read_tum(run / START_NAME), read_tum(run / END_NAME)
     align = ate(read_tum(run / "trajectory.txt"), seq.groundtruth)
     inv_first = torch.linalg.inv(exposure.mid_pose(viewmat(starts.c2w[0]), viewmat(ends.c2w[0])))
-    true_mid_pose = lambda j: exposure.mid_pose(*(viewmat(c) for c in true_exposure_c2w(seq, j)))  # noqa: E731
-    inv_first_gt = torch.linalg.inv(true_mid_pose(0))
+    inv_first_gt = torch.linalg.inv(true_mid_viewmat(seq, 0))
     trackers = {"run's": Tracker(cfg, slam.K, slam.width, slam.height),
                 "no L_LI": Tracker(plain, slam.K, slam.width, slam.height)}
     rows = []
@@ -126,7 +130,7 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
         gt_rel = gt_mid @ inv_first_gt  # frame 0's camera -> frame i's, truth
         image, events = slam.image(i), slam.events(i)
         row = {"frame": i, "need": float(need.norm()), "rot_need": turn_deg(pred_mid @ inv_first, gt_rel),
-               "turn_gt": turn_deg(true_mid_pose(i - 1), gt_mid), "turn_pred": turn_deg(run_prev, pred_mid),
+               "turn_gt": turn_deg(true_mid_viewmat(seq, i - 1), gt_mid), "turn_pred": turn_deg(run_prev, pred_mid),
                "trackers": {},
                "grad": gradients_at(trackers["run's"], exposure.CachedArgs(gmap), ps, pe, image, events, f.t_start,
                                     f.t_end)}
