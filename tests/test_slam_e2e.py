@@ -2,6 +2,7 @@
 the saved map. Asserts that tracking succeeded (ATE far below the camera's own motion) and that the
 outputs open with the standard readers."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -9,10 +10,12 @@ import pytest
 from conftest import DEVICE, load_tool
 from plyfile import PlyData
 
+from motiongs.blur import num_samples
 from motiongs.cli import main
 from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.sim.demo import demo_sequence
+from motiongs.slam.config import load_config
 
 TINY = ["--set", "tracking.iters=12", "--set", "mapping.init_iters=40", "--set", "mapping.iters=4",
         "--set", "mapping.final_refine_iters=5", "--set", "mapping.densify_every=20", "--set", "blur.n0=5",
@@ -117,6 +120,18 @@ def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):
     moved = {name: t["moved"] for name, t in pull["trackers"].items()}
     assert set(moved) == {"run's", "no L_LI"} and all(m > 0 for m in moved.values())
     assert moved["run's"] != moved["no L_LI"]
+    # tools/subframe_counts.py on the run: eq. 8 at the run's own poses, from the mean motion it measured
+    counts = load_tool("subframe_counts").counts
+    rows = counts(run, [3, 9], frames=[0, 4], device=str(device))
+    cfg = load_config(str(run / "config.yaml"))
+    for r, i in zip(rows, (0, 4)):
+        dt = seq.frames[i].t_end - seq.frames[i].t_start
+        assert 0 < r["associated"] <= r["visible"] and r["nu_dt"] > 0
+        for n0 in (3, 9):
+            at_n0 = dataclasses.replace(cfg.blur, n0=n0)
+            assert r["n"][n0] == num_samples(r["nu_dt"] / dt, dt, at_n0) >= n0
+    (fast,) = counts(run, [9], frames=[4], device=str(device), overrides=("blur.alpha=10",))
+    assert fast["n"][9] > 9  # a steep response: the count rises with the measured motion
     capsys.readouterr()
     assert tool.main([str(run), "--frames", "1"]) == 1
     assert "frame 1 needs two frames before it" in capsys.readouterr().err
