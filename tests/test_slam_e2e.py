@@ -126,7 +126,8 @@ def test_full_system_map_then_track(tmp_path, tiny_sequence, device, capsys):
     cfg = load_config(str(run / "config.yaml"))
     for r, i in zip(rows, (0, 4)):
         dt = seq.frames[i].t_end - seq.frames[i].t_start
-        assert 0 < r["associated"] <= r["visible"] and r["nu_dt"] > 0
+        assert 0 < r["associated"] <= r["visible"] and 0 < r["nu_dt"] <= r["gate_px"]
+        assert r["nu_dt"] <= r["nu_p95"] and r["travel_px"] > 0
         for n0 in (3, 9):
             at_n0 = dataclasses.replace(cfg.blur, n0=n0)
             assert r["n"][n0] == num_samples(r["nu_dt"] / dt, dt, at_n0) >= n0

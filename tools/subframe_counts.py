@@ -8,6 +8,10 @@ nu_bar dt >= 1 / (2 alpha n0) px (Python's round sends x.5 to even), i.e. 2 px a
 n0 = 9 with the paper's alpha = 0.05. `--set system.downscale=1` measures at the sensor's resolution with
 the same map (nu in full-resolution pixels).
 
+Eq. 3 gates each Gaussian's events to its footprint's sqrt(tau)-sigma ellipse, so eq. 4's |v| can never
+exceed that ellipse's semi-major axis ("gate", printed as its mean over the visible Gaussians): on a map
+of small Gaussians nu stays a pixel or two however long the blur is.
+
     python tools/subframe_counts.py RUN --n0 5,9 [--frames 0,3,6] [--set system.downscale=1]
 """
 
@@ -20,6 +24,7 @@ from pathlib import Path
 
 import torch
 
+from motiongs import blur
 from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import MotionGSError
@@ -36,7 +41,10 @@ from span_scan import viewmat  # noqa: E402
 def counts(run: Path, n0s: list[int], frames: list[int] | None = None, device: str = "cpu",
            overrides: tuple[str, ...] = ()) -> list[dict]:
     """Per frame {"frame", "visible" (Gaussians), "associated" (visible ones with events), "nu_dt" (mean
-    nu over the visible Gaussians, px over the exposure: eq. 7's nu_bar times dt), "n": {n0: eq. 8's N}}.
+    nu over the visible Gaussians, px over the exposure: eq. 7's nu_bar times dt), "nu_p95" (its 95th
+    percentile), "gate_px" (the mean semi-major axis of eq. 3's ellipse, the bound of each nu), "travel_px"
+    (the median length of the Gaussians' image paths over the exposure at the run's poses: the blur),
+    "n": {n0: eq. 8's N}}.
     The association runs as the run's config sets it, with temporal modulation switched on."""
     cfg = load_config(str(run / "config.yaml"), [*overrides, "method.temporal_modulation=true"])
     if not cfg.method.uses_events:
@@ -54,7 +62,9 @@ def counts(run: Path, n0s: list[int], frames: list[int] | None = None, device: s
         f = seq.frames[i]
         vs, ve = viewmat(starts.c2w[i]), viewmat(ends.c2w[i])
         events = slam.events(i)
-        row = {"frame": i, "visible": 0, "associated": 0, "nu_dt": 0.0, "n": {}}
+        row = {"frame": i, "visible": 0, "associated": 0, "nu_dt": 0.0, "nu_p95": 0.0, "gate_px": 0.0, "n": {},
+               "travel_px": blur.image_motion_px(gmap.means, vs, ve, slam.K, slam.width, slam.height, quantile=0.5,
+                                                 near_plane=cfg.render.near_plane)}
         for n0 in n0s:
             c = dataclasses.replace(cfg, blur=dataclasses.replace(cfg.blur, n0=n0,
                                                                   n_min=min(cfg.blur.n_min, n0),
@@ -62,10 +72,15 @@ def counts(run: Path, n0s: list[int], frames: list[int] | None = None, device: s
             ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, slam.width, slam.height, events,
                                             f.t_start, f.t_end, c)
             row["n"][n0] = ctx.n_samples
-            if ctx.visible is not None and bool(ctx.visible.any()):
-                vis = ctx.visible
-                row.update(visible=int(vis.sum()), associated=int((ctx.stats.count[vis] > 0).sum()),
-                           nu_dt=float(ctx.stats.nu[vis].mean()))
+        # the statistics do not depend on n0: the last context's
+        if ctx.visible is not None and bool(ctx.visible.any()):
+            vis, nu = ctx.visible, ctx.stats.nu[ctx.visible]
+            _, _, meta = exposure.render_sharp(gmap, vs, slam.K, slam.width, slam.height, cfg)
+            covars = meta["covars2d"][0][vis] + cfg.render.eps2d * torch.eye(2, device=dev)  # as associated
+            major = torch.linalg.eigvalsh(covars)[:, -1]
+            row.update(visible=int(vis.sum()), associated=int((ctx.stats.count[vis] > 0).sum()),
+                       nu_dt=float(nu.mean()), nu_p95=float(torch.quantile(nu, 0.95)),
+                       gate_px=float((cfg.events.tau * major).sqrt().mean()))
         rows.append(row)
     return rows
 
@@ -86,9 +101,11 @@ def main(argv: list[str] | None = None) -> int:
     except (MotionGSError, OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    print("frame  visible  with events  nu_bar dt [px]  " + "  ".join(f"N(n0={n})" for n in n0s))
+    print("frame  visible  with events  nu_bar dt [px]  nu p95 [px]  gate [px]  travel [px]  "
+          + "  ".join(f"N(n0={n})" for n in n0s))
     for r in rows:
-        print(f"{r['frame']:5d}  {r['visible']:7d}  {r['associated']:11d}  {r['nu_dt']:14.3f}  "
+        print(f"{r['frame']:5d}  {r['visible']:7d}  {r['associated']:11d}  {r['nu_dt']:14.3f}  {r['nu_p95']:11.3f}  "
+              f"{r['gate_px']:9.3f}  {r['travel_px']:11.3f}  "
               + "  ".join(f"{r['n'][n]:8d}" for n in n0s))
     for n in n0s:
         raised = sum(r["n"][n] > n for r in rows)
