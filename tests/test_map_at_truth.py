@@ -74,3 +74,13 @@ def test_map_at_truth_score_every_gives_the_curve_of_the_same_run(tmp_path, devi
     assert whole["curve"] == [] and [k for k, _ in chunked["curve"]] == [4, 8, 9]
     assert abs(chunked["curve"][-1][1] - chunked["mean"]) < 1e-9  # no final refinement: the last chunk is the map
     assert abs(chunked["mean"] - whole["mean"]) < 1e-3 and chunked["gaussians"] == whole["gaussians"]
+    # the final refinement in chunks too: its curve ends on the map the unchunked refinement leaves
+    overrides = [*tool.AT_TRUTH, "mapping.final_refine_iters=7", "mapping.densify_every=4"]
+    whole = tool.map_at_truth(seq, load_config("ablation/a2.yaml", overrides), device, [0, 2], [1], iters=3,
+                              log=lambda m: None)
+    chunked = tool.map_at_truth(seq, load_config("ablation/a2.yaml", overrides), device, [0, 2], [1], iters=3,
+                                log=lambda m: None, score_every=3)
+    assert whole["refine_curve"] == [] and [k for k, _ in chunked["refine_curve"]] == [3, 6, 7]
+    assert [k for k, _ in chunked["curve"]] == []  # the last keyframe's 3 iterations are one chunk
+    assert abs(chunked["refine_curve"][-1][1] - chunked["mean"]) < 1e-9
+    assert abs(chunked["mean"] - whole["mean"]) < 1e-3 and chunked["gaussians"] == whole["gaussians"]

@@ -87,10 +87,11 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
     "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
     ``score_every`` > 0: the last keyframe's BA runs in chunks of that many iterations, the map scored
-    after each (before the final refinement) into result["curve"] = [(BA iterations, mean dB)], so one
+    after each (before the final refinement) into result["curve"] = [(BA iterations, mean dB)], and the
+    final refinement likewise into result["refine_curve"] = [(refinement iterations, mean dB)], so one
     run shows whether a difference between variants closes with more iterations (with the poses frozen,
     the default, the chunked run is the unchunked one exactly; a pose window's optimiser restarts per
-    chunk)."""
+    chunk; the refinement never moves poses)."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
@@ -122,14 +123,21 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
                 curve.append((done, mean))
                 log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, {len(mapper.gmap)} Gaussians")
         log(f"keyframe {i}: {len(mapper.gmap)} Gaussians, {time.perf_counter() - t0:.0f} s")
+    refine_curve = []
     if cfg.mapping.final_refine_iters > 0:
-        mapper.final_refine(cfg.mapping.final_refine_iters)
+        chunks = _chunks(cfg.mapping.final_refine_iters, score_every)
+        for done, k in chunks:
+            mapper.final_refine(k)
+            if len(chunks) > 1:
+                mean = float(np.mean(list(score(slam, cfg, targets).values())))
+                refine_curve.append((done, mean))
+                log(f"final refinement, {done} iterations: {mean:.2f} dB, {time.perf_counter() - t0:.0f} s")
     psnr = score(slam, cfg, targets, out)
     mean = float(np.mean(list(psnr.values()))) if psnr else float("nan")  # (no eval frames: a map to use)
     return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
             "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
-            "map": mapper.gmap}
+            "refine_curve": refine_curve, "map": mapper.gmap}
 
 
 def _chunks(iters: int, every: int) -> list[tuple[int, int]]:
@@ -214,7 +222,8 @@ def main(argv=None) -> int:
                    help="keyframes after the first start at the true exposure poses, both at the true mid pose, "
                         "or at it with a constant-velocity span")
     p.add_argument("--score-every", type=int, default=0, metavar="N",
-                   help="score the map every N BA iterations of the last keyframe (a convergence curve)")
+                   help="score the map every N BA iterations of the last keyframe and every N iterations of the "
+                        "final refinement (convergence curves)")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, [*AT_TRUTH, *args.set])
