@@ -40,5 +40,6 @@ mapping:
   init_iters: 1050
   iters: 10
   final_refine_iters: 100
+  final_refine_lr_ratio: 0.01   # the means' lr at the refinement's end, a fraction of lr_means (3DGS decay)
 system:
   sequential: false

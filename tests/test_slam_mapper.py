@@ -413,3 +413,27 @@ def test_the_first_keyframe_keeps_its_brightness_under_the_gauge(tmp_path, devic
         assert torch.equal(first, torch.zeros(2, device=first.device))
     else:
         assert float(first.abs().sum()) > 1e-4
+
+
+@pytest.mark.parametrize("ratio", [0.01, 1.0])
+def test_final_refinement_decays_the_means_lr_on_one_schedule_however_it_is_called(device, ratio):
+    """The means' lr over the final refinement falls log-linearly from lr_means x extent to ratio of it at
+    the K-th iteration and stays there; K one-step calls follow the schedule of one K-step call, and the
+    other parameters' lrs do not move (ratio 1: the constant lr of before)."""
+    lrs = []
+    for calls in ([1] * 5, [5]):
+        mapper = _mapper(device, filled=True)
+        mapper.cfg.mapping.final_refine_iters, mapper.cfg.mapping.final_refine_lr_ratio = 5, ratio
+        others = {g["name"]: g["lr"] for g in mapper.opt.param_groups if g["name"] != "means"}
+        seen = []
+        for k in calls:
+            mapper.final_refine(k)
+            seen.append(next(g["lr"] for g in mapper.opt.param_groups if g["name"] == "means"))
+        assert {g["name"]: g["lr"] for g in mapper.opt.param_groups if g["name"] != "means"} == others
+        lrs.append(seen)
+        base = mapper._lrs()["means"]
+    expected = [base * ratio ** (k / 4) for k in range(5)]
+    assert lrs[0] == pytest.approx(expected, rel=1e-12) and lrs[1] == pytest.approx(expected[-1:], rel=1e-12)
+    mapper.final_refine(2)  # past K: held at the last value
+    assert next(g["lr"] for g in mapper.opt.param_groups if g["name"] == "means") == pytest.approx(base * ratio)
+    assert mapper.state_dict()["refine_iteration"] == 7

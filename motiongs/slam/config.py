@@ -276,6 +276,12 @@ class MappingConfig:
     min_covisible: int = 0
     unconfirmed_keyframes: int = 3
     final_refine_iters: int = 100
+    # the means' lr over the final refinement: log-linear from lr_means x extent at its first iteration to
+    # this fraction of it at its last (3DGS' position-lr decay, 1.6e-4 -> 1.6e-6, which MonoGS restarts
+    # for its colour refinement). Single-view steps at a constant lr left the maps' PSNR swinging by
+    # +-0.6 dB from one 250-step mark to the next (docs/results.md section 1, twenty-ninth session).
+    # 1 = constant, as before that session
+    final_refine_lr_ratio: float = 0.01
 
 
 @dataclass

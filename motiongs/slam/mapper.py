@@ -73,6 +73,7 @@ class Mapper:
         self.opt = None
         self.lock = threading.RLock()  # held while the map changes; the tracker snapshots under it
         self.iteration = 0  # BA iterations so far (densify schedule)
+        self.refine_iteration = 0  # final-refinement iterations so far (its lr schedule)
         self.version = 0  # bumped whenever the map changes structure (event contexts go stale)
         self._half = torch.tensor([0.5 * width, 0.5 * height], device=self.device)  # densify normalisation
         self._prune_due = False  # a keyframe was added: check the covisibility once its BA round is done
@@ -188,6 +189,8 @@ class Mapper:
             with self.lock:  # per iteration, so a concurrent tracker can snapshot the map in between
                 selection = self._selection(refine)
                 self.opt.zero_grad(set_to_none=True)
+                if refine:
+                    self._refine_lr()
                 if pose_opt is not None:
                     pose_opt.zero_grad(set_to_none=True)
                 photo, event, rest = 0.0, 0.0, cfg.loss.lambda_iso * losses.isotropy_loss(self.gmap.scales)
@@ -368,13 +371,26 @@ class Mapper:
         self.version += 1
 
     def final_refine(self, iters: int) -> float:
-        """Gaussians only, every keyframe in turn, poses fixed (MonoGS' final colour refinement)."""
+        """Gaussians only, one random keyframe an iteration, poses fixed (MonoGS' final colour refinement),
+        the means' lr decaying over ``mapping.final_refine_iters`` (`_refine_lr`): calls of a few iterations
+        each follow the schedule of one call of them all."""
         return self.optimise(iters, refine=True)
+
+    def _refine_lr(self) -> None:
+        """Set the means' lr for the next refinement iteration: lr_means x extent x ratio^(k / (K - 1)) at the
+        k-th (k = 0 .. K - 1) of K = final_refine_iters (held at the last value past K)."""
+        m = self.cfg.mapping
+        frac = min(self.refine_iteration / max(m.final_refine_iters - 1, 1), 1.0)
+        for group in self.opt.param_groups:
+            if group["name"] == "means":
+                group["lr"] = self._lrs()["means"] * m.final_refine_lr_ratio ** frac
+        self.refine_iteration += 1
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict:
         return {
-            "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "window": list(self.window.ids),
+            "gaussians": self.gmap.state_dict(), "iteration": self.iteration, "refine_iteration": self.refine_iteration,
+            "window": list(self.window.ids),
             "window_filled": self._window_filled,
             # the Gaussians' Adam moments and the densification statistics: a resumed run continues the
             # optimisation instead of restarting it (a fresh Adam moves every parameter by ~lr at once)
@@ -397,6 +413,7 @@ class Mapper:
             if state.get("densify_stats") is not None:
                 self.gmap.grad_accum, self.gmap.grad_count = (t.to(dev) for t in state["densify_stats"])
             self.iteration = int(state["iteration"])
+            self.refine_iteration = int(state.get("refine_iteration", 0))  # absent before the twenty-ninth session
             self._window_filled = bool(state.get("window_filled", False))
             self.keyframes = []
             for j, k in enumerate(state["keyframes"]):
