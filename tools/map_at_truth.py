@@ -102,6 +102,10 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     slam = SLAM(seq, cfg, device)
     mapper, curve = slam.mapper, []
     targets = scoring_targets(seq, eval_frames, cfg.system.downscale)  # read once, scored after every chunk
+
+    def mean_psnr() -> float:
+        return float(np.mean(list(score(slam, cfg, targets).values())))
+
     t0 = time.perf_counter()
     for n, i in enumerate(keyframes):
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
@@ -115,29 +119,31 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
                                 torch.zeros(2, device=device), visible, depth=slam.depth(i))
-        chunks = _chunks(iters, score_every if n == len(keyframes) - 1 else 0)
-        for done, k in chunks:
-            mapper.optimise(k)
-            if len(chunks) > 1:
-                mean = float(np.mean(list(score(slam, cfg, targets).values())))
-                curve.append((done, mean))
-                log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, {len(mapper.gmap)} Gaussians")
+        curve += _scored_run(mapper.optimise, iters, score_every if n == len(keyframes) - 1 else 0, mean_psnr,
+                             lambda done, mean, i=i: log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, "
+                                                           f"{len(mapper.gmap)} Gaussians"))
         log(f"keyframe {i}: {len(mapper.gmap)} Gaussians, {time.perf_counter() - t0:.0f} s")
-    refine_curve = []
-    if cfg.mapping.final_refine_iters > 0:
-        chunks = _chunks(cfg.mapping.final_refine_iters, score_every)
-        for done, k in chunks:
-            mapper.final_refine(k)
-            if len(chunks) > 1:
-                mean = float(np.mean(list(score(slam, cfg, targets).values())))
-                refine_curve.append((done, mean))
-                log(f"final refinement, {done} iterations: {mean:.2f} dB, {time.perf_counter() - t0:.0f} s")
+    refine_curve = _scored_run(mapper.final_refine, cfg.mapping.final_refine_iters, score_every, mean_psnr,
+                               lambda done, mean: log(f"final refinement, {done} iterations: {mean:.2f} dB, "
+                                                      f"{time.perf_counter() - t0:.0f} s"))
     psnr = score(slam, cfg, targets, out)
     mean = float(np.mean(list(psnr.values()))) if psnr else float("nan")  # (no eval frames: a map to use)
     return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
             "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
             "refine_curve": refine_curve, "map": mapper.gmap}
+
+
+def _scored_run(step, iters: int, every: int, scorer, report) -> list[tuple[int, float]]:
+    """``step(k)`` over `_chunks(iters, every)`; with more than one chunk the map is scored (``scorer()``,
+    dB) and reported (``report(done, dB)``) after each: [(iterations done, dB)] (empty for one chunk)."""
+    chunks, curve = _chunks(iters, every), []
+    for done, k in chunks:
+        step(k)
+        if len(chunks) > 1:
+            curve.append((done, scorer()))
+            report(*curve[-1])
+    return curve
 
 
 def _chunks(iters: int, every: int) -> list[tuple[int, int]]:
