@@ -62,18 +62,19 @@ def counts(run: Path, n0s: list[int], frames: list[int] | None = None, device: s
         f = seq.frames[i]
         vs, ve = viewmat(starts.c2w[i]), viewmat(ends.c2w[i])
         events = slam.events(i)
-        row = {"frame": i, "visible": 0, "associated": 0, "nu_dt": 0.0, "nu_p95": 0.0, "gate_px": 0.0, "n": {},
+        row = {"frame": i, "visible": 0, "associated": 0, "nu_dt": 0.0, "nu_p95": 0.0, "gate_px": 0.0,
                "travel_px": blur.image_motion_px(gmap.means, vs, ve, slam.K, slam.width, slam.height, quantile=0.5,
                                                  near_plane=cfg.render.near_plane)}
-        for n0 in n0s:
-            c = dataclasses.replace(cfg, blur=dataclasses.replace(cfg.blur, n0=n0,
-                                                                  n_min=min(cfg.blur.n_min, n0),
-                                                                  n_max=max(cfg.blur.n_max, n0)))
-            ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, slam.width, slam.height, events,
-                                            f.t_start, f.t_end, c)
-            row["n"][n0] = ctx.n_samples
-        # the statistics do not depend on n0: the last context's
-        if ctx.visible is not None and bool(ctx.visible.any()):
+        # the association and its statistics do not depend on n0: once, then eq. 8's count for each n0
+        ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, slam.width, slam.height, events, f.t_start, f.t_end, cfg)
+        seen = ctx.visible is not None and bool(ctx.visible.any())
+        nu_mean = float(ctx.stats.nu[ctx.visible].mean()) if seen else None
+        motion = exposure.motion_floor_px(gmap, vs, ve, slam.K, slam.width, slam.height, cfg)
+        dt = f.t_end - f.t_start
+        row["n"] = {n0: exposure.subframe_count(dataclasses.replace(cfg.blur, n0=n0, n_min=min(cfg.blur.n_min, n0),
+                                                                    n_max=max(cfg.blur.n_max, n0)), dt, motion, nu_mean)
+                    for n0 in n0s}
+        if seen:
             vis, nu = ctx.visible, ctx.stats.nu[ctx.visible]
             _, _, meta = exposure.render_sharp(gmap, vs, slam.K, slam.width, slam.height, cfg)
             covars = meta["covars2d"][0][vis] + cfg.render.eps2d * torch.eye(2, device=dev)  # as associated

@@ -23,7 +23,7 @@ import torch
 from motiongs import blur, lie, render
 from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
-from motiongs.slam.config import Config
+from motiongs.slam.config import BlurConfig, Config
 
 if TYPE_CHECKING:  # (events.loss is imported where L_LI is computed)
     from motiongs.events.loss import EventPairs
@@ -183,6 +183,30 @@ def without_common_motion(grad: torch.Tensor, cfg: Config) -> torch.Tensor:
     return torch.stack([torch.zeros_like(grad[0]), grad[1]])
 
 
+def motion_floor_px(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
+                    width: int, height: int, cfg: Config) -> float | None:
+    """The exposure's image motion [px] that the sub-frame floor reads (BlurConfig.max_subframe_px), None
+    when that floor is off."""
+    if cfg.blur.max_subframe_px <= 0:
+        return None
+    return blur.image_motion_px(gmap.means, viewmat_start, viewmat_end, K, width, height,
+                                quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane)
+
+
+def subframe_count(blur_cfg: BlurConfig, exposure: float, motion_px: float | None = None,
+                   nu: float | None = None) -> int:
+    """An exposure's sub-frame count: n0, raised to the image-motion floor (``motion_px``, `motion_floor_px`)
+    and to eq. 8's N from ``nu``, the visible Gaussians' mean eq. 4 displacement over the exposure [px]
+    (temporal modulation; eq. 7's speed is nu / exposure, ``exposure`` in seconds)."""
+    n = blur_cfg.n0
+    if motion_px is not None:
+        n = max(n, blur.motion_samples(motion_px, blur_cfg))
+    if nu is not None:
+        exposure = max(exposure, 1e-9)
+        n = max(blur.num_samples(nu / exposure, exposure, blur_cfg), n)
+    return n
+
+
 def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
                      width: int, height: int, events: EventStream | None, t_start: float, t_end: float,
                      cfg: Config) -> ExposureContext:
@@ -190,12 +214,9 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
     if not m.blur_model:
         return ExposureContext(1, None, t_start, t_end)
     use_events = m.uses_events and events is not None and len(events) > 0
-    n = cfg.blur.n0
-    if cfg.blur.max_subframe_px > 0:  # the image-motion floor (BlurConfig.max_subframe_px)
-        motion = blur.image_motion_px(gmap.means, viewmat_start, viewmat_end, K, width, height,
-                                      quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane)
-        n = max(n, blur.motion_samples(motion, cfg.blur))
-    ctx = ExposureContext(n, events if use_events else None, t_start, t_end)
+    exposure = t_end - t_start
+    motion = motion_floor_px(gmap, viewmat_start, viewmat_end, K, width, height, cfg)
+    ctx = ExposureContext(subframe_count(cfg.blur, exposure, motion), events if use_events else None, t_start, t_end)
     if not (use_events and (m.spatial_modulation or m.temporal_modulation)) or len(gmap) == 0:
         return ctx
     from motiongs.events import associate, modulation
@@ -212,9 +233,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
         stats = associate(events, means2d, covars2d, t_start, t_end, cfg.events.tau, cfg=cfg.events, valid=visible)
     ctx.stats, ctx.visible = stats, visible
     if m.temporal_modulation and bool(visible.any()):
-        exposure = max(t_end - t_start, 1e-9)
-        speed = float(stats.nu[visible].mean()) / exposure  # eq. 7; nu is a displacement over the exposure
-        ctx.n_samples = max(blur.num_samples(speed, exposure, cfg.blur), ctx.n_samples)
+        ctx.n_samples = subframe_count(cfg.blur, exposure, motion, float(stats.nu[visible].mean()))
     if m.spatial_modulation:
         ctx.prior = modulation.spatial_prior(stats, covars2d, cfg.events)
         ctx.streak = modulation.blur_streak(stats, covars2d, cfg.events, n_subframes=ctx.n_samples)
