@@ -1,5 +1,6 @@
 """tools/map_at_truth.py: the mapper alone at a simulated sequence's true exposure poses."""
 
+import numpy as np
 import torch
 from conftest import load_tool
 
@@ -21,12 +22,15 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
                                out=tmp_path / "frames")
     assert result["mean"] > 15.0 and result["gaussians"] > 0
     assert set(result["blurred"]) == {1} and 10.0 < result["blurred"][1] < 80.0  # the do-nothing reference
-    import numpy as np
 
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
     assert result["motion"]["n_frames"] == 2  # keyframes 2 and 3 at the truth: their motion is the truth's
-    assert result["motion"]["rot_err_deg_median"] < 1e-3 and result["motion"]["mid_cm_median"] < 1e-3
+    assert result["motion"]["rot_err_deg_median"] < 1e-3
+    # its mid pose, the geodesic's midpoint, is off the true mid pose by the truth's own curvature alone
+    geodesic = [tool.mid_pose_error(read_sequence(seq_dir), i, [v.double() for v in tool.true_viewmats(
+        read_sequence(seq_dir), i)]) for i in (2, 3)]
+    assert abs(result["motion"]["mid_cm_median"] - float(np.median([g[0] for g in geodesic]))) < 1e-3
     # without a blur model a keyframe is one sharp render at its exposure start pose, and the frame (sharp
     # or blurred) shows the mid-exposure view: the A0 map must be built at the true MID poses
     a0 = load_config("ablation/a0.yaml", [*tool.AT_TRUTH, "system.input=sharp", "mapping.final_refine_iters=0"])
@@ -37,11 +41,18 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
                               start="mid")
     assert moved["motion"]["rot_ratio_median"] is not None and moved["motion"]["rot_err_deg_median"] > 0
     seq = read_sequence(seq_dir)
-    vs, ve = tool.true_viewmats(seq, 3)
-    cs, ce = tool.start_poses(seq, 3, vs, ve, "velocity")  # the true mid pose, a constant-velocity span
+    # the scored and the A0 pose is the ground truth's at the exposure's middle in time (the pose the sharp
+    # frame is rendered at), which is not the geodesic midpoint of the true start and end poses
+    f = seq.frames[3]
+    row = int(np.argmin(np.abs(seq.groundtruth.t - f.t_mid)))
+    assert abs(seq.groundtruth.t[row] - f.t_mid) < 1e-9  # the simulator samples the truth there
+    mid = tool.true_mid_viewmat(seq, 3)
+    torch.testing.assert_close(mid, torch.linalg.inv(torch.from_numpy(seq.groundtruth.c2w[row])).float(),
+                               rtol=0, atol=1e-5)
+    cs, ce = tool.start_poses(seq, 3, "velocity")  # the true mid pose, a constant-velocity span
     from motiongs.slam import exposure
 
-    torch.testing.assert_close(exposure.mid_pose(cs, ce), exposure.mid_pose(vs, ve), rtol=0, atol=1e-5)
+    torch.testing.assert_close(exposure.mid_pose(cs, ce), mid, rtol=0, atol=1e-5)
     assert float((ce - cs).abs().max()) > 1e-4
     assert tool.main([str(seq_dir), "--keyframes", "0,2,3", "--eval-frames", "1", "--iters", "2", "--start", "velocity",
                       "--set", "mapping.pose_window=3", "--set", "mapping.final_refine_iters=1",

@@ -9,13 +9,19 @@ from motiongs.slam.config import load_config
 
 def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys):
     """A map from the sharp frames at the true poses; a tracker that does not move (0 iterations) keeps
-    frame 0's true exposure poses, so its error there is 0; the A1 tracker reports every frame's error and
-    the motion inside the exposures; a bad frame count is named."""
+    frame 0's true exposure poses, so its error there is the truth's own (A1) or 0 (A0); the A1 tracker
+    reports every frame's error and the motion inside the exposures; a bad frame count is named."""
     seq_dir, seq, built = true_pose_map(tmp_path, device)
     tool = load_tool("track_at_truth")
     assert math.isnan(built["mean"])  # no eval frames: a map to track against
     still = tool.track_at_truth(seq, load_config("ablation/a1.yaml", ["tracking.iters=0"]), built["map"], device, 4)
-    assert still["trans_cm"][0] < 1e-4 and still["rot_deg"][0] < 1e-3
+    # its mid pose, the geodesic's midpoint of the true exposure poses, is off the true mid pose (where the
+    # ATE looks) by the truth's own curvature inside the exposure alone
+    truth = load_tool("map_at_truth")
+    cm, deg = truth.mid_pose_error(seq, 0, [v.double() for v in truth.true_viewmats(seq, 0)])
+    assert abs(still["trans_cm"][0] - cm) < 1e-4 and abs(still["rot_deg"][0] - deg) < 1e-3
+    still = tool.track_at_truth(seq, load_config("ablation/a0.yaml", ["tracking.iters=0"]), built["map"], device, 4)
+    assert still["trans_cm"][0] < 1e-4 and still["rot_deg"][0] < 1e-3  # A0: one pose, the true mid pose
     result = tool.track_at_truth(seq, load_config("ablation/a1.yaml", ["tracking.iters=10"]), built["map"], device, 4)
     assert len(result["trans_cm"]) == len(result["rot_deg"]) == 4
     assert all(math.isfinite(e) for e in result["trans_cm"] + result["rot_deg"])

@@ -5,7 +5,10 @@ loss (A1: photometric; A2: + lambda_evt L_LI; ...), then scored by PSNR at the t
 poses of frames that are not keyframes, against the sharp ground truth at the working resolution.
 No tracking, so a PSNR difference between variants is the map's alone. Without a blur model (A0) a
 keyframe has one pose, at which it renders one sharp view: the true MID-exposure pose, the view its
-frame shows (before the twentieth session it was the exposure start, half an exposure off).
+frame shows (before the twentieth session it was the exposure start, half an exposure off). "The true
+mid-exposure pose" is the ground truth at the exposure's middle in time, where the sharp frame is
+rendered; before the thirtieth session it was the geodesic midpoint of the true start and end poses,
+0.1-0.3 deg off it on living_harsh (`true_mid_viewmat`).
 
 ``--start mid`` asks what the window BA recovers by itself: every keyframe after the first starts with
 both exposure poses at the true MID pose (no motion inside the exposure known) and, with
@@ -35,7 +38,7 @@ from motiongs import lie
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
-from motiongs.eval.exposure_motion import exposure_motion, true_exposure_c2w
+from motiongs.eval.exposure_motion import exposure_motion, true_c2w, true_exposure_c2w
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
@@ -51,12 +54,20 @@ def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     return vs, ve
 
 
-def as_rendered(cfg, vs: torch.Tensor, ve: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """A frame's exposure poses (start, end) [4, 4] as ``cfg``'s variant uses them: without a blur model
-    one sharp render at T_start, so both at the mid pose, the view the frame (sharp or blurred) shows."""
+def true_mid_viewmat(seq, i: int) -> torch.Tensor:
+    """World-to-camera [4, 4] at the middle of frame i's exposure in time: the pose its sharp ground truth
+    is rendered at. The geodesic midpoint of the true start and end poses is off it wherever the motion
+    inside the exposure curves (0.1-0.3 deg on living_harsh, 0.3-1.2 deg under living_shaky's shake)."""
+    return torch.linalg.inv(torch.from_numpy(true_c2w(seq, i, [seq.frames[i].t_mid])[0])).float()
+
+
+def as_rendered(cfg, seq, i: int, vs: torch.Tensor, ve: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Frame i's exposure poses (start, end) [4, 4] as ``cfg``'s variant uses them: with a blur model (vs,
+    ve); without, one sharp render at T_start, so both at the true mid-exposure pose (`true_mid_viewmat`),
+    the view the frame (sharp or blurred) shows."""
     if cfg.method.blur_model:
         return vs, ve
-    mid = exposure.mid_pose(vs, ve)
+    mid = true_mid_viewmat(seq, i)
     return mid, mid
 
 
@@ -66,10 +77,10 @@ AT_TRUTH = ("mapping.pose_window=0", "system.depth_input=true")
 STARTS = ("truth", "mid", "velocity")
 
 
-def start_poses(seq, i: int, vs: torch.Tensor, ve: torch.Tensor, start: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """Keyframe i's initial exposure poses: both at the true mid pose of (vs, ve) [4, 4] ("mid"), or
-    about it with the span that a constant velocity through the true poses of frames i-2, i-1 predicts."""
-    mid = exposure.mid_pose(vs, ve)
+def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """Keyframe i's initial exposure poses: both at its true mid-exposure pose (`true_mid_viewmat`, "mid"),
+    or about it with the span that a constant velocity through the true poses of frames i-2, i-1 predicts."""
+    mid = true_mid_viewmat(seq, i)
     if start == "mid":
         return mid, mid
     f = seq.frames[i]
@@ -110,8 +121,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     for n, i in enumerate(keyframes):
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
         if start != "truth" and n > 0:
-            vs, ve = start_poses(seq, i, vs, ve, start)
-        vs, ve = as_rendered(cfg, vs, ve)
+            vs, ve = start_poses(seq, i, start)
+        vs, ve = as_rendered(cfg, seq, i, vs, ve)
         if n == 0:
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
             mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
@@ -154,12 +165,12 @@ def _chunks(iters: int, every: int) -> list[tuple[int, int]]:
 
 
 def scoring_targets(seq, eval_frames: list[int], downscale: int) -> dict[int, tuple[torch.Tensor, torch.Tensor]]:
-    """{frame: (its true mid-exposure world-to-camera [4, 4], its sharp ground truth [H, W, 3] at the working
-    resolution)}."""
+    """{frame: (its true mid-exposure world-to-camera [4, 4] (`true_mid_viewmat`), its sharp ground truth
+    [H, W, 3] at the working resolution)}."""
     targets = {}
     for i in eval_frames:
         gt = to_working_resolution(load_sharp_image(seq, seq.frames[i]), downscale)
-        targets[i] = exposure.mid_pose(*true_viewmats(seq, i)), torch.from_numpy(np.ascontiguousarray(gt))
+        targets[i] = true_mid_viewmat(seq, i), torch.from_numpy(np.ascontiguousarray(gt))
     return targets
 
 
@@ -207,9 +218,11 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
 
 def mid_pose_error(seq, i: int, pair) -> tuple[float, float]:
     """Frame i's estimated mid-exposure pose, from its world-to-camera (start, end) [4, 4] float64, against
-    the true one: (translation error in cm, rotation error in degrees)."""
+    the true one (`true_mid_viewmat`, the pose the ATE compares with): (translation error in cm, rotation
+    error in degrees). A blur model's mid pose is its geodesic's midpoint, so at the true start and end
+    poses this is the geodesic's offset from the curved true motion, not zero."""
     est = torch.linalg.inv(exposure.mid_pose(*pair))
-    true = torch.linalg.inv(exposure.mid_pose(*true_viewmats(seq, i)).double())
+    true = torch.linalg.inv(true_mid_viewmat(seq, i).double())
     return (100.0 * float((est[:3, 3] - true[:3, 3]).norm()),
             float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
 

@@ -46,7 +46,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         if not 0 <= i < len(seq.frames):
             raise MotionGSError(f"{seq.root}: frame {i} outside 0..{len(seq.frames) - 1}")
         f = seq.frames[i]
-        vs, ve = MAP_AT_TRUTH.as_rendered(cfg, *MAP_AT_TRUTH.true_viewmats(seq, i))
+        vs, ve = MAP_AT_TRUTH.as_rendered(cfg, seq, i, *MAP_AT_TRUTH.true_viewmats(seq, i))
         image, events = slam.image(i), slam.events(i)
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
         axes = {}

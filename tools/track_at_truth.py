@@ -45,7 +45,7 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
         raise MotionGSError(f"{seq.root}: --frames must lie in 1..{len(seq.frames)}, not {n_frames}")
     cfg.system.max_frames = n_frames
     t0 = time.perf_counter()
-    vs, ve = MAP_AT_TRUTH.as_rendered(cfg, *MAP_AT_TRUTH.true_viewmats(seq, 0))
+    vs, ve = MAP_AT_TRUTH.as_rendered(cfg, seq, 0, *MAP_AT_TRUTH.true_viewmats(seq, 0))
     state = track_only(seq, cfg, gmap, device, first_pose=(vs, ve))
     seconds = time.perf_counter() - t0
     trans, rot, starts, ends = [], [], [], []

@@ -31,17 +31,23 @@ MIN_TRANS_M = 1e-4  # true translation below this: idem
 MAX_GT_STEP = 0.5  # the ground truth must be sampled at least twice per exposure
 
 
-def true_exposure_c2w(seq, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """Camera-to-world [4, 4] of frame ``i`` at its exposure start and end, interpolated in the
-    sequence's ground truth (a DataError naming groundtruth.txt when there is none or it does not
-    cover the exposure)."""
+def true_c2w(seq, i: int, times) -> np.ndarray:
+    """Camera-to-world [T, 4, 4] of frame ``i`` at ``times`` [T] (seconds), interpolated in the sequence's
+    ground truth (a DataError naming groundtruth.txt when there is none or it does not cover them)."""
     gt_file = seq.root / "groundtruth.txt"
     if seq.groundtruth is None:
         raise DataError(gt_file, "missing: the true exposure poses need the ground truth")
-    f = seq.frames[i]
-    keep, c2w = interpolate_poses(seq.groundtruth, np.array([f.t_start, f.t_end]))
-    if len(keep) != 2:
+    times = np.asarray(times, dtype=np.float64)
+    keep, c2w = interpolate_poses(seq.groundtruth, times)
+    if len(keep) != len(times):
         raise DataError(gt_file, f"frame {i}: its exposure lies outside the ground truth's time span")
+    return c2w
+
+
+def true_exposure_c2w(seq, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Camera-to-world [4, 4] of frame ``i`` at its exposure start and end (`true_c2w`)."""
+    f = seq.frames[i]
+    c2w = true_c2w(seq, i, [f.t_start, f.t_end])
     return c2w[0], c2w[1]
 
 
