@@ -9,8 +9,8 @@
 # Environment: SEQUENCES (default living_harsh office_harsh), VARIANTS (default A0,A1,A2-map,A2,A5-map),
 # SEEDS (default 0,1,2), FINAL_REFINE (final refinement steps, default 20), JOBS (default 16), BUDGET_MIN
 # (minutes after which no run starts and running ones stop, resumable; default 6), DEVICE (default cuda),
-# SUITE (a folder that already holds the sequences: no simulation). Writes $OUT/results.md, $OUT/runs.tgz (the runs' small files) and
-# $OUT/common_<sequence>.txt (tools/common_frames.py over the finished runs).
+# SUITE (a folder that already holds the sequences: no simulation). Writes $OUT/results.md, $OUT/runs.tgz
+# (the runs' small files) and $OUT/common_<sequence>.txt (tools/common_frames.py over the finished runs).
 set -uo pipefail
 SEQUENCES=${SEQUENCES:-living_harsh office_harsh}
 DEVICE=${DEVICE:-cuda}
