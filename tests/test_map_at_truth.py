@@ -28,8 +28,8 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     assert result["motion"]["n_frames"] == 2  # keyframes 2 and 3 at the truth: their motion is the truth's
     assert result["motion"]["rot_err_deg_median"] < 1e-3
     # its mid pose, the geodesic's midpoint, is off the true mid pose by the truth's own curvature alone
-    geodesic = [tool.mid_pose_error(read_sequence(seq_dir), i, [v.double() for v in tool.true_viewmats(
-        read_sequence(seq_dir), i)]) for i in (2, 3)]
+    seq = read_sequence(seq_dir)
+    geodesic = [tool.mid_pose_error(seq, i, [v.double() for v in tool.true_viewmats(seq, i)]) for i in (2, 3)]
     assert abs(result["motion"]["mid_cm_median"] - float(np.median([g[0] for g in geodesic]))) < 1e-3
     # without a blur model a keyframe is one sharp render at its exposure start pose, and the frame (sharp
     # or blurred) shows the mid-exposure view: the A0 map must be built at the true MID poses
@@ -40,7 +40,6 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
     moved = tool.map_at_truth(read_sequence(seq_dir), cfg, device, [0, 2, 3], [1], iters=5, log=lambda m: None,
                               start="mid")
     assert moved["motion"]["rot_ratio_median"] is not None and moved["motion"]["rot_err_deg_median"] > 0
-    seq = read_sequence(seq_dir)
     # the scored and the A0 pose is the ground truth's at the exposure's middle in time (the pose the sharp
     # frame is rendered at), which is not the geodesic midpoint of the true start and end poses
     f = seq.frames[3]

@@ -58,7 +58,11 @@ def true_mid_viewmat(seq, i: int) -> torch.Tensor:
     """World-to-camera [4, 4] at the middle of frame i's exposure in time: the pose its sharp ground truth
     is rendered at. The geodesic midpoint of the true start and end poses is off it wherever the motion
     inside the exposure curves (0.1-0.3 deg on living_harsh, 0.3-1.2 deg under living_shaky's shake)."""
-    return torch.linalg.inv(torch.from_numpy(true_c2w(seq, i, [seq.frames[i].t_mid])[0])).float()
+    return torch.linalg.inv(torch.from_numpy(_true_mid_c2w(seq, i))).float()
+
+
+def _true_mid_c2w(seq, i: int) -> np.ndarray:  # [4, 4] float64 camera-to-world, `true_mid_viewmat`'s pose
+    return true_c2w(seq, i, [seq.frames[i].t_mid])[0]
 
 
 def as_rendered(cfg, seq, i: int, vs: torch.Tensor, ve: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -222,7 +226,7 @@ def mid_pose_error(seq, i: int, pair) -> tuple[float, float]:
     error in degrees). A blur model's mid pose is its geodesic's midpoint, so at the true start and end
     poses this is the geodesic's offset from the curved true motion, not zero."""
     est = torch.linalg.inv(exposure.mid_pose(*pair))
-    true = torch.linalg.inv(true_mid_viewmat(seq, i).double())
+    true = torch.from_numpy(_true_mid_c2w(seq, i))
     return (100.0 * float((est[:3, 3] - true[:3, 3]).norm()),
             float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
 
