@@ -15,6 +15,8 @@ DOWNSCALES=${DOWNSCALES:-2 1}
 KEYFRAMES=${KEYFRAMES:-0,3,6,9,12}
 EVAL=${EVAL:-1,4,7,10}
 ROWS=${ROWS:-a0 a0-sharp a1 a5}
+SETS=${SETS:-}  # extra "key=value ..." overrides for every row, e.g. mapping.densify_on_photometric=true
+TAG=${TAG:-}    # appended to the log names, to tell runs with SETS apart
 OUT=${OUT:-/tmp/gpu_ceiling}
 mkdir -p "$OUT"
 printf "sequences: [%s]\n" "$SEQ" > "$OUT/list.yaml"
@@ -24,10 +26,11 @@ for ds in $DOWNSCALES; do
   for row in $ROWS; do
     extra=()
     [[ $row == *-sharp ]] && extra=(--set system.input=sharp)
-    echo "=== $SEQ downscale $ds n0 $n0 $row"
+    for kv in $SETS; do extra+=(--set "$kv"); done
+    echo "=== $SEQ downscale $ds n0 $n0 $row$TAG $SETS"
     python tools/map_at_truth.py "$DATA/$SEQ" --config "ablation/${row%-sharp}.yaml" --device "$DEVICE" \
       --iters "$ITERS" --keyframes "$KEYFRAMES" --eval-frames "$EVAL" --score-every "$EVERY" \
       --set system.downscale="$ds" --set blur.n0="$n0" --set mapping.final_refine_iters="$REFINE" "${extra[@]}" \
-      2>&1 | tee "$OUT/${SEQ}_ds${ds}_${row}.log" | grep -v "^keyframe"
+      2>&1 | tee "$OUT/${SEQ}_ds${ds}_${row}${TAG}.log" | grep -v "^keyframe"
   done
 done
