@@ -1,6 +1,7 @@
 """tools/map_at_truth.py: the mapper alone at a simulated sequence's true exposure poses."""
 
 import numpy as np
+import pytest
 import torch
 from conftest import load_tool
 
@@ -94,3 +95,49 @@ def test_map_at_truth_score_every_gives_the_curve_of_the_same_run(tmp_path, devi
     assert [k for k, _ in chunked["curve"]] == []  # the last keyframe's 3 iterations are one chunk
     assert abs(chunked["refine_curve"][-1][1] - chunked["mean"]) < 1e-9
     assert abs(chunked["mean"] - whole["mean"]) < 1e-3 and chunked["gaussians"] == whole["gaussians"]
+
+
+def test_map_at_truth_true_motion_renders_the_sub_frames_at_the_true_poses(tmp_path, device, capsys):
+    """--motion true: a keyframe's sub-frames sit at the ground truth's poses at their times (the middle one
+    at the true mid pose, off the geodesic's midpoint by the truth's own curvature); the map is built and
+    scored as usual; a pose the BA may move is refused, and a context's poses must match its sub-frames."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    from motiongs import blur
+    from motiongs.eval.exposure_motion import true_c2w
+    from motiongs.slam import exposure
+    from motiongs.slam.config import load_config
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(seq_dir)
+    cfg = load_config("ablation/a1.yaml", [*tool.AT_TRUTH, "mapping.final_refine_iters=0", "blur.n0=5",
+                                           "blur.max_subframe_px=0"])
+    slam = SLAM(seq, cfg, device)
+    mapper = tool.TrueMotionMapper(seq, cfg, slam.K, slam.width, slam.height, slam.mapper.gen)
+    f, (vs, ve) = seq.frames[2], tool.true_viewmats(seq, 2)
+    mapper.initialise(2, slam.image(2), None, f.t_start, f.t_end, vs.to(device), iters=0, depth=slam.depth(2))
+    mapper.keyframes[0].base[1] = ve.to(device)
+    _, _, ctx = mapper._exposure(mapper.keyframes[0])
+    assert ctx.n_samples == 5
+    t = f.t_start + np.arange(5) / 4 * (f.t_end - f.t_start)
+    expected = torch.linalg.inv(torch.from_numpy(true_c2w(seq, 2, t))).float()
+    torch.testing.assert_close(ctx.subframe_viewmats.cpu(), expected, rtol=0, atol=1e-5)
+    torch.testing.assert_close(ctx.subframe_viewmats[2].cpu(), tool.true_mid_viewmat(seq, 2), rtol=0, atol=1e-5)
+    torch.testing.assert_close(ctx.subframe_viewmats[0].cpu(), vs, rtol=0, atol=1e-5)  # the ends: the true ends
+    geodesic = blur.subframe_viewmats(vs, ve, blur.sample_times(5, dtype=torch.float32))
+    assert float((ctx.subframe_viewmats[2].cpu() - geodesic[2]).abs().max()) > 1e-4  # the truth curves
+
+    result = tool.map_at_truth(seq, cfg, device, [0, 2], [1], iters=3, log=lambda m: None, motion="true")
+    assert result["mean"] > 15.0 and result["gaussians"] > 0
+
+    ctx.subframe_viewmats = ctx.subframe_viewmats[:2]  # poses for 2 sub-frames, an exposure of 5
+    with pytest.raises(ValueError, match="5 sub-frames"):
+        exposure.render_exposures(mapper.gmap, [(vs.to(device), ve.to(device), ctx)], slam.K, slam.width,
+                                  slam.height, cfg)
+    with pytest.raises(ValueError, match="--start truth"):
+        tool.map_at_truth(seq, cfg, device, [0, 2], [1], iters=1, log=lambda m: None, motion="true", start="mid")
+    assert tool.main([str(seq_dir), "--keyframes", "0,2", "--eval-frames", "1", "--motion", "true",
+                      "--set", "mapping.pose_window=3", "--device", str(device)]) == 2
+    assert "pose_window=0" in capsys.readouterr().err

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from motiongs import lie
+from motiongs import blur, lie
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
@@ -43,6 +43,7 @@ from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
+from motiongs.slam.mapper import Mapper
 from motiongs.slam.system import SLAM
 from motiongs.slam.tracker import predict
 from motiongs.warp_bridge import resolve_device
@@ -75,10 +76,30 @@ def as_rendered(cfg, seq, i: int, vs: torch.Tensor, ve: torch.Tensor) -> tuple[t
     return mid, mid
 
 
+class TrueMotionMapper(Mapper):
+    """The mapper with every keyframe's sub-frames rendered at the ground truth's poses at their times, the
+    true (curved) motion inside the exposure, instead of on eq. 2's geodesic through its start and end
+    (``--motion true``): what the geodesic costs a map. Only at the truth: the BA moves no pose
+    (mapping.pose_window = 0), so the sub-frame poses are constants."""
+
+    def __init__(self, seq, *args):
+        super().__init__(*args)
+        self.seq = seq
+
+    def _exposure(self, kf):
+        vs, ve, ctx = super()._exposure(kf)
+        if self.cfg.method.blur_model and ctx.subframe_viewmats is None:  # a fresh context (map changed)
+            t = kf.t_start + blur.sample_times(ctx.n_samples).numpy() * (kf.t_end - kf.t_start)
+            c2w = torch.from_numpy(true_c2w(self.seq, kf.frame_index, t))
+            ctx.subframe_viewmats = torch.linalg.inv(c2w).to(vs)
+        return vs, ve, ctx
+
+
 # what makes a map "at the truth": the BA leaves the keyframes' true poses alone, and Gaussians are
 # seeded at the true depth
 AT_TRUTH = ("mapping.pose_window=0", "system.depth_input=true")
 STARTS = ("truth", "mid", "velocity")
+MOTIONS = ("geodesic", "true")
 
 
 def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -95,7 +116,8 @@ def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
-                 log=print, out: Path | None = None, start: str = "truth", score_every: int = 0) -> dict:
+                 log=print, out: Path | None = None, start: str = "truth", score_every: int = 0,
+                 motion: str = "geodesic") -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
     keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, ...}. ``out``: a folder for
     OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
@@ -106,15 +128,23 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     final refinement likewise into result["refine_curve"] = [(refinement iterations, mean dB)], so one
     run shows whether a difference between variants closes with more iterations (with the poses frozen,
     the default, the chunked run is the unchunked one exactly; a pose window's optimiser restarts per
-    chunk; the refinement never moves poses)."""
+    chunk; the refinement never moves poses). ``motion``: "geodesic" (eq. 2) or "true" (`TrueMotionMapper`,
+    with ``start`` "truth" and no pose window only)."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
+    if motion not in MOTIONS:
+        raise ValueError(f"motion must be one of {', '.join(MOTIONS)}, not {motion!r}")
+    if motion == "true" and (start != "truth" or cfg.mapping.pose_window > 0):
+        raise ValueError("--motion true renders the sub-frames at fixed true poses: it needs --start truth and "
+                         "mapping.pose_window=0")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
         raise MotionGSError(f"{seq.root}: --start velocity needs two frames before every keyframe after the first")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
     if bad:
         raise MotionGSError(f"{seq.root}: frames {bad} outside 0..{len(seq.frames) - 1}")
     slam = SLAM(seq, cfg, device)
+    if motion == "true":
+        slam.mapper = TrueMotionMapper(seq, cfg, slam.K, slam.width, slam.height, slam.mapper.gen)
     mapper, curve = slam.mapper, []
     targets = scoring_targets(seq, eval_frames, cfg.system.downscale)  # read once, scored after every chunk
 
@@ -247,6 +277,9 @@ def main(argv=None) -> int:
     p.add_argument("--score-every", type=int, default=0, metavar="N",
                    help="score the map every N BA iterations of the last keyframe and every N iterations of the "
                         "final refinement (convergence curves)")
+    p.add_argument("--motion", choices=MOTIONS, default="geodesic",
+                   help="the blur model's sub-frames on eq. 2's geodesic, or at the ground truth's poses at their "
+                        "times (the true curved motion; with --start truth)")
     args = p.parse_args(argv)
     try:
         cfg = load_config(args.config, [*AT_TRUTH, *args.set])
@@ -254,7 +287,7 @@ def main(argv=None) -> int:
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
                               eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out,
-                              start=args.start, score_every=args.score_every)
+                              start=args.start, score_every=args.score_every, motion=args.motion)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

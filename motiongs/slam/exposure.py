@@ -52,6 +52,9 @@ class ExposureContext:
     visible: torch.Tensor | None = None  # [N] bool, the Gaussians the statistics are valid for
     frames: tuple | None = None  # event frames between the sub-frame times, built once (event_terms)
     pairs: EventPairs | None = None  # the exposure's event pairs (li_window: events), built once (event_terms)
+    # [n_samples, 4, 4] world-to-camera of the sub-frames when given (tools/map_at_truth.py --motion true:
+    # the ground truth's curved motion); None: eq. 2's geodesic through the exposure's start and end
+    subframe_viewmats: torch.Tensor | None = None
     _streak_opt: object | None = None
     _sensor_image: tuple | None = None  # (observation, it at the sensor's resolution), li_resolution: sensor
 
@@ -259,7 +262,7 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
     for vs, ve, ctx in exposures:
         if cfg.method.blur_model:
             times = blur.sample_times(ctx.n_samples, dtype=vs.dtype, device=vs.device)
-            parts.append((blur.subframe_viewmats(vs, ve, times), times, ctx.covars2d_add))
+            parts.append((_subframe_viewmats(vs, ve, times, ctx), times, ctx.covars2d_add))
         else:
             parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
         Ks.append(K)
@@ -292,6 +295,16 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
             renders[i].event_subframes, renders[i].event_alphas = view.subframes, view.alphas
         meta = {**meta, "sensor_view": (meta_s, s)}
     return renders[:n], meta
+
+
+def _subframe_viewmats(vs: torch.Tensor, ve: torch.Tensor, times: torch.Tensor, ctx: ExposureContext) -> torch.Tensor:
+    """[n, 4, 4] the sub-frames' world-to-camera: the context's own, else eq. 2's geodesic at ``times`` [n]."""
+    if ctx.subframe_viewmats is None:
+        return blur.subframe_viewmats(vs, ve, times)
+    if tuple(ctx.subframe_viewmats.shape) != (len(times), 4, 4):
+        raise ValueError(f"render_exposures: the context's sub-frame poses are {list(ctx.subframe_viewmats.shape)}, "
+                         f"its exposure has {len(times)} sub-frames")
+    return ctx.subframe_viewmats.to(vs)
 
 
 def screen_means(meta: dict) -> list[torch.Tensor]:
