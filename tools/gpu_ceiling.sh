@@ -16,7 +16,8 @@ KEYFRAMES=${KEYFRAMES:-0,3,6,9,12}
 EVAL=${EVAL:-1,4,7,10}
 ROWS=${ROWS:-a0 a0-sharp a1 a5}
 SETS=${SETS:-}  # extra "key=value ..." overrides for every row, e.g. mapping.densify_on_photometric=true
-TAG=${TAG:-}    # appended to the log names, to tell runs with SETS apart
+TAG=${TAG:-}    # appended to the log names, to tell runs with SETS or MOTION apart
+MOTION=${MOTION:-geodesic}  # the blur model's sub-frames: eq. 2's geodesic, or "true" (map_at_truth --motion)
 OUT=${OUT:-/tmp/gpu_ceiling}
 mkdir -p "$OUT"
 printf "sequences: [%s]\n" "$SEQ" > "$OUT/list.yaml"
@@ -27,9 +28,9 @@ for ds in $DOWNSCALES; do
     extra=()
     [[ $row == *-sharp ]] && extra=(--set system.input=sharp)
     for kv in $SETS; do extra+=(--set "$kv"); done
-    echo "=== $SEQ downscale $ds n0 $n0 $row$TAG $SETS"
+    echo "=== $SEQ downscale $ds n0 $n0 $row$TAG $SETS motion $MOTION"
     python tools/map_at_truth.py "$DATA/$SEQ" --config "ablation/${row%-sharp}.yaml" --device "$DEVICE" \
-      --iters "$ITERS" --keyframes "$KEYFRAMES" --eval-frames "$EVAL" --score-every "$EVERY" \
+      --iters "$ITERS" --keyframes "$KEYFRAMES" --eval-frames "$EVAL" --score-every "$EVERY" --motion "$MOTION" \
       --set system.downscale="$ds" --set blur.n0="$n0" --set mapping.final_refine_iters="$REFINE" "${extra[@]}" \
       2>&1 | tee "$OUT/${SEQ}_ds${ds}_${row}${TAG}.log" | grep -v "^keyframe"
   done
