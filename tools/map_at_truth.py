@@ -18,6 +18,10 @@ photometric term has no gradient to open it (the blurred render is even in the s
 velocity`` starts them as a tracker would: at the true mid pose with the span of a constant velocity
 through the two frames before (their true poses, `tracker.predict`).
 
+``--motion true`` asks what eq. 2's geodesic costs: the blur model's sub-frames are rendered at the
+ground truth's poses at their times (the true, possibly curved, motion inside the exposure) instead of
+on the geodesic between the true start and end (`TrueMotionMapper`; poses frozen, ``--start truth``).
+
     python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
         --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
 
