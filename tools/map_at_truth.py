@@ -42,7 +42,7 @@ from motiongs import blur, lie
 from motiongs.data.sequence import load_frame_image, load_sharp_image, read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
-from motiongs.eval.exposure_motion import exposure_motion, true_c2w, true_exposure_c2w
+from motiongs.eval.exposure_motion import exposure_motion, true_c2w
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam import exposure
@@ -55,15 +55,22 @@ from motiongs.warp_bridge import resolve_device
 
 def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     """World-to-camera [4, 4] at frame i's exposure start and end (the ground truth, interpolated)."""
-    vs, ve = (torch.linalg.inv(torch.from_numpy(m)).float() for m in true_exposure_c2w(seq, i))
+    f = seq.frames[i]
+    vs, ve = true_viewmats_at(seq, i, [f.t_start, f.t_end])
     return vs, ve
+
+
+def true_viewmats_at(seq, i: int, times) -> torch.Tensor:
+    """World-to-camera [T, 4, 4] (float32) of frame i at ``times`` [T] (seconds): the ground truth,
+    interpolated (`true_c2w`) and inverted in float64."""
+    return torch.linalg.inv(torch.from_numpy(true_c2w(seq, i, times))).float()
 
 
 def true_mid_viewmat(seq, i: int) -> torch.Tensor:
     """World-to-camera [4, 4] at the middle of frame i's exposure in time: the pose its sharp ground truth
     is rendered at. The geodesic midpoint of the true start and end poses is off it wherever the motion
     inside the exposure curves (0.1-0.3 deg on living_harsh, 0.3-1.2 deg under living_shaky's shake)."""
-    return torch.linalg.inv(torch.from_numpy(_true_mid_c2w(seq, i))).float()
+    return true_viewmats_at(seq, i, [seq.frames[i].t_mid])[0]
 
 
 def _true_mid_c2w(seq, i: int) -> np.ndarray:  # [4, 4] float64 camera-to-world, `true_mid_viewmat`'s pose
@@ -94,8 +101,7 @@ class TrueMotionMapper(Mapper):
         vs, ve, ctx = super()._exposure(kf)
         if self.cfg.method.blur_model and ctx.subframe_viewmats is None:  # a fresh context (map changed)
             t = kf.t_start + blur.sample_times(ctx.n_samples).numpy() * (kf.t_end - kf.t_start)
-            c2w = torch.from_numpy(true_c2w(self.seq, kf.frame_index, t))
-            ctx.subframe_viewmats = torch.linalg.inv(c2w).to(vs)
+            ctx.subframe_viewmats = true_viewmats_at(self.seq, kf.frame_index, t).to(vs)
         return vs, ve, ctx
 
 
