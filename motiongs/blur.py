@@ -39,18 +39,21 @@ def num_samples(mean_speed: float | torch.Tensor, exposure: float, cfg: BlurConf
 
 
 def image_motion_px(means: torch.Tensor, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
-                    width: int, height: int, *, quantile: float, near_plane: float) -> float:
+                    width: int, height: int, *, quantile: float, near_plane: float,
+                    viewmat_mid: torch.Tensor | None = None) -> float:
     """How far the scene moves in the image during the exposure: the ``quantile`` over the Gaussians
     in front of the camera at both ends and inside the image at the start of the length of their
-    projected path T_start -> T(1/2) -> T_end (two chords of eq. 2's geodesic), in pixels; 0 for none.
+    projected path T_start -> T(1/2) -> T_end (two chords of eq. 2's geodesic, or of the curve through
+    ``viewmat_mid``: `subframe_viewmats`), in pixels; 0 for none.
 
-    means [N, 3] world; viewmat_start, viewmat_end [4, 4] world-to-camera (any device); K [3, 3].
+    means [N, 3] world; viewmat_start, viewmat_end (, viewmat_mid) [4, 4] world-to-camera (any device); K [3, 3].
     """
     if len(means) == 0:
         return 0.0
     with torch.no_grad():
         t = torch.tensor([0.0, 0.5, 1.0], dtype=viewmat_start.dtype)
-        poses = lie.geodesic(viewmat_start.detach(), viewmat_end.detach(), t)
+        mid = None if viewmat_mid is None else viewmat_mid.detach()
+        poses = subframe_viewmats(viewmat_start.detach(), viewmat_end.detach(), t, mid)
         poses = poses.to(device=means.device, dtype=torch.float32)  # [3, 4, 4]
         Kd = K.to(device=means.device, dtype=torch.float32)
         cam = torch.einsum("tij,nj->tni", poses[:, :3, :3], means.detach().float()) + poses[:, None, :3, 3]
@@ -137,12 +140,18 @@ class BlurredRender:
         return self.event_subframes.shape[-3] // self.subframes.shape[-3]
 
 
-def subframe_viewmats(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+def subframe_viewmats(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor,
+                      viewmat_mid: torch.Tensor | None = None) -> torch.Tensor:
     """Poses along the geodesic (eq. 2). viewmat_start, viewmat_end [4, 4]; times [n] -> [n, 4, 4].
+    With ``viewmat_mid`` [4, 4] (not in the paper: blur.motion_model "quadratic") the curve through the
+    three poses at t = 0, 1/2, 1 instead (`lie.quadratic_path`; the geodesic when it is its midpoint).
 
     `lie.geodesic`: the values of `lie.interpolate`, computed on the host (see its docstring for the
     gradients, exact for rigid pose parameterisations such as `lie.apply_delta`)."""
-    return lie.geodesic(viewmat_start, viewmat_end, times.to(viewmat_start.dtype))
+    times = times.to(viewmat_start.dtype)
+    if viewmat_mid is None:
+        return lie.geodesic(viewmat_start, viewmat_end, times)
+    return lie.quadratic_path(viewmat_start, viewmat_mid, viewmat_end, times)
 
 
 def _per_subframe(x: torch.Tensor | None, n: int, name: str, shapes: tuple) -> torch.Tensor | None:

@@ -386,3 +386,18 @@ def geodesic(T0: torch.Tensor, T1: torch.Tensor, t: torch.Tensor) -> torch.Tenso
         raise ValueError(f"geodesic: need T0, T1 [4, 4] and t [n], got {list(T0.shape)}, {list(T1.shape)}, "
                          f"{list(t.shape)}")
     return _Geodesic.apply(T0, T1, t)
+
+
+def quadratic_path(T0: torch.Tensor, Tm: torch.Tensor, T1: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """A curve through three poses (not in the paper: blur.motion_model "quadratic"), T0, Tm, T1 [4, 4]
+    at t = 0, 1/2, 1 and t [n] -> [n, 4, 4]:
+
+        T(t) = Tm Exp(a(t) Log(Tm^-1 T0)) Exp(b(t) Log(Tm^-1 T1)),  a = 2 (t - 1/2)(t - 1),  b = 2 t (t - 1/2)
+
+    (the Lagrange weights of the three times). When Tm is the geodesic's midpoint the two logarithms are
+    opposite and T(t) is eq. 2's geodesic from T0 to T1 exactly; otherwise the path bends through Tm,
+    with a second-order (constant-acceleration) motion near it. Built from `geodesic` (host, exact
+    gradients for rigid perturbations of all three poses)."""
+    t = t.to(T0.dtype)
+    a, b = 2.0 * (t - 0.5) * (t - 1.0), 2.0 * t * (t - 0.5)
+    return geodesic(Tm, T0, a) @ se3_inverse(Tm) @ geodesic(Tm, T1, b)

@@ -252,3 +252,42 @@ def test_apply_delta_large_rotation(rng):
     assert torch.allclose(out, torch.linalg.matrix_exp(twist_matrix(xi.detach())) @ T, atol=1e-11)
     out.sum().backward()
     assert torch.isfinite(xi.grad).all()
+
+
+def quadratic_oracle(T0, Tm, T1, t):
+    """lie.quadratic_path's formula in the batched torch functions (autograd, float64)."""
+    a, b = 2 * (t - 0.5) * (t - 1), 2 * t * (t - 0.5)
+    x0, x1 = lie.se3_log(lie.se3_inverse(Tm) @ T0), lie.se3_log(lie.se3_inverse(Tm) @ T1)
+    return Tm @ lie.se3_exp(a[:, None] * x0) @ lie.se3_exp(b[:, None] * x1)
+
+
+def test_quadratic_path_passes_through_its_poses_and_is_the_geodesic_through_its_midpoint(rng):
+    T0, T1 = random_poses(rng, 2, angle=0.5)
+    mid = lie.interpolate(T0, T1, 0.5)
+    ends = torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64)
+    t = torch.cat([ends, torch.rand(5, generator=rng, dtype=torch.float64)])
+    assert torch.allclose(lie.quadratic_path(T0, mid, T1, t), lie.interpolate(T0, T1, t), atol=1e-12)
+    bent = lie.apply_delta(mid, 0.1 * torch.randn(6, generator=rng, dtype=torch.float64))
+    path = lie.quadratic_path(T0, bent, T1, t)
+    for k, T in enumerate((T0, bent, T1)):
+        assert torch.allclose(path[k], T, atol=1e-12)
+    assert (path[3:] - lie.interpolate(T0, T1, t[3:])).abs().max() > 1e-3  # off the geodesic elsewhere
+
+
+def test_quadratic_path_values_and_gradients_match_the_torch_oracle(rng):
+    """Through rigid deltas of all three poses (as the optimisers move them), random poses drawn fresh."""
+    T0, T1 = random_poses(rng, 2, angle=0.5)
+    Tm = lie.apply_delta(lie.interpolate(T0, T1, 0.5), 0.1 * torch.randn(6, generator=rng, dtype=torch.float64))
+    t = torch.rand(6, generator=rng, dtype=torch.float64)
+    weights = torch.randn(6, 4, 4, generator=rng, dtype=torch.float64)
+    init = [1e-3 * torch.randn(6, generator=rng, dtype=torch.float64) for _ in range(3)]
+    results = []
+    for fast in (True, False):
+        xs = [x.clone().requires_grad_() for x in init]
+        if fast:
+            out = lie.quadratic_path(*(lie.apply_delta(T, x) for T, x in zip((T0, Tm, T1), xs)), t)
+        else:
+            out = quadratic_oracle(*(lie.se3_exp(x) @ T for T, x in zip((T0, Tm, T1), xs)), t)
+        results.append((out.detach(), *torch.autograd.grad((weights * out).sum(), xs)))
+    for a, b in zip(*results):
+        assert (a - b).abs().max() < 1e-9 * max(1.0, a.abs().max().item())

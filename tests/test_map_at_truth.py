@@ -119,7 +119,7 @@ def test_map_at_truth_true_motion_renders_the_sub_frames_at_the_true_poses(tmp_p
     f, (vs, ve) = seq.frames[2], tool.true_viewmats(seq, 2)
     mapper.initialise(2, slam.image(2), None, f.t_start, f.t_end, vs.to(device), iters=0, depth=slam.depth(2))
     mapper.keyframes[0].base[1] = ve.to(device)
-    _, _, ctx = mapper._exposure(mapper.keyframes[0])
+    _, _, ctx, _ = mapper._exposure(mapper.keyframes[0])
     assert ctx.n_samples == 5
     t = f.t_start + np.arange(5) / 4 * (f.t_end - f.t_start)
     expected = torch.linalg.inv(torch.from_numpy(true_c2w(seq, 2, t))).float()

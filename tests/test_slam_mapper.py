@@ -92,7 +92,7 @@ def test_shape_prior_trains_the_blur_addend_not_the_geometry(tmp_path, device):
     slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
     mapper = slam.mapper
     kf = mapper.keyframes[0]
-    vs, ve, ctx = mapper._exposure(kf)
+    vs, ve, ctx, _ = mapper._exposure(kf)
     assert ctx.streak is not None and ctx.streak.requires_grad and bool((ctx.streak > 0).any())
     renders, _ = exposure.render_exposures(mapper.gmap, [(vs, ve, ctx)], mapper.K, mapper.width, mapper.height,
                                            mapper.cfg)
@@ -202,7 +202,7 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
         ctx = exposure.prepare_exposure(mapper.gmap, vs, ve, slam.K, slam.width, slam.height, slam.events(1),
                                         f.t_start, f.t_end, slam.cfg)
         mask = torch.ones(slam.height, slam.width, device=device)
-        total, _, _ = slam.tracker._loss(mapper.gmap, vs, ve, kf.brightness, kf.image, mask, ctx)
+        total, _, _ = slam.tracker._loss(mapper.gmap, (vs, ve, None), kf.brightness, kf.image, mask, ctx)
         return float(total.detach())
 
     both_ba, both_track = ba_rest(), tracking_loss()

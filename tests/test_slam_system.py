@@ -52,11 +52,13 @@ def test_resume_continues_from_checkpoint(tmp_path, device):
     torch.testing.assert_close(third.mapper.gmap.grad_count.cpu(), count)
 
 
-def test_a_resumed_run_ends_where_the_uninterrupted_one_does(tmp_path, device):
+@pytest.mark.parametrize("motion_model", ["geodesic", "quadratic"])
+def test_a_resumed_run_ends_where_the_uninterrupted_one_does(tmp_path, device, motion_model):
     """Sequential mode is deterministic and a checkpoint holds all of the optimisation's state, so a
-    run resumed from its checkpoint ends with the same poses and map as the run that went through."""
+    run resumed from its checkpoint ends with the same poses and map as the run that went through
+    (with blur.motion_model "quadratic" the paths' bends too, tracked and refined by the BA)."""
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
-    cfg = load_config("a2", TINY)
+    cfg = load_config("a2", [*TINY, f"blur.motion_model={motion_model}"])
     (tmp_path / "a").mkdir()
     straight = SLAM(seq, cfg, device)
     straight.run(checkpoint_dir=tmp_path / "a")
@@ -67,6 +69,12 @@ def test_a_resumed_run_ends_where_the_uninterrupted_one_does(tmp_path, device):
     assert straight.state.keyframes == resumed.state.keyframes
     for i in range(6):
         torch.testing.assert_close(resumed.state.records[i].viewmat_end, straight.state.records[i].viewmat_end)
+        bend, want = resumed.state.records[i].bend, straight.state.records[i].bend
+        if motion_model == "geodesic":
+            assert bend is None and want is None
+        elif i > 0:  # (frame 0's exposure, the gauge, is made with no bend; the BA may give it one)
+            assert float(want.abs().max()) > 0  # the tracker (and the BA for keyframes) bent the path
+            torch.testing.assert_close(bend, want)
     for name, value in straight.mapper.gmap.params.items():
         torch.testing.assert_close(resumed.mapper.gmap.params[name], value)
 
@@ -114,3 +122,27 @@ def test_depth_input_without_depth_maps_is_a_clear_error(tmp_path, device):
         f.unlink()
     with pytest.raises(DataError, match="depth_input needs a depth map"):
         SLAM(read_sequence(root), load_config("a0", ["system.depth_input=true"]), device)
+
+
+def test_the_trajectory_reads_a_bent_exposure_at_its_own_mid_pose(rng):
+    """trajectory.txt holds each frame's pose at its timestamp on the exposure's path: with a bend, the
+    bent mid pose (FrameRecord.mid), not the geodesic's midpoint."""
+    from types import SimpleNamespace
+
+    from motiongs import lie
+    from motiongs.slam import exposure
+    from motiongs.slam.outputs import frame_c2w
+    from motiongs.slam.system import FrameRecord
+
+    vs = lie.se3_exp(0.1 * torch.randn(6, generator=rng))
+    ve = lie.se3_exp(0.1 * torch.randn(6, generator=rng)) @ vs
+    bend = 0.05 * torch.randn(6, generator=rng)
+    frame = SimpleNamespace(t_start=1.0, t_end=1.02, t=1.01)
+    for b in (None, bend):
+        rec = FrameRecord(vs, ve, torch.zeros(2), bend=b)
+        want = lie.se3_inverse(exposure.mid_pose(vs.double(), ve.double(), None if b is None else b.double()))
+        assert torch.allclose(torch.from_numpy(frame_c2w(rec, frame)), want, atol=1e-6)
+        assert torch.allclose(rec.mid, exposure.mid_pose(vs, ve, b))
+    geodesic_mid = lie.se3_inverse(exposure.mid_pose(vs, ve)).double()
+    bent = torch.from_numpy(frame_c2w(FrameRecord(vs, ve, torch.zeros(2), bend=bend), frame))
+    assert (bent - geodesic_mid).abs().max() > 1e-3

@@ -101,6 +101,50 @@ def test_exposure_deltas_map_the_common_and_span_parts_to_start_and_end():
     cfg.method.blur_model = False  # one pose: the span part has no say
     d = exposure.exposure_deltas(params, cfg)
     assert torch.equal(d[0], params[0]) and torch.equal(d[1], params[0])
+    cfg.method.blur_model = True  # a third row, the bend's delta (blur.motion_model "quadratic"), passes through
+    bent = torch.randn(3, 6, dtype=torch.float64)
+    for mode in ("start_end", "mid_span"):
+        cfg.tracking.exposure_params = mode
+        d = exposure.exposure_deltas(bent, cfg)
+        assert d.shape == (3, 6) and torch.equal(d[2], bent[2])
+        assert torch.equal(d[:2], exposure.exposure_deltas(bent[:2], cfg))
+
+
+def test_pose_rows_count_the_exposure_parameters():
+    cfg = Config()
+    assert exposure.pose_rows(cfg) == 2 and not exposure.bends(cfg)  # the paper's model: start and end
+    cfg.blur.motion_model = "quadratic"
+    assert exposure.pose_rows(cfg) == 3 and exposure.bends(cfg)
+    cfg.method.blur_model = False  # A0: one sharp pose, nothing to bend
+    assert exposure.pose_rows(cfg) == 1 and not exposure.bends(cfg)
+
+
+def test_tracker_finds_the_bend_of_a_curved_exposure(rng, device):
+    """The observation is the exposure integral along a path that bends (its mid pose turned 0.08 rad off
+    the geodesic's midpoint, about 1.6 px here). Started at the true start and end with no bend, the
+    quadratic model finds it (the mid pose to a few mrad) and fits the image far better than eq. 2's
+    geodesic, which cannot bend."""
+    K, g = intrinsics(device), wall(rng, device)
+    T0, T1 = pose([0.0] * 6, device), pose([0.0, 0.0, 0.0, 0.0, 0.15, 0.0], device)
+    true_bend = torch.tensor([0.0, 0.0, 0.0, 0.08, 0.0, 0.0])
+    n = 9
+    true_mid = exposure.mid_pose(T0, T1, true_bend)
+    poses = exposure.subframe_poses(T0, T1, blur.sample_times(n), true_bend)
+    with torch.no_grad():
+        target = blur.render_exposures(*g.render_args(), [(poses, blur.sample_times(n), None)], K, W, H)[0][0].image
+    results = {}
+    for model in ("geodesic", "quadratic"):
+        cfg = Config()
+        cfg.method.event_loss = False
+        cfg.blur.n0, cfg.blur.motion_model, cfg.tracking.converge_eps = n, model, 1e-6
+        res = Tracker(cfg, K, W, H).track(g, target, T0, T1, None, 0.0, 0.01)
+        mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend)
+        results[model] = res, float(lie.so3_log(mid[:3, :3] @ true_mid[:3, :3].T).norm())
+    (geo, geo_err), (quad, quad_err) = results["geodesic"], results["quadratic"]
+    assert geo.bend is None and quad.bend.shape == (6,)
+    assert abs(float(quad.bend[3]) - 0.08) < 0.02, quad.bend
+    assert quad_err < 0.1 * geo_err and quad_err < 5e-3, (quad_err, geo_err)
+    assert quad.loss < 0.25 * geo.loss, (quad.loss, geo.loss)
 
 
 def test_a_frozen_span_moves_both_exposure_poses_by_the_same_delta(rng, device):
@@ -243,6 +287,11 @@ def test_without_common_motion_keeps_only_what_changes_the_span():
     cfg.tracking.exposure_params = "mid_span"
     out = exposure.without_common_motion(g, cfg)
     assert torch.equal(out[0], torch.zeros(3, dtype=torch.float64)) and torch.equal(out[1], g[1])
+    bent = torch.randn(3, 3, dtype=torch.float64)  # the bend's row is motion inside the exposure: kept
+    for mode in ("start_end", "mid_span"):
+        cfg.tracking.exposure_params = mode
+        out = exposure.without_common_motion(bent, cfg)
+        assert torch.equal(out[2], bent[2]) and torch.allclose(out[:2], exposure.without_common_motion(bent[:2], cfg))
 
 
 def test_event_term_waits_for_its_start_iteration(rng, device):

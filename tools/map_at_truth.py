@@ -98,11 +98,11 @@ class TrueMotionMapper(Mapper):
         self.seq = seq
 
     def _exposure(self, kf):
-        vs, ve, ctx = super()._exposure(kf)
+        vs, ve, ctx, bend = super()._exposure(kf)
         if self.cfg.method.blur_model and ctx.subframe_viewmats is None:  # a fresh context (map changed)
             t = kf.t_start + blur.sample_times(ctx.n_samples).numpy() * (kf.t_end - kf.t_start)
             ctx.subframe_viewmats = true_viewmats_at(self.seq, kf.frame_index, t).to(vs)
-        return vs, ve, ctx
+        return vs, ve, ctx, bend
 
 
 # what makes a map "at the truth": the BA leaves the keyframes' true poses alone, and Gaussians are

@@ -57,8 +57,8 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
                 delta[:, a] = float(s)
                 shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
                 with torch.no_grad():
-                    photo, event, _, _ = tracker._terms(cached, shifted[0], shifted[1], torch.zeros(2, device=device),
-                                                        image, mask, ctx)
+                    photo, event, _, _ = tracker._terms(cached, (shifted[0], shifted[1], None),
+                                                        torch.zeros(2, device=device), image, mask, ctx)
                 cells.append((float(s), float(photo),
                               None if event is None else lam * float(event)))
             axes[name] = cells

@@ -71,7 +71,7 @@ def gradients_at(tracker: Tracker, gmap, vs: torch.Tensor, ve: torch.Tensor, ima
     rho = torch.zeros(2, 3, requires_grad=True)
     omega = torch.zeros(2, 3, requires_grad=True)
     T = lie.apply_delta(torch.stack([vs, ve]), exposure.exposure_deltas(torch.cat([rho, omega], -1), cfg))
-    photo, event, _, _ = tracker._terms(gmap, T[0], T[1], torch.zeros(2, device=image.device), image, mask, ctx)
+    photo, event, _, _ = tracker._terms(gmap, (T[0], T[1], None), torch.zeros(2, device=image.device), image, mask, ctx)
     g_photo = torch.autograd.grad(photo, [rho, omega], retain_graph=event is not None)
     out = {"photo_rho": float(g_photo[0].norm()), "photo_omega": float(g_photo[1].norm()),
            "event_rho": None, "event_omega": None, "rho_cos": None}

@@ -50,6 +50,7 @@ class RenderConfig:
 
 
 BLUR_WEIGHT_RULES = ("equal", "trapezoid")  # blur.sample_weights
+BLUR_MOTION_MODELS = ("geodesic", "quadratic")  # slam.exposure.subframe_poses
 
 
 @dataclass
@@ -70,6 +71,12 @@ class BlurConfig:
     # the sub-frames' weights in eq. 1's sum (blur.sample_weights): "equal" (paper) or "trapezoid"
     # (half weight at both sampled ends: a blur as long as the exposure; equal weights widen it)
     weights: str = "equal"
+    # The camera's path inside an exposure: "geodesic" (eq. 2, the paper: two poses per exposure) or
+    # "quadratic" (not in the paper: a third, mid-exposure pose as a "bend" of the geodesic's midpoint,
+    # optimised by the tracker and the window BA; lie.quadratic_path). Under a shake the true path
+    # curves: at the true poses on living_shaky the sub-frames on it beat the geodesic by 5.5 dB
+    # (docs/results.md section 1, thirty-first session)
+    motion_model: str = "geodesic"
 
 
 @dataclass
@@ -434,6 +441,8 @@ def validate(cfg: Config) -> None:
         (cfg.blur.max_subframe_px >= 0.0, "blur.max_subframe_px must be >= 0 (0 = off)"),
         (0.0 <= cfg.blur.motion_quantile <= 1.0, "blur.motion_quantile must lie in [0, 1]"),
         (cfg.blur.weights in BLUR_WEIGHT_RULES, f"blur.weights must be one of {', '.join(BLUR_WEIGHT_RULES)}"),
+        (cfg.blur.motion_model in BLUR_MOTION_MODELS,
+         f"blur.motion_model must be one of {', '.join(BLUR_MOTION_MODELS)}"),
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),

@@ -160,40 +160,65 @@ def wants_event_view(ctx: ExposureContext, cfg: Config, n_subframes: int) -> boo
     return cfg.events.pixel_alignment == "render" and event_pixel_offset(ctx, cfg) > 0
 
 
-def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor) -> torch.Tensor:
-    """The mid-exposure pose on the geodesic (eq. 2 at t = 1/2). [4, 4] -> [4, 4]."""
-    return lie.interpolate(viewmat_start, viewmat_end, 0.5)
+def bends(cfg: Config) -> bool:
+    """Whether an exposure's path has a third pose, its bend (blur.motion_model "quadratic", blur model on)."""
+    return cfg.method.blur_model and cfg.blur.motion_model == "quadratic"
+
+
+def pose_rows(cfg: Config) -> int:
+    """Rows of an exposure's pose parameters (``exposure_deltas``): 1 without the blur model, 2 for
+    (T_start, T_end), 3 with the bend."""
+    return 1 if not cfg.method.blur_model else 3 if bends(cfg) else 2
+
+
+def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, bend: torch.Tensor | None = None) -> torch.Tensor:
+    """The mid-exposure pose: on the geodesic (eq. 2 at t = 1/2), or with ``bend`` [6] (blur.motion_model
+    "quadratic") that point moved by the left delta Exp(bend). [4, 4] -> [4, 4]."""
+    mid = lie.interpolate(viewmat_start, viewmat_end, 0.5)
+    return mid if bend is None else lie.apply_delta(mid, bend.to(mid))
+
+
+def subframe_poses(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, times: torch.Tensor,
+                   bend: torch.Tensor | None = None) -> torch.Tensor:
+    """[n, 4, 4] world-to-camera of an exposure at the normalised ``times`` [n]: eq. 2's geodesic, or with
+    ``bend`` [6] the curve through the start, the bent mid pose (`mid_pose`) and the end."""
+    mid = None if bend is None else mid_pose(viewmat_start, viewmat_end, bend)
+    return blur.subframe_viewmats(viewmat_start, viewmat_end, times, mid)
 
 
 def exposure_deltas(params: torch.Tensor, cfg: Config) -> torch.Tensor:
-    """Left deltas of (T_start, T_end) from the optimised parameters, both [2, 6] (rho, omega).
-    "start_end": the parameters are the deltas. "mid_span": rows (m, u), deltas (m - s u, m + s u) with
-    s = tracking.span_lr_scale, or (m, m) without the blur model (one pose)."""
+    """Left deltas of (T_start, T_end) from the optimised parameters [R, 6] (rho, omega; R = ``pose_rows``
+    with the blur model), as [R, 6]: "start_end": the first two rows are the deltas. "mid_span": rows
+    (m, u), deltas (m - s u, m + s u) with s = tracking.span_lr_scale, or (m, m) without the blur model
+    (one pose). A third row, the bend's delta (blur.motion_model "quadratic"), is passed through."""
     if cfg.tracking.exposure_params == "start_end":
         return params
     s = cfg.tracking.span_lr_scale if cfg.method.blur_model else 0.0
     mid, span = params[0], s * params[1]
-    return torch.stack([mid - span, mid + span])
+    return torch.cat([torch.stack([mid - span, mid + span]), params[2:]])
 
 
 def without_common_motion(grad: torch.Tensor, cfg: Config) -> torch.Tensor:
-    """A gradient w.r.t. the exposure parameters [2, 3] (rows as in ``exposure_deltas``) with the part
+    """A gradient w.r.t. the exposure parameters [R, 3] (rows as in ``exposure_deltas``) with the part
     that moves both exposure poses together removed, so that it changes only the motion between them.
-    "start_end": minus the rows' mean (a common delta c moves both rows, d/dc = row sum); "mid_span":
-    the mid row zeroed."""
+    "start_end": minus the two rows' mean (a common delta c moves both rows, d/dc = row sum); "mid_span":
+    the mid row zeroed. The bend's row (motion inside the exposure) is kept."""
+    ends, rest = grad[:2], grad[2:]
     if cfg.tracking.exposure_params == "start_end":
-        return grad - grad.mean(0, keepdim=True)
-    return torch.stack([torch.zeros_like(grad[0]), grad[1]])
+        return torch.cat([ends - ends.mean(0, keepdim=True), rest])
+    return torch.cat([torch.zeros_like(ends[:1]), ends[1:], rest])
 
 
 def motion_floor_px(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
-                    width: int, height: int, cfg: Config) -> float | None:
+                    width: int, height: int, cfg: Config, bend: torch.Tensor | None = None) -> float | None:
     """The exposure's image motion [px] that the sub-frame floor reads (BlurConfig.max_subframe_px), None
     when that floor is off."""
     if cfg.blur.max_subframe_px <= 0:
         return None
+    mid = None if bend is None else mid_pose(viewmat_start, viewmat_end, bend.detach())
     return blur.image_motion_px(gmap.means, viewmat_start, viewmat_end, K, width, height,
-                                quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane)
+                                quantile=cfg.blur.motion_quantile, near_plane=cfg.render.near_plane,
+                                viewmat_mid=mid)
 
 
 def subframe_count(blur_cfg: BlurConfig, exposure: float, motion_px: float | None = None,
@@ -212,13 +237,15 @@ def subframe_count(blur_cfg: BlurConfig, exposure: float, motion_px: float | Non
 
 def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
                      width: int, height: int, events: EventStream | None, t_start: float, t_end: float,
-                     cfg: Config) -> ExposureContext:
+                     cfg: Config, bend: torch.Tensor | None = None) -> ExposureContext:
+    """The context of one exposure at the poses viewmat_start, viewmat_end [4, 4] (and ``bend`` [6],
+    blur.motion_model "quadratic"), for ``render_exposure`` and ``event_terms``."""
     m = cfg.method
     if not m.blur_model:
         return ExposureContext(1, None, t_start, t_end)
     use_events = m.uses_events and events is not None and len(events) > 0
     exposure = t_end - t_start
-    motion = motion_floor_px(gmap, viewmat_start, viewmat_end, K, width, height, cfg)
+    motion = motion_floor_px(gmap, viewmat_start, viewmat_end, K, width, height, cfg, bend)
     ctx = ExposureContext(subframe_count(cfg.blur, exposure, motion), events if use_events else None, t_start, t_end)
     if not (use_events and (m.spatial_modulation or m.temporal_modulation)) or len(gmap) == 0:
         return ctx
@@ -245,30 +272,32 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
 
 
 def render_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, K: torch.Tensor,
-                    width: int, height: int, ctx: ExposureContext, cfg: Config) -> blur.BlurredRender:
-    """The modelled observation: the exposure integral (blur model) or one sharp render at T_start (A0)."""
-    return render_exposures(gmap, [(viewmat_start, viewmat_end, ctx)], K, width, height, cfg)[0][0]
+                    width: int, height: int, ctx: ExposureContext, cfg: Config,
+                    bend: torch.Tensor | None = None) -> blur.BlurredRender:
+    """The modelled observation: the exposure integral (blur model; its path bent by ``bend`` [6] when
+    given, `subframe_poses`) or one sharp render at T_start (A0)."""
+    return render_exposures(gmap, [(viewmat_start, viewmat_end, ctx, bend)], K, width, height, cfg)[0][0]
 
 
-def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torch.Tensor, ExposureContext]],
-                     K: torch.Tensor, width: int, height: int, cfg: Config) -> tuple[list[blur.BlurredRender], dict]:
-    """`render_exposure` for several (viewmat_start [4, 4], viewmat_end [4, 4], ctx) at once, in one
-    rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames
+def render_exposures(gmap: GaussianMap, exposures: list[tuple], K: torch.Tensor, width: int, height: int,
+                     cfg: Config) -> tuple[list[blur.BlurredRender], dict]:
+    """`render_exposure` for several (viewmat_start [4, 4], viewmat_end [4, 4], ctx[, bend [6] or None])
+    at once, in one rasterizer call (`blur.render_exposures`). Returns the renders and the meta of all sub-frames
     (the exposures' in order; after them the event views of events.pixel_alignment = "render", whose
     sub-frames each render also holds as ``event_subframes``). Event views at the sensor's resolution
     (events.li_resolution = "sensor") take a second call, at that size: its meta is the first's
     ``meta["sensor_view"]`` (see ``screen_means``)."""
     parts, Ks = [], []
-    for vs, ve, ctx in exposures:
+    for vs, ve, ctx, *bend in exposures:
         if cfg.method.blur_model:
             times = blur.sample_times(ctx.n_samples, dtype=vs.dtype, device=vs.device)
-            parts.append((_subframe_viewmats(vs, ve, times, ctx), times, ctx.covars2d_add))
+            parts.append((_subframe_viewmats(vs, ve, times, ctx, *bend), times, ctx.covars2d_add))
         else:
             parts.append((vs[None], torch.full((1,), 0.5, dtype=vs.dtype, device=vs.device), None))
         Ks.append(K)
     n = len(exposures)
     viewed, at_sensor = [], []  # exposures whose L_LI sub-frames are rendered again: same size / sensor's
-    for i, (_, _, ctx) in enumerate(exposures):
+    for i, (_, _, ctx, *_) in enumerate(exposures):
         if not wants_event_view(ctx, cfg, parts[i][0].shape[0]):
             continue
         if sensor_scale(ctx, cfg) > 1:
@@ -297,10 +326,11 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple[torch.Tensor, torc
     return renders[:n], meta
 
 
-def _subframe_viewmats(vs: torch.Tensor, ve: torch.Tensor, times: torch.Tensor, ctx: ExposureContext) -> torch.Tensor:
-    """[n, 4, 4] the sub-frames' world-to-camera: the context's own, else eq. 2's geodesic at ``times`` [n]."""
+def _subframe_viewmats(vs: torch.Tensor, ve: torch.Tensor, times: torch.Tensor, ctx: ExposureContext,
+                       bend: torch.Tensor | None = None) -> torch.Tensor:
+    """[n, 4, 4] the sub-frames' world-to-camera: the context's own, else `subframe_poses` at ``times`` [n]."""
     if ctx.subframe_viewmats is None:
-        return blur.subframe_viewmats(vs, ve, times)
+        return subframe_poses(vs, ve, times, bend)
     if tuple(ctx.subframe_viewmats.shape) != (len(times), 4, 4):
         raise ValueError(f"render_exposures: the context's sub-frame poses are {list(ctx.subframe_viewmats.shape)}, "
                          f"its exposure has {len(times)} sub-frames")

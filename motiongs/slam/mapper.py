@@ -2,7 +2,8 @@
 insertion at new keyframes, window bundle adjustment (eq. 13), densify/prune, final refinement.
 
 Every keyframe keeps its blurred image, its events and its exposure poses (T_start, T_end) as base
-poses plus optimisable left deltas. The window BA renders each selected keyframe with the exposure
+poses plus optimisable left deltas (with blur.motion_model "quadratic" also the bend of its path, a base
+6-vector plus a delta). The window BA renders each selected keyframe with the exposure
 integral and minimises lambda_photo L_photo + lambda_evt L_LI + lambda_shape L_shape per keyframe plus
 lambda_iso times the isotropy regulariser, over the Gaussians and the poses of the newest keyframes.
 """
@@ -32,30 +33,45 @@ class Keyframe:
     base: torch.Tensor  # [2, 4, 4] world-to-camera exposure start and end (end = start without blur model)
     brightness: torch.Tensor  # [2] affine (a, b), a leaf optimised with the poses
     visible: torch.Tensor  # [N] bool, Gaussians visible when the keyframe was made
-    rho: torch.Tensor = field(default=None)  # [2, 3] translation parts of the left deltas, a leaf
-    omega: torch.Tensor = field(default=None)  # [2, 3] rotation parts, a leaf
+    rho: torch.Tensor = field(default=None)  # [R, 3] translation parts of the left deltas (R = 2; 3 with a bend)
+    omega: torch.Tensor = field(default=None)  # [R, 3] rotation parts, a leaf
     ctx: exposure.ExposureContext | None = None  # event context for the map version ``ctx_version``
     ctx_version: int = -1
     weight: torch.Tensor | None = None  # [H, W] photometric mask of ``image`` (not dark), built once
     seen: torch.Tensor | None = None  # [N] bool, Gaussians its last BA render blended (None: stale)
     fixed_start: bool = False  # the first keyframe: its exposure start fixes the monocular gauge
     fixed_brightness: bool = False  # the first keyframe under mapping.brightness_gauge: its (a, b) fixes the level
+    base_bend: torch.Tensor | None = None  # [6] the path's bend (blur.motion_model "quadratic"), else None
 
     def __post_init__(self):
-        self.rho = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
-        self.omega = torch.zeros(2, 3, device=self.base.device, requires_grad=True)
+        rows = 2 if self.base_bend is None else 3
+        self.rho = torch.zeros(rows, 3, device=self.base.device, requires_grad=True)
+        self.omega = torch.zeros(rows, 3, device=self.base.device, requires_grad=True)
         self.brightness = self.brightness.detach().clone().requires_grad_(not self.fixed_brightness)
+        if self.base_bend is not None:
+            self.base_bend = self.base_bend.detach().to(self.base).clone()
+
+    def _deltas(self, cfg: Config) -> torch.Tensor:  # [R, 6], exposure.exposure_deltas
+        return exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg)
 
     def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
         """(start, end) world-to-camera [4, 4] as rendered; without the blur model one pose, the start."""
-        T = lie.apply_delta(self.base, exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg))
+        T = lie.apply_delta(self.base, self._deltas(cfg)[:2])
         start = self.base[0] if self.fixed_start else T[0]  # gauge: the first exposure start stays where it is
         return start, (T[1] if cfg.method.blur_model else start)
+
+    def bend(self, cfg: Config) -> torch.Tensor | None:
+        """[6] the bend of the exposure's path as rendered (`exposure.mid_pose`), None for eq. 2's geodesic."""
+        if self.base_bend is None:
+            return None
+        return self.base_bend + self._deltas(cfg)[2]
 
     def fold(self, cfg: Config) -> None:
         """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
         Without the blur model the exposure has one pose: the end follows the start (``viewmats``)."""
         with torch.no_grad():
+            if self.base_bend is not None:
+                self.base_bend = self.bend(cfg).detach().clone()
             self.base = torch.stack(self.viewmats(cfg)).detach().clone()
             self.rho.zero_()
             self.omega.zero_()
@@ -109,19 +125,22 @@ class Mapper:
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
                                                                           device=self.device), fixed_start=True,
-                          fixed_brightness=m.brightness_gauge)
+                          fixed_brightness=m.brightness_gauge, base_bend=self._bend_or_none(None, viewmat))
             self.keyframes.append(kf)
             self.window.add(0, kf.visible)
         self.optimise(m.init_iters if iters is None else iters)
 
     def add_keyframe(self, frame_index: int, image: torch.Tensor, events: EventStream | None, t_start: float,
                      t_end: float, viewmat_start: torch.Tensor, viewmat_end: torch.Tensor,
-                     brightness: torch.Tensor, visible: torch.Tensor, depth: torch.Tensor | None = None) -> None:
+                     brightness: torch.Tensor, visible: torch.Tensor, depth: torch.Tensor | None = None,
+                     bend: torch.Tensor | None = None) -> None:
         """A new keyframe: Gaussians from its rendered depth (or its measured ``depth`` [H, W] where valid,
-        RGB-D mode), then into the window (may evict)."""
+        RGB-D mode), then into the window (may evict). ``bend`` [6]: its path's tracked bend
+        (blur.motion_model "quadratic"; None there starts from the geodesic)."""
         m = self.cfg.mapping
         with self.lock:
-            mid = exposure.mid_pose(viewmat_start, viewmat_end)
+            bend = self._bend_or_none(bend, viewmat_start)
+            mid = exposure.mid_pose(viewmat_start, viewmat_end, bend)
             with torch.no_grad():
                 depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, self.K, self.width, self.height,
                                                             self.cfg, render_mode="ED")
@@ -137,11 +156,18 @@ class Mapper:
                 seeds = _measured_or(depth, pix, seeds)
             self._insert(image, mid, seeds, n, pix, origin=len(self.keyframes))
             kf = Keyframe(frame_index, image, events, t_start, t_end,
-                          torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible)
+                          torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible, base_bend=bend)
             self.keyframes.append(kf)
             self.window.add(len(self.keyframes) - 1, visible)
             self.version += 1
             self._prune_due = True
+
+    def _bend_or_none(self, bend: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor | None:
+        """A new keyframe's bend [6]: ``bend``, or zeros (the geodesic) when the path bends and none was
+        tracked; None when it does not bend."""
+        if not exposure.bends(self.cfg):
+            return None
+        return bend if bend is not None else like.new_zeros(6)
 
     def _depth_at(self, depth: torch.Tensor, alpha: torch.Tensor, pix: torch.Tensor) -> torch.Tensor:
         """Rendered depth where the map is opaque (alpha > opaque_alpha); elsewhere the median opaque depth with
@@ -275,16 +301,19 @@ class Mapper:
             chosen += [others[int(j)] for j in order]
         return [self.keyframes[i] for i in chosen]
 
-    def _exposure(self, kf: Keyframe) -> tuple[torch.Tensor, torch.Tensor, exposure.ExposureContext]:
-        """(viewmat_start, viewmat_end, event context) of a keyframe as the BA renders it."""
+    def _exposure(self, kf: Keyframe) -> tuple[torch.Tensor, torch.Tensor, exposure.ExposureContext,
+                                               torch.Tensor | None]:
+        """(viewmat_start, viewmat_end, event context, bend or None) of a keyframe as the BA renders it."""
         cfg = self.cfg
         vs, ve = kf.viewmats(self.cfg)
+        bend = kf.bend(cfg)
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
             kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
-                                               self.height, kf.events, kf.t_start, kf.t_end, cfg)
+                                               self.height, kf.events, kf.t_start, kf.t_end, cfg,
+                                               None if bend is None else bend.detach())
             kf.ctx.learn_streak(cfg.events.streak_lr)
             kf.ctx_version = self.version
-        return vs, ve, kf.ctx
+        return vs, ve, kf.ctx, bend
 
     def _event_leaves(self, pose_kfs: list[Keyframe], selection: list[Keyframe]) -> list[torch.Tensor]:
         """What lambda_evt L_LI may move under mapping.event_moves "poses": the exposure poses of
@@ -398,6 +427,7 @@ class Mapper:
             "densify_stats": (self.gmap.grad_accum.detach().cpu(), self.gmap.grad_count.detach().cpu()),
             "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats(self.cfg)).detach().cpu(),
                            "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
+                           "bend": None if kf.base_bend is None else kf.bend(self.cfg).detach().cpu(),
                            "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
         }
 
@@ -421,7 +451,8 @@ class Mapper:
                 self.keyframes.append(Keyframe(k["frame_index"], image, events, k["t_start"], k["t_end"],
                                                k["base"], k["brightness"].to(dev), k["visible"].to(dev),
                                                fixed_start=j == 0,
-                                               fixed_brightness=j == 0 and self.cfg.mapping.brightness_gauge))
+                                               fixed_brightness=j == 0 and self.cfg.mapping.brightness_gauge,
+                                               base_bend=self._bend_or_none(k.get("bend"), k["base"])))
             self.window = KeyframeWindow(self.cfg.keyframes)
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}

@@ -22,10 +22,13 @@ from motiongs.slam.config import Config, save_config
 
 
 def frame_c2w(rec, frame) -> np.ndarray:
-    """Camera-to-world [4, 4] at the frame's timestamp, on the geodesic of its exposure (eq. 2)."""
+    """Camera-to-world [4, 4] at the frame's timestamp, on the path of its exposure (eq. 2's geodesic, or
+    the bent one: `exposure.subframe_poses`)."""
     span = frame.t_end - frame.t_start
     s = float(np.clip((frame.t - frame.t_start) / span, 0.0, 1.0)) if span > 0 else 0.5
-    V = lie.interpolate(rec.viewmat_start.double(), rec.viewmat_end.double(), s)
+    bend = None if rec.bend is None else rec.bend.double()
+    V = exposure.subframe_poses(rec.viewmat_start.double(), rec.viewmat_end.double(),
+                                torch.tensor([s], dtype=torch.float64), bend)[0]
     return lie.se3_inverse(V).cpu().numpy()
 
 
@@ -51,8 +54,7 @@ def render_frame(slam, i: int) -> np.ndarray:
     rec = slam.state.records[i]
     w, h = slam.full_size
     with torch.no_grad():
-        img, _, _ = exposure.render_sharp(slam.mapper.gmap, exposure.mid_pose(rec.viewmat_start, rec.viewmat_end),
-                                          slam.K_full, w, h, slam.cfg)
+        img, _, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg)
     return img[..., :3].clamp(0, 1).cpu().numpy()
 
 

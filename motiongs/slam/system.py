@@ -46,11 +46,17 @@ class FrameRecord:
     failed: bool = False
     n_samples: int = 1
     keyframe: bool = False
+    bend: torch.Tensor | None = None  # [6] the exposure path's bend (blur.motion_model "quadratic")
 
     @classmethod
     def tracked(cls, res: TrackResult) -> FrameRecord:
         return cls(res.viewmat_start, res.viewmat_end, res.brightness, res.loss, res.inlier_ratio, res.coverage,
-                   res.iters, res.failed, res.n_samples)
+                   res.iters, res.failed, res.n_samples, bend=res.bend)
+
+    @property
+    def mid(self) -> torch.Tensor:
+        """[4, 4] world-to-camera at mid-exposure (`exposure.mid_pose`)."""
+        return exposure.mid_pose(self.viewmat_start, self.viewmat_end, self.bend)
 
 
 @dataclass
@@ -157,8 +163,7 @@ class SLAM:
         res = self._track(i, image, events, self.mapper.snapshot())
         last = self.state.keyframes[-1]
         kf_record = self.state.records[last]
-        mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end)
-        kf_mid = exposure.mid_pose(kf_record.viewmat_start, kf_record.viewmat_end)
+        mid, kf_mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend), kf_record.mid
         # a flagged frame may still become a keyframe: refusing it would freeze the map exactly where it
         # is too poor to track against (relocalisation is the robustness layer's job)
         if is_new_keyframe(res.visible, self._last_kf_visible, _distance(mid, kf_mid), res.mean_depth,
@@ -167,7 +172,7 @@ class SLAM:
             self.state.keyframes.append(i)
             self._last_kf_visible = res.visible
             job = (i, image, events, f.t_start, f.t_end, res.viewmat_start, res.viewmat_end, res.brightness,
-                   res.visible, self.depth(i))
+                   res.visible, self.depth(i), res.bend)
             if backend is None:
                 self.mapper.add_keyframe(*job)
                 self.mapper.optimise(self.cfg.mapping.iters)
@@ -200,6 +205,8 @@ class SLAM:
                 rec = self.state.records.get(kf.frame_index)
                 if rec is not None:
                     rec.viewmat_start, rec.viewmat_end = (v.detach().clone() for v in kf.viewmats(self.cfg))
+                    bend = kf.bend(self.cfg)
+                    rec.bend = None if bend is None else bend.detach().clone()
 
     # ------------------------------------------------------------------ checkpoints
     def _save_checkpoint(self, path: Path, next_frame: int) -> None:
@@ -208,7 +215,8 @@ class SLAM:
             "next_frame": next_frame, "mapper": self.mapper.state_dict(), "seconds": self.state.seconds,
             "keyframes": list(self.state.keyframes), "generator": self.gen.get_state(),
             "records": {i: {**r.__dict__, "viewmat_start": r.viewmat_start.cpu(), "viewmat_end": r.viewmat_end.cpu(),
-                            "brightness": r.brightness.cpu()} for i, r in self.state.records.items()},
+                            "brightness": r.brightness.cpu(), "bend": None if r.bend is None else r.bend.cpu()}
+                        for i, r in self.state.records.items()},
         }
         tmp = path.with_suffix(".tmp")
         torch.save(state, tmp)
@@ -228,7 +236,8 @@ class SLAM:
         self.state.records = {
             int(i): FrameRecord(**{**r, "viewmat_start": r["viewmat_start"].to(exposure.POSE_DEVICE),
                                    "viewmat_end": r["viewmat_end"].to(exposure.POSE_DEVICE),
-                                   "brightness": r["brightness"].to(dev)})
+                                   "brightness": r["brightness"].to(dev),
+                                   "bend": None if r.get("bend") is None else r["bend"].to(exposure.POSE_DEVICE)})
             for i, r in state["records"].items()}
         return int(state["next_frame"])
 

@@ -3,8 +3,9 @@ the frozen map so that the exposure-integral render matches the blurred image an
 
 Parameters are left perturbations Exp(xi) T0 of the constant-velocity prediction T0, one 6-vector for
 T_start and one for T_end (or a common and a span delta: ``tracking.exposure_params``, one home in
-``exposure.exposure_deltas``; A0: a single sharp pose, T_start = T_end), plus a per-frame affine
-brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
+``exposure.exposure_deltas``; A0: a single sharp pose, T_start = T_end), with blur.motion_model
+"quadratic" a third, the bend of the path inside the exposure (zero: eq. 2's geodesic), plus a per-frame
+affine brightness (a, b). Adam with MonoGS' learning rates; stop when the pose update falls below
 ``converge_eps``. The result carries a quality signal for failure detection: the final loss, the inlier
 ratio over the pixels the map covers, and that coverage itself (a pose that drifted off the map sees
 few covered pixels, however well they fit).
@@ -40,6 +41,7 @@ class TrackResult:
     visible: torch.Tensor  # [N] bool, Gaussians touched in the final exposure render
     mean_depth: float  # mean rendered depth at the mid-exposure pose (keyframe translation test)
     n_samples: int
+    bend: torch.Tensor | None = None  # [6] the path's bend (blur.motion_model "quadratic"), else None
 
 
 def predict(prev: list[tuple[torch.Tensor, torch.Tensor, float, float]], t_start: float, t_end: float,
@@ -83,25 +85,26 @@ class Tracker:
             gmap = exposure.CachedArgs(gmap)  # activations once per frame
         ctx, mask = self.frame_inputs(gmap, init_start, init_end, image, events, t_start, t_end)
 
-        n_poses = 2 if blur_model else 1
+        n_rows = exposure.pose_rows(cfg)  # 1: one sharp pose; 2: (T_start, T_end); 3: and the bend
         # the pose parameters live with the initial poses (the SLAM system keeps them on the host: the
         # pose maths is a few 4x4 products there, and the update test below then reads no device value)
         pdev = init_start.device
-        rho = torch.zeros(n_poses, 3, device=pdev, requires_grad=True)  # translation parts
-        omega = torch.zeros(n_poses, 3, device=pdev, requires_grad=True)  # rotation parts
+        rho = torch.zeros(n_rows, 3, device=pdev, requires_grad=True)  # translation parts
+        omega = torch.zeros(n_rows, 3, device=pdev, requires_grad=True)  # rotation parts
         ab = (brightness.detach().clone() if brightness is not None else torch.zeros(2, device=dev))
         ab.requires_grad_(True)
         opt = torch.optim.Adam([{"params": [rho], "lr": tc.lr_trans}, {"params": [omega], "lr": tc.lr_rot},
                                 {"params": [ab], "lr": tc.lr_exposure}])
-        init = torch.stack([init_start, init_end])[:n_poses]  # [P, 4, 4]
+        init = torch.stack([init_start, init_end])[:min(n_rows, 2)]  # [P, 4, 4]
 
-        def deltas():  # [P, 6] left deltas of (T_start, T_end), or of the one pose
+        def deltas():  # [R, 6] left deltas of (T_start, T_end) (or of the one pose), then the bend
             params = torch.cat([rho, omega], -1)
             return exposure.exposure_deltas(params, cfg) if blur_model else params
 
-        def poses():
-            T = lie.apply_delta(init, deltas())  # [P, 4, 4]
-            return T[0], T[-1]
+        def poses():  # (T_start, T_end, bend [6] or None)
+            d = deltas()
+            T = lie.apply_delta(init, d[:len(init)])  # [P, 4, 4]
+            return T[0], T[-1], (d[2] if n_rows == 3 else None)
 
         span_only = blur_model and tc.event_moves == "span"
         lam = self._event_weight()
@@ -111,7 +114,7 @@ class Tracker:
             done += 1
             opt.zero_grad(set_to_none=True)
             warmup = it < tc.event_start_iter  # L_photo alone (the event term waits)
-            photo, event, _, _ = self._terms(gmap, *poses(), ab, image, mask, ctx, with_event=not warmup)
+            photo, event, _, _ = self._terms(gmap, poses(), ab, image, mask, ctx, with_event=not warmup)
             if event is None or not span_only:
                 (photo if event is None else photo + lam * event).backward()
             else:  # L_LI moves only the motion inside the exposure; the photometric term places it
@@ -123,27 +126,27 @@ class Tracker:
             with torch.no_grad():
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
-                step = deltas() - before  # [P, 6], of the poses whatever the parameters
+                step = deltas() - before  # [R, 6], of the poses (and the bend) whatever the parameters
             events_pending = warmup and uses_event  # a zero step while L_LI waits is no convergence
-            if not events_pending and (step.mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
+            if not events_pending and (step[:2].mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
 
         with torch.no_grad():
-            vs, ve = poses()
-            total, result, residual = self._loss(gmap, vs, ve, ab, image, mask, ctx)
+            vs, ve, bend = pose = poses()
+            total, result, residual = self._loss(gmap, pose, ab, image, mask, ctx)
             seen = mask * (result.alpha[..., 0] > tc.visible_alpha).float()
             inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
             coverage = float(seen.sum() / mask.sum().clamp_min(1))
             visible = (result.meta["n_touched"] > 0).any(0)
-            depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve), self.K, self.width,
+            depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve, bend), self.K, self.width,
                                                     self.height, cfg, render_mode="ED")
             solid = alpha[..., 0] > tc.visible_alpha
             mean_depth = float(depth[..., 0][solid].mean()) if bool(solid.any()) else 1.0
         ratio = float(inliers)
         failed = ratio < tc.min_inlier_ratio or coverage < tc.min_coverage
         return TrackResult(vs.detach(), ve.detach(), ab.detach(), float(total), ratio, coverage, done, converged,
-                           failed, visible, mean_depth, ctx.n_samples)
+                           failed, visible, mean_depth, ctx.n_samples, None if bend is None else bend.detach())
 
     def frame_inputs(self, gmap, vs: torch.Tensor, ve: torch.Tensor, image: torch.Tensor, events,
                      t_start: float, t_end: float) -> tuple[exposure.ExposureContext, torch.Tensor]:
@@ -159,11 +162,12 @@ class Tracker:
     def _event_weight(self) -> float:  # of L_LI in eq. 10
         return self.cfg.loss.lambda_evt * self.cfg.loss.event_tracking_scale
 
-    def _terms(self, gmap, vs, ve, ab, image, mask, ctx, with_event: bool = True):
+    def _terms(self, gmap, pose, ab, image, mask, ctx, with_event: bool = True):
         """(lambda_photo L_photo, L_LI or None, the exposure render, its brightness-corrected image
-        [H, W, 3]) at the poses vs, ve [4, 4]; ``with_event`` False leaves L_LI out."""
+        [H, W, 3]) at ``pose`` = (T_start [4, 4], T_end [4, 4], bend [6] or None); ``with_event`` False
+        leaves L_LI out."""
         cfg = self.cfg
-        result = exposure.render_exposure(gmap, vs, ve, self.K, self.width, self.height, ctx, cfg)
+        result = exposure.render_exposure(gmap, *pose[:2], self.K, self.width, self.height, ctx, cfg, pose[2])
         pred = losses.apply_brightness(result.image[..., :3], ab)
         # rendered opacity weights the residual (no map, no evidence); detached so that the pose cannot
         # lower the loss by looking away from the map
@@ -173,8 +177,8 @@ class Tracker:
                                      event=cfg.loss.event_in_tracking and with_event)
         return photo, terms.get("event"), result, pred
 
-    def _loss(self, gmap, vs, ve, ab, image, mask, ctx):
+    def _loss(self, gmap, pose, ab, image, mask, ctx):
         """(total loss of eq. 10, the exposure render, |residual| [H, W] of the brightness-corrected render)."""
-        photo, event, result, pred = self._terms(gmap, vs, ve, ab, image, mask, ctx)
+        photo, event, result, pred = self._terms(gmap, pose, ab, image, mask, ctx)
         total = photo if event is None else photo + self._event_weight() * event
         return total, result, (pred - image).abs().mean(-1)
