@@ -141,3 +141,35 @@ def test_map_at_truth_true_motion_renders_the_sub_frames_at_the_true_poses(tmp_p
     assert tool.main([str(seq_dir), "--keyframes", "0,2", "--eval-frames", "1", "--motion", "true",
                       "--set", "mapping.pose_window=3", "--device", str(device)]) == 2
     assert "pose_window=0" in capsys.readouterr().err
+
+
+def test_map_at_truth_quadratic_motion_bends_each_path_through_the_true_mid_pose(tmp_path, device):
+    """--motion quadratic: every keyframe's bend puts its mid pose at the true mid-exposure pose (off the
+    geodesic's midpoint where the truth curves), the ends stay the true ends, the poses stay frozen, and
+    the map is built and scored; without blur.motion_model=quadratic it is refused."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    from motiongs import lie
+    from motiongs.slam import exposure
+    from motiongs.slam.config import load_config
+
+    seq = read_sequence(seq_dir)
+    sets = [*tool.AT_TRUTH, "mapping.final_refine_iters=0", "blur.n0=5"]
+    cfg = load_config("ablation/a1.yaml", [*sets, "blur.motion_model=quadratic"])
+    result = tool.map_at_truth(seq, cfg, device, [0, 2], [1], iters=3, log=lambda m: None, motion="quadratic")
+    assert result["mean"] > 15.0 and result["gaussians"] > 0
+    kfs = result["mapper"].keyframes
+    for kf in kfs:
+        vs, ve = (v.detach().cpu() for v in kf.viewmats(cfg))
+        want_vs, want_ve = tool.true_viewmats(seq, kf.frame_index)
+        torch.testing.assert_close(vs, want_vs, rtol=0, atol=1e-5)
+        torch.testing.assert_close(ve, want_ve, rtol=0, atol=1e-5)
+        mid = exposure.mid_pose(vs, ve, kf.bend(cfg).detach().cpu())
+        torch.testing.assert_close(mid, tool.true_mid_viewmat(seq, kf.frame_index), rtol=0, atol=1e-5)
+        assert float(lie.se3_log(mid @ lie.se3_inverse(exposure.mid_pose(vs, ve))).norm()) > 1e-5  # it bends
+    assert result["motion"]["mid_cm_median"] < 1e-2 and result["motion"]["mid_deg_median"] < 1e-3
+    with pytest.raises(ValueError, match="motion_model=quadratic"):
+        tool.map_at_truth(seq, load_config("ablation/a1.yaml", sets), device, [0, 2], [1], iters=1,
+                          log=lambda m: None, motion="quadratic")

@@ -21,6 +21,9 @@ through the two frames before (their true poses, `tracker.predict`).
 ``--motion true`` asks what eq. 2's geodesic costs: the blur model's sub-frames are rendered at the
 ground truth's poses at their times (the true, possibly curved, motion inside the exposure) instead of
 on the geodesic between the true start and end (`TrueMotionMapper`; poses frozen, ``--start truth``).
+``--motion quadratic`` asks how much of that a third pose recovers: blur.motion_model "quadratic", each
+keyframe's path bent through the true mid-exposure pose (`true_bend`; with ``--start truth`` and no pose
+window, frozen there).
 
     python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
         --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
@@ -109,7 +112,14 @@ class TrueMotionMapper(Mapper):
 # seeded at the true depth
 AT_TRUTH = ("mapping.pose_window=0", "system.depth_input=true")
 STARTS = ("truth", "mid", "velocity")
-MOTIONS = ("geodesic", "true")
+MOTIONS = ("geodesic", "true", "quadratic")
+
+
+def true_bend(seq, i: int, vs: torch.Tensor, ve: torch.Tensor) -> torch.Tensor:
+    """[6] the bend (`exposure.mid_pose`) that takes the geodesic midpoint of vs, ve [4, 4] to frame i's true
+    mid-exposure pose (`true_mid_viewmat`): Exp(bend) mid = true mid."""
+    geo = exposure.mid_pose(vs.double(), ve.double())
+    return lie.se3_log(true_mid_viewmat(seq, i).double() @ lie.se3_inverse(geo)).float()
 
 
 def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
@@ -129,7 +139,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
                  log=print, out: Path | None = None, start: str = "truth", score_every: int = 0,
                  motion: str = "geodesic") -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
-    keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, ...}. ``out``: a folder for
+    keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, "mapper", ...}. ``out``: a folder for
     OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each scored frame). ``start``: "truth"
     or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
     "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
@@ -138,15 +148,18 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     final refinement likewise into result["refine_curve"] = [(refinement iterations, mean dB)], so one
     run shows whether a difference between variants closes with more iterations (with the poses frozen,
     the default, the chunked run is the unchunked one exactly; a pose window's optimiser restarts per
-    chunk; the refinement never moves poses). ``motion``: "geodesic" (eq. 2) or "true" (`TrueMotionMapper`,
-    with ``start`` "truth" and no pose window only)."""
+    chunk; the refinement never moves poses). ``motion``: "geodesic" (eq. 2), "true" (`TrueMotionMapper`)
+    or "quadratic" (the paths bent through the true mid poses, `true_bend`; cfg's blur.motion_model
+    "quadratic"), the last two with ``start`` "truth" and no pose window only)."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {', '.join(MOTIONS)}, not {motion!r}")
-    if motion == "true" and (start != "truth" or cfg.mapping.pose_window > 0):
-        raise ValueError("--motion true renders the sub-frames at fixed true poses: it needs --start truth and "
-                         "mapping.pose_window=0")
+    if motion in ("true", "quadratic") and (start != "truth" or cfg.mapping.pose_window > 0):
+        raise ValueError(f"--motion {motion} renders the sub-frames at fixed true poses: it needs --start truth "
+                         "and mapping.pose_window=0")
+    if (motion == "quadratic") != exposure.bends(cfg):
+        raise ValueError("--motion quadratic goes with a blur model and blur.motion_model=quadratic (and only it)")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
         raise MotionGSError(f"{seq.root}: --start velocity needs two frames before every keyframe after the first")
     bad = [i for i in keyframes + eval_frames if not 0 <= i < len(seq.frames)]
@@ -173,7 +186,10 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         else:
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
-                                torch.zeros(2, device=device), visible, depth=slam.depth(i))
+                                torch.zeros(2, device=device), visible, depth=slam.depth(i),
+                                bend=true_bend(seq, i, vs, ve) if motion == "quadratic" else None)
+        if n == 0 and motion == "quadratic":  # (made with no motion inside its exposure; given its true one)
+            mapper.keyframes[0].base_bend = true_bend(seq, i, vs, ve).to(mapper.keyframes[0].base)
         curve += _scored_run(mapper.optimise, iters, score_every if n == len(keyframes) - 1 else 0, mean_psnr,
                              lambda done, mean, i=i: log(f"keyframe {i}, {done} BA iterations: {mean:.2f} dB, "
                                                            f"{len(mapper.gmap)} Gaussians"))
@@ -186,7 +202,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
             "gaussians": len(mapper.gmap),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
-            "refine_curve": refine_curve, "map": mapper.gmap}
+            "refine_curve": refine_curve, "map": mapper.gmap, "mapper": mapper}
 
 
 def _scored_run(step, iters: int, every: int, scorer, report) -> list[tuple[int, float]]:
@@ -250,22 +266,23 @@ def keyframe_motion(seq, mapper, cfg) -> dict | None:
     if not kfs:
         return None
     views = [[v.detach().double().cpu() for v in kf.viewmats(cfg)] for kf in kfs]  # world-to-camera pairs
+    bends = [None if kf.bend(cfg) is None else kf.bend(cfg).detach().double().cpu() for kf in kfs]
     c2w = [[torch.linalg.inv(v).numpy() for v in pair] for pair in views]
     starts = Trajectory(np.array([kf.t_start for kf in kfs]), np.stack([c[0] for c in c2w]))
     ends = Trajectory(np.array([kf.t_end for kf in kfs]), np.stack([c[1] for c in c2w]))
     motion = exposure_motion(starts, ends, seq.groundtruth, 1.0)
     # where the exposures lie: the mid pose against the true mid pose (the BA's drift from the truth)
-    cm, deg = zip(*(mid_pose_error(seq, kf.frame_index, pair) for kf, pair in zip(kfs, views)))
+    cm, deg = zip(*(mid_pose_error(seq, kf.frame_index, pair, b) for kf, pair, b in zip(kfs, views, bends)))
     motion["mid_cm_median"], motion["mid_deg_median"] = float(np.median(cm)), float(np.median(deg))
     return motion
 
 
-def mid_pose_error(seq, i: int, pair) -> tuple[float, float]:
-    """Frame i's estimated mid-exposure pose, from its world-to-camera (start, end) [4, 4] float64, against
-    the true one (`true_mid_viewmat`, the pose the ATE compares with): (translation error in cm, rotation
-    error in degrees). A blur model's mid pose is its geodesic's midpoint, so at the true start and end
-    poses this is the geodesic's offset from the curved true motion, not zero."""
-    est = torch.linalg.inv(exposure.mid_pose(*pair))
+def mid_pose_error(seq, i: int, pair, bend: torch.Tensor | None = None) -> tuple[float, float]:
+    """Frame i's estimated mid-exposure pose, from its world-to-camera (start, end) [4, 4] float64 (and its
+    path's ``bend`` [6]), against the true one (`true_mid_viewmat`, the pose the ATE compares with):
+    (translation error in cm, rotation error in degrees). Eq. 2's mid pose is its geodesic's midpoint, so at
+    the true start and end poses this is the geodesic's offset from the curved true motion, not zero."""
+    est = torch.linalg.inv(exposure.mid_pose(*pair, bend))
     true = torch.from_numpy(_true_mid_c2w(seq, i))
     return (100.0 * float((est[:3, 3] - true[:3, 3]).norm()),
             float(lie.so3_log(est[:3, :3].T @ true[:3, :3]).norm()) * 180.0 / np.pi)
@@ -288,11 +305,13 @@ def main(argv=None) -> int:
                    help="score the map every N BA iterations of the last keyframe and every N iterations of the "
                         "final refinement (convergence curves)")
     p.add_argument("--motion", choices=MOTIONS, default="geodesic",
-                   help="the blur model's sub-frames on eq. 2's geodesic, or at the ground truth's poses at their "
-                        "times (the true curved motion; with --start truth)")
+                   help="the blur model's sub-frames on eq. 2's geodesic, at the ground truth's poses at their "
+                        "times (the true curved motion), or on a path bent through the true mid pose "
+                        "(blur.motion_model=quadratic, set by it); the last two with --start truth")
     args = p.parse_args(argv)
     try:
-        cfg = load_config(args.config, [*AT_TRUTH, *args.set])
+        bent = ["blur.motion_model=quadratic"] if args.motion == "quadratic" else []
+        cfg = load_config(args.config, [*AT_TRUTH, *bent, *args.set])
         keyframes = [int(v) for v in args.keyframes.split(",")]
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
