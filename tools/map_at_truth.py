@@ -141,8 +141,9 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
     keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, "mapper": the
     Mapper, ...}. ``out``: a folder for OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each
-    scored frame). ``start``: "truth" or "mid" (keyframes after the first start with both exposure poses at the true mid pose), or
-    "velocity" (at the true mid pose, the span of a constant velocity through the two frames before).
+    scored frame). ``start``: "truth" or "mid" (keyframes after the first start with both exposure poses at
+    the true mid pose), or "velocity" (at the true mid pose, the span of a constant velocity through the
+    two frames before).
     ``score_every`` > 0: the last keyframe's BA runs in chunks of that many iterations, the map scored
     after each (before the final refinement) into result["curve"] = [(BA iterations, mean dB)], and the
     final refinement likewise into result["refine_curve"] = [(refinement iterations, mean dB)], so one
