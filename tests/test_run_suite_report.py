@@ -64,6 +64,8 @@ def test_every_row_has_a_config_that_loads():
     assert load_config(*tool.VARIANTS["A5-gain"]).events.li_gain == "fitted"
     assert load_config(*tool.VARIANTS["A5-late"]).tracking.event_start_iter == 50
     assert load_config(*tool.VARIANTS["A5-geometry"]).mapping.event_moves == "geometry"
+    assert load_config(*tool.VARIANTS["A1-bend"]).blur.motion_model == "quadratic"
+    assert not load_config(*tool.VARIANTS["A5-map-bend"]).loss.event_in_tracking
 
 
 def test_a_run_without_psnr_says_why(tmp_path):

@@ -74,6 +74,11 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # reaches the photometric basin before L_LI's pull; docs/results.md section 1, twenty-third session)
     "A2-late": ("ablation/a2.yaml", ["tracking.event_start_iter=50"]),
     "A5-late": ("ablation/a5.yaml", ["tracking.event_start_iter=50"]),
+    # a third pose per exposure, the path bent through it (blur.motion_model, not in the paper; section 1,
+    # thirty-second session: under a shake the true path curves off eq. 2's geodesic)
+    "A1-bend": ("ablation/a1.yaml", ["blur.motion_model=quadratic"]),
+    "A5-bend": ("ablation/a5.yaml", ["blur.motion_model=quadratic"]),
+    "A5-map-bend": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -88,7 +93,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-interval": "A2, L_LI per sub-frame bin", "A5-interval": "A5, L_LI per sub-frame bin",
           "A2-sensor": "A2, L_LI at the sensor's resolution", "A5-sensor": "A5, L_LI at the sensor's resolution",
           "A2-gain": "A2, L_LI at a fitted threshold", "A5-gain": "A5, L_LI at a fitted threshold",
-          "A2-late": "A2, L_LI from tracking iteration 50", "A5-late": "A5, L_LI from tracking iteration 50"}
+          "A2-late": "A2, L_LI from tracking iteration 50", "A5-late": "A5, L_LI from tracking iteration 50",
+          "A1-bend": "A1, exposure path bent by a third pose", "A5-bend": "A5, exposure path bent by a third pose",
+          "A5-map-bend": "A5-map, exposure path bent by a third pose"}
 REPO = Path(__file__).resolve().parents[1]
 
 
