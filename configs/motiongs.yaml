@@ -13,6 +13,7 @@ blur:
   max_subframe_px: 0.0   # 0 = off (paper); > 0: image-motion floor on the sub-frame count
   motion_quantile: 0.95
   weights: equal         # paper; trapezoid: half weight at the sampled ends
+  motion_model: geodesic # paper (eq. 2); quadratic: the path bent through a third, mid-exposure pose
 events:
   tau: 9.0         # paper
   beta: 0.05       # paper
