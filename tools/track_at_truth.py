@@ -52,7 +52,7 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
     for i in range(n_frames):
         r = state.records[i]
         pair = [v.detach().double().cpu() for v in (r.viewmat_start, r.viewmat_end)]
-        cm, deg = MAP_AT_TRUTH.mid_pose_error(seq, i, pair)
+        cm, deg = MAP_AT_TRUTH.mid_pose_error(seq, i, pair, None if r.bend is None else r.bend.double().cpu())
         trans.append(cm)
         rot.append(deg)
         starts.append(torch.linalg.inv(pair[0]).numpy())
