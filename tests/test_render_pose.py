@@ -12,6 +12,17 @@ STEP = 1e-6  # float64: round-off ~1e-10 relative; the image shifts ~1e-5 px, so
 
 @pytest.mark.parametrize("sh_degree,render_mode", [(None, "RGB"), (3, "RGB+ED"), (None, "D")])
 def test_viewmat_gradient_matches_finite_differences(rng, device, sh_degree, render_mode):
+    # a scene where a Gaussian sits at a cutoff breaks the difference quotient in most directions
+    # (below); such a draw says nothing about the gradient, so up to three scenes are drawn
+    for _ in range(3):
+        if _check_viewmat_gradient(rng, device, sh_degree, render_mode):
+            return
+    raise AssertionError("too many random directions cross a rasterizer cutoff in three scenes")
+
+
+def _check_viewmat_gradient(rng, device, sh_degree, render_mode) -> bool:
+    """Compare the pose gradients on one random scene; False when fewer than three directions have a
+    finite difference that converges (the scene is not usable)."""
     w, h, n_cams = 20, 14, 2
     scene = random_scene(rng, 25, n_cams, w, h, device, sh_degree=sh_degree)
     kw = dict(sh_degree=sh_degree, render_mode=render_mode, backgrounds=None)
@@ -49,9 +60,11 @@ def test_viewmat_gradient_matches_finite_differences(rng, device, sh_degree, ren
             fd.append(agreed[0])
             for k, g in grads.items():
                 analytic[k].append((g * d_view).sum())
-    assert len(fd) >= 3, "too many random directions cross a rasterizer cutoff"
+    if len(fd) < 3:
+        return False
     fd = torch.stack(fd)
     assert fd.norm() > 0
     for k in analytic:
         err = (torch.stack(analytic[k]) - fd).norm() / fd.norm()
         assert err <= (GRAD_REL_TOL if k == "warp" else 1e-5), f"{k}: relative error {err:.3g}"
+    return True
