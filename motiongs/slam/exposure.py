@@ -174,7 +174,8 @@ def pose_rows(cfg: Config) -> int:
 def mid_pose(viewmat_start: torch.Tensor, viewmat_end: torch.Tensor, bend: torch.Tensor | None = None) -> torch.Tensor:
     """The mid-exposure pose: on the geodesic (eq. 2 at t = 1/2), or with ``bend`` [6] (blur.motion_model
     "quadratic") that point moved by the left delta Exp(bend). [4, 4] -> [4, 4]."""
-    mid = lie.interpolate(viewmat_start, viewmat_end, 0.5)
+    half = torch.full((1,), 0.5, dtype=viewmat_start.dtype)
+    mid = lie.geodesic(viewmat_start, viewmat_end, half)[0]  # (the host fast path: this runs every step)
     return mid if bend is None else lie.apply_delta(mid, bend.to(mid))
 
 

@@ -51,28 +51,31 @@ class Keyframe:
         if self.base_bend is not None:
             self.base_bend = self.base_bend.detach().to(self.base).clone()
 
-    def _deltas(self, cfg: Config) -> torch.Tensor:  # [R, 6], exposure.exposure_deltas
-        return exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg)
+    def exposure_pose(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """(start, end) world-to-camera [4, 4] as rendered (without the blur model one pose, the start) and
+        the bend [6] of the path between them (`exposure.mid_pose`; None for eq. 2's geodesic)."""
+        d = exposure.exposure_deltas(torch.cat([self.rho, self.omega], -1), cfg)  # [R, 6]
+        T = lie.apply_delta(self.base, d[:2])
+        start = self.base[0] if self.fixed_start else T[0]  # gauge: the first exposure start stays where it is
+        bend = None if self.base_bend is None else self.base_bend + d[2]
+        return start, (T[1] if cfg.method.blur_model else start), bend
 
     def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
-        """(start, end) world-to-camera [4, 4] as rendered; without the blur model one pose, the start."""
-        T = lie.apply_delta(self.base, self._deltas(cfg)[:2])
-        start = self.base[0] if self.fixed_start else T[0]  # gauge: the first exposure start stays where it is
-        return start, (T[1] if cfg.method.blur_model else start)
+        """(start, end) of `exposure_pose`."""
+        return self.exposure_pose(cfg)[:2]
 
     def bend(self, cfg: Config) -> torch.Tensor | None:
-        """[6] the bend of the exposure's path as rendered (`exposure.mid_pose`), None for eq. 2's geodesic."""
-        if self.base_bend is None:
-            return None
-        return self.base_bend + self._deltas(cfg)[2]
+        """The bend of `exposure_pose`."""
+        return self.exposure_pose(cfg)[2]
 
     def fold(self, cfg: Config) -> None:
         """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
         Without the blur model the exposure has one pose: the end follows the start (``viewmats``)."""
         with torch.no_grad():
-            if self.base_bend is not None:
-                self.base_bend = self.bend(cfg).detach().clone()
-            self.base = torch.stack(self.viewmats(cfg)).detach().clone()
+            start, end, bend = self.exposure_pose(cfg)
+            if bend is not None:
+                self.base_bend = bend.detach().clone()
+            self.base = torch.stack([start, end]).detach().clone()
             self.rho.zero_()
             self.omega.zero_()
 
@@ -305,8 +308,7 @@ class Mapper:
                                                torch.Tensor | None]:
         """(viewmat_start, viewmat_end, event context, bend or None) of a keyframe as the BA renders it."""
         cfg = self.cfg
-        vs, ve = kf.viewmats(self.cfg)
-        bend = kf.bend(cfg)
+        vs, ve, bend = kf.exposure_pose(cfg)
         if kf.ctx_version != self.version:  # association is per Gaussian: redo it after structure changes
             kf.ctx = exposure.prepare_exposure(self.gmap, vs.detach(), ve.detach(), self.K, self.width,
                                                self.height, kf.events, kf.t_start, kf.t_end, cfg,
@@ -425,10 +427,7 @@ class Mapper:
             # optimisation instead of restarting it (a fresh Adam moves every parameter by ~lr at once)
             "optimizer": self.opt.state_dict() if self.opt is not None else None,
             "densify_stats": (self.gmap.grad_accum.detach().cpu(), self.gmap.grad_count.detach().cpu()),
-            "keyframes": [{"frame_index": kf.frame_index, "base": torch.stack(kf.viewmats(self.cfg)).detach().cpu(),
-                           "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(),
-                           "bend": None if kf.base_bend is None else kf.bend(self.cfg).detach().cpu(),
-                           "t_start": kf.t_start, "t_end": kf.t_end} for kf in self.keyframes],
+            "keyframes": [_keyframe_state(kf, self.cfg) for kf in self.keyframes],
         }
 
     def load_state_dict(self, state: dict, load_keyframe) -> None:
@@ -457,6 +456,14 @@ class Mapper:
             self.window.ids = [int(i) for i in state["window"]]
             self.window.visible = {i: self.keyframes[i].visible for i in self.window.ids}
             self.version += 1
+
+
+def _keyframe_state(kf: Keyframe, cfg: Config) -> dict:
+    """What a checkpoint keeps of a keyframe (its observations are re-read on loading)."""
+    start, end, bend = (None if v is None else v.detach().cpu() for v in kf.exposure_pose(cfg))
+    return {"frame_index": kf.frame_index, "base": torch.stack([start, end]), "bend": bend,
+            "brightness": kf.brightness.detach().cpu(), "visible": kf.visible.cpu(), "t_start": kf.t_start,
+            "t_end": kf.t_end}
 
 
 def _measured_or(depth: torch.Tensor, pix: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:

@@ -204,9 +204,8 @@ class SLAM:
             for kf in self.mapper.keyframes:
                 rec = self.state.records.get(kf.frame_index)
                 if rec is not None:
-                    rec.viewmat_start, rec.viewmat_end = (v.detach().clone() for v in kf.viewmats(self.cfg))
-                    bend = kf.bend(self.cfg)
-                    rec.bend = None if bend is None else bend.detach().clone()
+                    rec.viewmat_start, rec.viewmat_end, rec.bend = (
+                        None if v is None else v.detach().clone() for v in kf.exposure_pose(self.cfg))
 
     # ------------------------------------------------------------------ checkpoints
     def _save_checkpoint(self, path: Path, next_frame: int) -> None:
