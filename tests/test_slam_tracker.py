@@ -137,6 +137,7 @@ def test_tracker_finds_the_bend_of_a_curved_exposure(rng, device):
         cfg = Config()
         cfg.method.event_loss = False
         cfg.blur.n0, cfg.blur.motion_model, cfg.tracking.converge_eps = n, model, 1e-6
+        cfg.tracking.iters = 200  # the bend converges more slowly than the ends: at 100 some walls stop at 4 mrad
         res = Tracker(cfg, K, W, H).track(g, target, T0, T1, None, 0.0, 0.01)
         mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend)
         results[model] = res, float(lie.so3_log(mid[:3, :3] @ true_mid[:3, :3].T).norm())
