@@ -28,3 +28,12 @@ def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys)
     assert result["motion"]["n_frames"] == 4 and result["motion"]["rot_err_deg_median"] is not None
     assert tool.main([str(seq_dir), "--frames", "9", "--iters", "1", "--variants", "a0", "--device", str(device)]) == 2
     assert "--frames must lie in 1..4" in capsys.readouterr().err
+    # a variant's own overrides follow its name after colons; a bad one is named before any map is built
+    assert tool.main([str(seq_dir), "--frames", "2", "--variants", "a1:tracking.nope=1", "--device", str(device)]) == 2
+    err = capsys.readouterr()
+    assert "tracking.nope" in err.err and "map:" not in err.out
+    assert tool.main([str(seq_dir), "--frames", "2", "--iters", "1", "--device", str(device),
+                      "--variants", "a1:tracking.iters=0:blur.motion_model=quadratic"]) == 0
+    out = capsys.readouterr().out
+    assert "a1:tracking.iters=0:blur.motion_model=quadratic: mid pose RMSE" in out
+    assert f"per frame cm: {cm:.2f} " in out  # no tracking, zero bend: frame 0 stays at the true exposure poses

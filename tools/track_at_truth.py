@@ -9,6 +9,7 @@ mapping, so a difference between variants is their trackers' alone.
 
     python tools/track_at_truth.py data/suite/office_severe --variants a0,a1,a5 --frames 15 \\
         --set system.downscale=2
+    python tools/track_at_truth.py data/harsh/living_shaky --variants a1,a1:blur.motion_model=quadratic ...
 
 docs/results.md section 1 (twentieth session) reports it; the eighteenth and nineteenth sessions'
 tables were made before map_at_truth built an A0 map at the true mid poses (it used the exposure starts).
@@ -71,7 +72,9 @@ def rmse(values: list[float]) -> float:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("sequence", help="a sequence folder written by `motiongs simulate` (sharp images, depth)")
-    p.add_argument("--variants", default="a0,a1,a5", help="comma list of configs/ablation/ names whose trackers run")
+    p.add_argument("--variants", default="a0,a1,a5",
+                   help="comma list of configs/ablation/ names whose trackers run, each with optional overrides "
+                        "of its own after colons (a1:blur.motion_model=quadratic)")
     p.add_argument("--frames", type=int, default=15, help="frames tracked, from frame 0")
     p.add_argument("--map-config", default="ablation/a0.yaml", help="the config the map is built with")
     p.add_argument("--map-set", action="append", default=None, metavar="KEY=VALUE",
@@ -88,13 +91,16 @@ def main(argv=None) -> int:
         map_set = ["system.input=sharp"] if args.map_set is None else args.map_set
         map_cfg = load_config(args.map_config,
                               [*MAP_AT_TRUTH.AT_TRUTH, *args.set, *map_set])
+        variants = []  # every tracker's config read before the map is built: a bad override fails at once
+        for v in args.variants.split(","):
+            name, *overrides = v.strip().split(":")
+            variants.append((v.strip(), load_config(f"ablation/{name}.yaml", [*args.set, *overrides])))
         keyframes = ([int(v) for v in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, min(args.frames, len(seq.frames)), 3)))
         built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], args.iters, log=lambda m: None)
         print(f"map: {args.map_config} {map_set + args.set}, keyframes {keyframes}, {built['gaussians']} Gaussians, "
               f"{built['seconds']:.0f} s", flush=True)
-        for v in args.variants.split(","):
-            cfg = load_config(f"ablation/{v.strip()}.yaml", list(args.set))
+        for v, cfg in variants:
             r = track_at_truth(seq, cfg, built["map"], device, args.frames)
             mo = r["motion"]
             num = lambda key, digits, mo=mo: "–" if mo.get(key) is None else f"{mo[key]:.{digits}f}"
