@@ -9,7 +9,8 @@
 # Environment: SEQUENCES (default living_harsh office_harsh), VARIANTS (default A0,A1,A2-map,A2,A5-map),
 # SEEDS (default 0,1,2), FINAL_REFINE (final refinement steps, default 20), JOBS (default 16), BUDGET_MIN
 # (minutes after which no run starts and running ones stop, resumable; default 6), DEVICE (default cuda),
-# SUITE (a folder that already holds the sequences: no simulation). Writes $OUT/results.md, $OUT/runs.tgz
+# SUITE (a folder that already holds the sequences: no simulation), EXTRA_SETS (space-separated KEY=VALUE
+# overrides after the settings above, e.g. "mapping.iters=30"). Writes $OUT/results.md, $OUT/runs.tgz
 # (the runs' small files) and $OUT/common_<sequence>.txt (tools/common_frames.py over the finished runs).
 set -uo pipefail
 SEQUENCES=${SEQUENCES:-living_harsh office_harsh}
@@ -24,7 +25,7 @@ fi
 sets=()
 for kv in blur.n0=5 tracking.iters=100 keyframes.overlap=0.9 keyframes.translation=0.08 keyframes.min_translation=0.05 \
   keyframes.window=5 mapping.init_iters=60 mapping.iters=5 mapping.densify_every=30 mapping.final_refine_iters=${FINAL_REFINE:-20} \
-  system.downscale=2 system.max_frames=15 system.eval_every=1; do sets+=(--set "$kv"); done
+  system.downscale=2 system.max_frames=15 system.eval_every=1 ${EXTRA_SETS:-}; do sets+=(--set "$kv"); done
 python3 tools/run_suite.py --suite-dir "$suite" --suite-list "$list" --out "$runs" --device "$DEVICE" \
   --jobs "${JOBS:-16}" --budget-min "${BUDGET_MIN:-6}" --results "$OUT/results.md" \
   --variants "${VARIANTS:-A0,A1,A2-map,A2,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" 2>&1 | grep -v Warp | tail -30
