@@ -32,8 +32,17 @@ def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys)
     assert tool.main([str(seq_dir), "--frames", "2", "--variants", "a1:tracking.nope=1", "--device", str(device)]) == 2
     err = capsys.readouterr()
     assert "tracking.nope" in err.err and "map:" not in err.out
-    assert tool.main([str(seq_dir), "--frames", "2", "--iters", "1", "--device", str(device),
-                      "--variants", "a1:tracking.iters=0:blur.motion_model=quadratic"]) == 0
+    ply = tmp_path / "true_map.ply"
+    assert tool.main([str(seq_dir), "--frames", "2", "--iters", "1", "--device", str(device), "--save-map", str(ply),
+                      "--variants", "a1:tracking.iters=0:blur.motion_model=quadratic,a1:tracking.iters=3"]) == 0
     out = capsys.readouterr().out
     assert "a1:tracking.iters=0:blur.motion_model=quadratic: mid pose RMSE" in out
     assert f"per frame cm: {cm:.2f} " in out  # no tracking, zero bend: frame 0 stays at the true exposure poses
+    # the saved map serves a later run unchanged: the same tracker gives the same poses against it
+    assert tool.main([str(seq_dir), "--frames", "2", "--device", str(device), "--map", str(ply),
+                      "--variants", "a1:tracking.iters=3"]) == 0
+    again = capsys.readouterr().out
+    tracked = lambda text: [ln for ln in text.splitlines() if "per frame cm" in ln][-1]
+    assert tracked(again) == tracked(out) and "Gaussians" in again.splitlines()[0]
+    assert tool.main([str(seq_dir), "--frames", "2", "--device", str(device), "--map", str(tmp_path / "no.ply")]) == 2
+    assert "no.ply" in capsys.readouterr().err

@@ -11,6 +11,9 @@ mapping, so a difference between variants is their trackers' alone.
         --set system.downscale=2
     python tools/track_at_truth.py data/harsh/living_shaky --variants a1,a1:blur.motion_model=quadratic ...
 
+``--save-map PLY`` keeps the map built; a later run's ``--map PLY`` tracks against it without building
+it again (on a 2-core CPU the map of 15 frames at 160x120 takes about ten minutes).
+
 docs/results.md section 1 (twentieth session) reports it; the eighteenth and nineteenth sessions'
 tables were made before map_at_truth built an A0 map at the true mid poses (it used the exposure starts).
 """
@@ -29,6 +32,7 @@ from motiongs.data.sequence import read_sequence
 from motiongs.data.tum import Trajectory
 from motiongs.errors import MotionGSError
 from motiongs.eval.exposure_motion import exposure_motion
+from motiongs.gaussians import GaussianMap
 from motiongs.slam.config import load_config
 from motiongs.slam.system import track_only
 from motiongs.warp_bridge import resolve_device
@@ -83,6 +87,10 @@ def main(argv=None) -> int:
     p.add_argument("--iters", type=int, default=100, help="BA iterations after each of the map's keyframes")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override for the map and every tracker (e.g. system.downscale=2)")
+    p.add_argument("--save-map", default=None, metavar="PLY",
+                   help="also write the map built (a 3DGS PLY) for later runs' --map")
+    p.add_argument("--map", default=None, metavar="PLY",
+                   help="track against this map (a --save-map file) instead of building one")
     p.add_argument("--device", default="auto")
     args = p.parse_args(argv)
     try:
@@ -97,11 +105,18 @@ def main(argv=None) -> int:
             variants.append((v.strip(), load_config(f"ablation/{name}.yaml", [*args.set, *overrides])))
         keyframes = ([int(v) for v in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, min(args.frames, len(seq.frames)), 3)))
-        built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], args.iters, log=lambda m: None)
-        print(f"map: {args.map_config} {map_set + args.set}, keyframes {keyframes}, {built['gaussians']} Gaussians, "
-              f"{built['seconds']:.0f} s", flush=True)
+        if args.map:
+            gmap = GaussianMap.load_ply(args.map, device)
+            print(f"map: {args.map}, {len(gmap)} Gaussians", flush=True)
+        else:
+            built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], args.iters, log=lambda m: None)
+            gmap = built["map"]
+            print(f"map: {args.map_config} {map_set + args.set}, keyframes {keyframes}, {built['gaussians']} "
+                  f"Gaussians, {built['seconds']:.0f} s", flush=True)
+            if args.save_map:
+                gmap.save_ply(args.save_map)
         for v, cfg in variants:
-            r = track_at_truth(seq, cfg, built["map"], device, args.frames)
+            r = track_at_truth(seq, cfg, gmap, device, args.frames)
             mo = r["motion"]
             num = lambda key, digits, mo=mo: "–" if mo.get(key) is None else f"{mo[key]:.{digits}f}"
             inside = (f"rotation inside an exposure {num('rot_err_deg_median', 3)} deg off of "
