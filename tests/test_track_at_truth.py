@@ -20,6 +20,8 @@ def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys)
     truth = load_tool("map_at_truth")
     cm, deg = truth.mid_pose_error(seq, 0, [v.double() for v in truth.true_viewmats(seq, 0)])
     assert abs(still["trans_cm"][0] - cm) < 1e-4 and abs(still["rot_deg"][0] - deg) < 1e-3
+    # no bend misses the truth's whole bend, whose rotation is that same offset of the geodesic's midpoint
+    assert still["bend_rot_deg"] == still["true_bend_rot_deg"] and abs(still["true_bend_rot_deg"][0] - deg) < 1e-3
     still = tool.track_at_truth(seq, load_config("ablation/a0.yaml", ["tracking.iters=0"]), built["map"], device, 4)
     assert still["trans_cm"][0] < 1e-4 and still["rot_deg"][0] < 1e-3  # A0: one pose, the true mid pose
     result = tool.track_at_truth(seq, load_config("ablation/a1.yaml", ["tracking.iters=10"]), built["map"], device, 4)
@@ -38,6 +40,7 @@ def test_track_at_truth_localises_against_the_true_map(tmp_path, device, capsys)
     out = capsys.readouterr().out
     assert "a1:tracking.iters=0:blur.motion_model=quadratic: mid pose RMSE" in out
     assert f"per frame cm: {cm:.2f} " in out  # no tracking, zero bend: frame 0 stays at the true exposure poses
+    assert f"per frame bend deg off: {deg:.3f} " in out  # and its bend misses the truth's by the truth's own
     # the saved map serves a later run unchanged: the same tracker gives the same poses against it
     assert tool.main([str(seq_dir), "--frames", "2", "--device", str(device), "--map", str(ply),
                       "--variants", "a1:tracking.iters=3"]) == 0

@@ -45,7 +45,9 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
     """Track frames 0..n_frames-1 against the frozen ``gmap`` with ``cfg``'s tracker, frame 0 from its true
     exposure poses (both at the true mid pose without the blur model). Returns {"trans_cm": [per frame],
     "rot_deg": [...] (mid pose against the true mid pose), "motion": exposure_motion of the estimates,
-    "failures": frames flagged, "seconds"}."""
+    "bend_rot_deg": [per frame] the rotation of the estimated path's bend against the truth's own (camera
+    frame, so no alignment enters; with no bend the truth's whole bend: what eq. 2 leaves out),
+    "true_bend_rot_deg": [per frame] the truth's bend, "failures": frames flagged, "seconds"}."""
     if not 1 <= n_frames <= len(seq.frames):
         raise MotionGSError(f"{seq.root}: --frames must lie in 1..{len(seq.frames)}, not {n_frames}")
     cfg.system.max_frames = n_frames
@@ -53,20 +55,25 @@ def track_at_truth(seq, cfg, gmap, device: torch.device, n_frames: int) -> dict:
     vs, ve = MAP_AT_TRUTH.as_rendered(cfg, seq, 0, *MAP_AT_TRUTH.true_viewmats(seq, 0))
     state = track_only(seq, cfg, gmap, device, first_pose=(vs, ve))
     seconds = time.perf_counter() - t0
-    trans, rot, starts, ends = [], [], [], []
+    trans, rot, starts, ends, bend_err, bend_true = [], [], [], [], [], []
     for i in range(n_frames):
         r = state.records[i]
         pair = [v.detach().double().cpu() for v in (r.viewmat_start, r.viewmat_end)]
         cm, deg = MAP_AT_TRUTH.mid_pose_error(seq, i, pair, None if r.bend is None else r.bend.double().cpu())
         trans.append(cm)
         rot.append(deg)
+        truth = MAP_AT_TRUTH.true_bend(seq, i, *MAP_AT_TRUTH.true_viewmats(seq, i)).double()[3:]
+        est = torch.zeros(3, dtype=torch.float64) if r.bend is None else r.bend.double().cpu()[3:]
+        bend_err.append(float((est - truth).norm()) * 180.0 / np.pi)
+        bend_true.append(float(truth.norm()) * 180.0 / np.pi)
         starts.append(torch.linalg.inv(pair[0]).numpy())
         ends.append(torch.linalg.inv(pair[1]).numpy())
     times = [(seq.frames[i].t_start, seq.frames[i].t_end) for i in range(n_frames)]
     motion = exposure_motion(Trajectory(np.array([t for t, _ in times]), np.stack(starts)),
                              Trajectory(np.array([t for _, t in times]), np.stack(ends)), seq.groundtruth, 1.0)
     failures = [i for i, r in sorted(state.records.items()) if r.failed]
-    return {"trans_cm": trans, "rot_deg": rot, "motion": motion, "failures": failures, "seconds": seconds}
+    return {"trans_cm": trans, "rot_deg": rot, "motion": motion, "bend_rot_deg": bend_err,
+            "true_bend_rot_deg": bend_true, "failures": failures, "seconds": seconds}
 
 
 def rmse(values: list[float]) -> float:
@@ -125,7 +132,11 @@ def main(argv=None) -> int:
             print(f"{v}: mid pose RMSE {rmse(r['trans_cm']):.2f} cm / {rmse(r['rot_deg']):.3f} deg over "
                   f"{args.frames} frames (last {r['trans_cm'][-1]:.2f} cm); {inside}; failures {r['failures']}; "
                   f"{r['seconds']:.0f} s", flush=True)
-            print("  per frame cm: " + " ".join(f"{e:.2f}" for e in r["trans_cm"]), flush=True)
+            print(f"  bend rotation {np.median(r['bend_rot_deg']):.3f} deg off the truth's (median; the truth's own "
+                  f"{np.median(r['true_bend_rot_deg']):.3f})", flush=True)
+            for label, key, digits in (("cm", "trans_cm", 2), ("deg", "rot_deg", 3),
+                                       ("bend deg off", "bend_rot_deg", 3)):
+                print(f"  per frame {label}: " + " ".join(f"{e:.{digits}f}" for e in r[key]), flush=True)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
