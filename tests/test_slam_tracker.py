@@ -119,26 +119,35 @@ def test_pose_rows_count_the_exposure_parameters():
     assert exposure.pose_rows(cfg) == 1 and not exposure.bends(cfg)
 
 
-def test_tracker_finds_the_bend_of_a_curved_exposure(rng, device):
-    """The observation is the exposure integral along a path that bends (its mid pose turned 0.08 rad off
-    the geodesic's midpoint, about 1.6 px here). Started at the true start and end with no bend, the
-    quadratic model finds it (the mid pose to a few mrad) and fits the image far better than eq. 2's
-    geodesic, which cannot bend."""
+def curved_exposure(rng, device, n=9):
+    """A wall seen through an exposure whose path bends: its mid pose turned 0.08 rad about x off the
+    geodesic's midpoint (about 1.6 px here). (K [3, 3], the wall, T_start, T_end [4, 4], the true mid pose
+    [4, 4], the blurred image [H, W, 3])."""
     K, g = intrinsics(device), wall(rng, device)
     T0, T1 = pose([0.0] * 6, device), pose([0.0, 0.0, 0.0, 0.0, 0.15, 0.0], device)
     true_bend = torch.tensor([0.0, 0.0, 0.0, 0.08, 0.0, 0.0])
-    n = 9
-    true_mid = exposure.mid_pose(T0, T1, true_bend)
     poses = exposure.subframe_poses(T0, T1, blur.sample_times(n), true_bend)
     with torch.no_grad():
         target = blur.render_exposures(*g.render_args(), [(poses, blur.sample_times(n), None)], K, W, H)[0][0].image
+    return K, g, T0, T1, exposure.mid_pose(T0, T1, true_bend), target
+
+
+def bend_config(model: str = "quadratic", n: int = 9, iters: int = 200) -> Config:
+    cfg = Config()
+    cfg.method.event_loss = False
+    cfg.blur.n0, cfg.blur.motion_model, cfg.tracking.converge_eps, cfg.tracking.iters = n, model, 1e-6, iters
+    return cfg
+
+
+def test_tracker_finds_the_bend_of_a_curved_exposure(rng, device):
+    """The observation is the exposure integral along a path that bends (`curved_exposure`). Started at
+    the true start and end with no bend, the quadratic model finds it (the mid pose to a few mrad) and
+    fits the image far better than eq. 2's geodesic, which cannot bend."""
+    K, g, T0, T1, true_mid, target = curved_exposure(rng, device)
     results = {}
     for model in ("geodesic", "quadratic"):
-        cfg = Config()
-        cfg.method.event_loss = False
-        cfg.blur.n0, cfg.blur.motion_model, cfg.tracking.converge_eps = n, model, 1e-6
-        cfg.tracking.iters = 200  # the bend converges more slowly than the ends: at 100 some walls stop at 4 mrad
-        res = Tracker(cfg, K, W, H).track(g, target, T0, T1, None, 0.0, 0.01)
+        # 200 iterations: the bend converges more slowly than the ends (at 100 some walls stop at 4 mrad)
+        res = Tracker(bend_config(model), K, W, H).track(g, target, T0, T1, None, 0.0, 0.01)
         mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend)
         results[model] = res, float(lie.so3_log(mid[:3, :3] @ true_mid[:3, :3].T).norm())
     (geo, geo_err), (quad, quad_err) = results["geodesic"], results["quadratic"]
@@ -146,6 +155,27 @@ def test_tracker_finds_the_bend_of_a_curved_exposure(rng, device):
     assert abs(float(quad.bend[3]) - 0.08) < 0.02, quad.bend
     assert quad_err < 0.1 * geo_err and quad_err < 5e-3, (quad_err, geo_err)
     assert quad.loss < 0.25 * geo.loss, (quad.loss, geo.loss)
+
+
+def test_the_bend_waits_for_its_start_iteration_and_shrinks_under_its_prior(rng, device):
+    """tracking.bend_start_iter at or past the iterations: the bend stays zero, so the quadratic model's
+    poses are eq. 2's geodesic tracker's (a zero bend is that path exactly). tracking.bend_prior: the bend
+    the image asks for (`curved_exposure`, 0.08 rad) is pulled towards zero."""
+    K, g, T0, T1, _, target = curved_exposure(rng, device)
+    track = lambda cfg: Tracker(cfg, K, W, H).track(g, target, T0, T1, None, 0.0, 0.01)
+    geo = track(bend_config("geodesic", iters=15))
+    held = bend_config(iters=15)
+    held.tracking.bend_start_iter = 15
+    waited = track(held)
+    assert torch.equal(waited.bend, torch.zeros(6)) and waited.iters == 15
+    for a, b in ((waited.viewmat_start, geo.viewmat_start), (waited.viewmat_end, geo.viewmat_end)):
+        assert torch.allclose(a, b, atol=1e-5), (a - b).abs().max()
+    free = track(bend_config(iters=30))
+    pulled = bend_config(iters=30)
+    pulled.tracking.bend_prior = 10.0
+    shrunk = track(pulled)
+    assert float(free.bend[3]) > 0.02, free.bend  # on its way to 0.08
+    assert abs(float(shrunk.bend[3])) < 0.5 * float(free.bend[3]), (shrunk.bend, free.bend)
 
 
 def test_a_frozen_span_moves_both_exposure_poses_by_the_same_delta(rng, device):

@@ -185,6 +185,14 @@ class TrackingConfig:
     # blurred image has the wide basin, L_LI the sharp one (it rises 2-70x more near the truth):
     # the photometric term moves the prediction first (docs/results.md section 1, twenty-third session)
     event_start_iter: int = 0
+    # blur.motion_model "quadratic" only (not in the paper). The bend joins from this iteration on (0: from
+    # the first): the exposure poses settle first, so that the bend, a fine correction to the motion inside
+    # the exposure, does not take up what a wrong start and end get wrong (docs/results.md section 1,
+    # thirty-fourth session)
+    bend_start_iter: int = 0
+    # and this x |bend|^2 (rotation in rad, translation in m; the bend starts at zero each frame) joins the
+    # tracker's loss: a shrinkage towards eq. 2's geodesic where the image says little (0: none)
+    bend_prior: float = 0.0
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
@@ -450,6 +458,8 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.event_moves in ("all", "poses", "geometry"),
          "mapping.event_moves must be 'all', 'poses' or 'geometry'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
+        (cfg.tracking.bend_start_iter >= 0 and cfg.tracking.bend_prior >= 0.0,
+         "tracking: need bend_start_iter >= 0 and bend_prior >= 0"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),

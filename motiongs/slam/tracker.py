@@ -9,6 +9,8 @@ affine brightness (a, b). Adam with MonoGS' learning rates; stop when the pose u
 ``converge_eps``. The result carries a quality signal for failure detection: the final loss, the inlier
 ratio over the pixels the map covers, and that coverage itself (a pose that drifted off the map sees
 few covered pixels, however well they fit).
+With the bend, ``tracking.bend_start_iter`` = k holds it at zero for the first k iterations and
+``tracking.bend_prior`` pulls it towards zero (both not in the paper; off by default).
 ``tracking.event_moves: span`` keeps L_LI from moving the exposure as a whole: its gradient then
 changes only the motion inside it (a second backward pass; docs/method.md). ``tracking.event_start_iter``
 = k lets L_photo alone move the first k iterations (coarse basin first), L_LI joining after.
@@ -107,6 +109,7 @@ class Tracker:
             return T[0], T[-1], (d[2] if n_rows == 3 else None)
 
         span_only = blur_model and tc.event_moves == "span"
+        prior = tc.bend_prior if n_rows == 3 else 0.0
         lam = self._event_weight()
         uses_event = ctx.events is not None and cfg.loss.event_in_tracking
         converged, done = False, 0
@@ -114,7 +117,11 @@ class Tracker:
             done += 1
             opt.zero_grad(set_to_none=True)
             warmup = it < tc.event_start_iter  # L_photo alone (the event term waits)
-            photo, event, _, _ = self._terms(gmap, poses(), ab, image, mask, ctx, with_event=not warmup)
+            bend_waits = n_rows == 3 and it < tc.bend_start_iter  # the exposure poses alone move
+            pose = poses()
+            photo, event, _, _ = self._terms(gmap, pose, ab, image, mask, ctx, with_event=not warmup)
+            if prior > 0.0:  # (the bend is its own delta: it starts at zero each frame)
+                photo = photo + prior * pose[2].square().sum()
             if event is None or not span_only:
                 (photo if event is None else photo + lam * event).backward()
             else:  # L_LI moves only the motion inside the exposure; the photometric term places it
@@ -123,12 +130,15 @@ class Tracker:
                 for p, g in ((rho, g_rho), (omega, g_omega)):
                     g = exposure.without_common_motion(g, cfg)
                     p.grad = g if p.grad is None else p.grad + g
+            if bend_waits:  # a zero gradient leaves Adam's moments, and so the bend, at zero
+                for p in (rho, omega):
+                    p.grad[2] = 0.0
             with torch.no_grad():
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
                 step = deltas() - before  # [R, 6], of the poses (and the bend) whatever the parameters
-            events_pending = warmup and uses_event  # a zero step while L_LI waits is no convergence
-            if not events_pending and (step[:2].mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
+            pending = (warmup and uses_event) or bend_waits  # a zero step while a part waits is no convergence
+            if not pending and (step[:2].mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
 
