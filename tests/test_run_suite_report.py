@@ -66,6 +66,8 @@ def test_every_row_has_a_config_that_loads():
     assert load_config(*tool.VARIANTS["A5-geometry"]).mapping.event_moves == "geometry"
     assert load_config(*tool.VARIANTS["A1-bend"]).blur.motion_model == "quadratic"
     assert not load_config(*tool.VARIANTS["A5-map-bend"]).loss.event_in_tracking
+    late = load_config(*tool.VARIANTS["A5-map-bend-late"])
+    assert late.tracking.bend_start_iter == 50 and late.blur.motion_model == "quadratic"
 
 
 def test_a_run_without_psnr_says_why(tmp_path):

@@ -79,6 +79,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A1-bend": ("ablation/a1.yaml", ["blur.motion_model=quadratic"]),
     "A5-bend": ("ablation/a5.yaml", ["blur.motion_model=quadratic"]),
     "A5-map-bend": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic"]),
+    # ... with the bend held at zero for the first half of the tracker's iterations (the exposure poses
+    # settle first: against the true map the free bend took a wrong curve on 5 of 12 frames, the late one
+    # on 1 of 8; section 1, thirty-fourth session)
+    "A1-bend-late": ("ablation/a1.yaml", ["blur.motion_model=quadratic", "tracking.bend_start_iter=50"]),
+    "A5-map-bend-late": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
+                                              "tracking.bend_start_iter=50"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -95,7 +101,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-gain": "A2, L_LI at a fitted threshold", "A5-gain": "A5, L_LI at a fitted threshold",
           "A2-late": "A2, L_LI from tracking iteration 50", "A5-late": "A5, L_LI from tracking iteration 50",
           "A1-bend": "A1, exposure path bent by a third pose", "A5-bend": "A5, exposure path bent by a third pose",
-          "A5-map-bend": "A5-map, exposure path bent by a third pose"}
+          "A5-map-bend": "A5-map, exposure path bent by a third pose",
+          "A1-bend-late": "A1-bend, the bend from tracking iteration 50",
+          "A5-map-bend-late": "A5-map-bend, the bend from tracking iteration 50"}
 REPO = Path(__file__).resolve().parents[1]
 
 
