@@ -232,15 +232,35 @@ def test_tracker_flags_failure_when_the_map_covers_little_of_the_frame(rng, devi
 def test_constant_velocity_prediction(device):
     Ta, Tb = pose([0, 0, 0, 0, 0, 0], device), pose([0.1, 0, 0, 0, 0.05, 0], device)
     # two frames at mid times 0.005 and 0.105, no blur model: the next mid pose continues the motion
-    s, e = predict([(Ta, Ta, 0.0, 0.01), (Tb, Tb, 0.1, 0.11)], 0.2, 0.21, blur_model=False)
+    s, e = predict([(Ta, Ta, 0.0, 0.01, None), (Tb, Tb, 0.1, 0.11, None)], 0.2, 0.21, blur_model=False)
     torch.testing.assert_close(s, pose([0.2, 0, 0, 0, 0.1, 0], device) @ lie.se3_inverse(pose([0.1, 0, 0, 0, 0.05, 0],
                                                                                               device)) @ Tb,
                                atol=1e-5, rtol=1e-5)
     assert torch.equal(s, e)
     # one frame with the blur model: its own exposure motion is extrapolated
-    s, e = predict([(Ta, Tb, 0.0, 0.1)], 0.1, 0.2, blur_model=True)
+    s, e = predict([(Ta, Tb, 0.0, 0.1, None)], 0.1, 0.2, blur_model=True)
     torch.testing.assert_close(s, Tb, atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(e, Tb @ Tb, atol=1e-5, rtol=1e-5)
+
+
+def test_prediction_follows_the_bent_mid_poses(device, rng):
+    """On a bent path the frame's pose estimate is its bent mid pose: the velocity comes from those. Two
+    frames whose (start, end) are off a constant-velocity truth but whose bends put their mid poses on
+    it: the prediction lands on the truth, and ignoring the bends (eq. 2's midpoints) does not."""
+    xi = torch.randn(6, generator=rng) * torch.tensor([0.3, 0.3, 0.3, 0.5, 0.5, 0.5])  # [6] per second
+    V0 = lie.se3_exp(0.3 * torch.randn(6, generator=rng))
+    truth = lambda t: lie.se3_exp(t * xi) @ V0
+    prev = []
+    for ts in (0.0, 0.1):
+        te = ts + 0.02
+        vs, ve = (lie.se3_exp(0.02 * torch.randn(6, generator=rng)) @ truth(t) for t in (ts, te))
+        bend = lie.se3_log(truth(0.5 * (ts + te)) @ lie.se3_inverse(exposure.mid_pose(vs, ve)))  # [6]
+        prev.append((vs.to(device), ve.to(device), ts, te, bend.to(device)))
+    s, e = predict(prev, 0.2, 0.22, blur_model=True)
+    torch.testing.assert_close(s.cpu(), truth(0.2), atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(e.cpu(), truth(0.22), atol=1e-4, rtol=1e-4)
+    flat, _ = predict([p[:4] + (None,) for p in prev], 0.2, 0.22, blur_model=True)
+    assert (lie.se3_log(flat.cpu() @ lie.se3_inverse(truth(0.2)))).norm() > 5e-3  # 1.7e-2 the least of 500 seeds
 
 
 def test_information_mask_drops_dark_and_flat(device):

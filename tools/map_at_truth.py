@@ -129,7 +129,7 @@ def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
     if start == "mid":
         return mid, mid
     f = seq.frames[i]
-    prev = [(*true_viewmats(seq, j), seq.frames[j].t_start, seq.frames[j].t_end) for j in (i - 2, i - 1)]
+    prev = [(*true_viewmats(seq, j), seq.frames[j].t_start, seq.frames[j].t_end, None) for j in (i - 2, i - 1)]
     ps, pe = predict(prev, f.t_start, f.t_end, blur_model=True)
     half = 0.5 * lie.se3_log(pe @ lie.se3_inverse(ps))  # [6] half the predicted span, left twist
     return lie.se3_exp(-half) @ mid, lie.se3_exp(half) @ mid

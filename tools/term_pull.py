@@ -118,7 +118,7 @@ def pull(run: Path, frames: list[int], device: str = "cpu", overrides: tuple[str
             raise MotionGSError(f"{run / START_NAME}: frame {i} needs two frames before it "
                                 f"(2..{len(starts.t) - 1} of the run's {len(starts.t)})")
         f = seq.frames[i]
-        prev = [(viewmat(starts.c2w[j]), viewmat(ends.c2w[j]), seq.frames[j].t_start, seq.frames[j].t_end)
+        prev = [(viewmat(starts.c2w[j]), viewmat(ends.c2w[j]), seq.frames[j].t_start, seq.frames[j].t_end, None)
                 for j in (i - 2, i - 1)]
         ps, pe = predict(prev, f.t_start, f.t_end, True)
         pred_mid = exposure.mid_pose(ps, pe)

@@ -186,7 +186,7 @@ class SLAM:
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
-        prev = [(r.viewmat_start, r.viewmat_end, self.seq.frames[j].t_start, self.seq.frames[j].t_end)
+        prev = [(r.viewmat_start, r.viewmat_end, self.seq.frames[j].t_start, self.seq.frames[j].t_end, r.bend)
                 for j, r in sorted(self.state.records.items())[-2:]]
         blur_model = self.cfg.method.blur_model
         if self.cfg.tracking.constant_velocity:

@@ -46,19 +46,20 @@ class TrackResult:
     bend: torch.Tensor | None = None  # [6] the path's bend (blur.motion_model "quadratic"), else None
 
 
-def predict(prev: list[tuple[torch.Tensor, torch.Tensor, float, float]], t_start: float, t_end: float,
-            blur_model: bool) -> tuple[torch.Tensor, torch.Tensor]:
+def predict(prev: list[tuple[torch.Tensor, torch.Tensor, float, float, torch.Tensor | None]], t_start: float,
+            t_end: float, blur_model: bool) -> tuple[torch.Tensor, torch.Tensor]:
     """Constant-velocity prediction of (T_start, T_end) from the last two tracked frames.
 
-    ``prev`` holds (viewmat_start [4, 4], viewmat_end [4, 4], t_start, t_end) of earlier frames, oldest
-    first. The velocity is the left twist between the last two mid-exposure poses per second, so
-    V(t) = Exp((t - t_b) xi) V_b; with one frame it is that frame's own intra-exposure motion (blur
-    model), or zero."""
-    vs, ve, ts, te = prev[-1]
-    vb, tb = exposure.mid_pose(vs, ve), 0.5 * (ts + te)
+    ``prev`` holds (viewmat_start [4, 4], viewmat_end [4, 4], t_start, t_end, bend [6] or None) of
+    earlier frames, oldest first. The velocity is the left twist between the last two mid-exposure poses
+    per second (`exposure.mid_pose`: on a bent path its bent mid pose, the frame's estimate of where the
+    camera was), so V(t) = Exp((t - t_b) xi) V_b; with one frame it is that frame's own intra-exposure
+    motion (blur model), or zero."""
+    vs, ve, ts, te, bend = prev[-1]
+    vb, tb = exposure.mid_pose(vs, ve, bend), 0.5 * (ts + te)
     if len(prev) >= 2:
-        ps, pe, pts, pte = prev[-2]
-        va, ta = exposure.mid_pose(ps, pe), 0.5 * (pts + pte)
+        ps, pe, pts, pte, pbend = prev[-2]
+        va, ta = exposure.mid_pose(ps, pe, pbend), 0.5 * (pts + pte)
     elif blur_model and te > ts:
         va, ta, vb, tb = vs, ts, ve, te
     else:
