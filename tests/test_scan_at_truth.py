@@ -12,17 +12,23 @@ def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, c
     same exposure on every axis; a shift changes the loss; a frame outside the sequence is named."""
     seq_dir, seq, built = true_pose_map(tmp_path, device)
     tool, gmap = load_tool("scan_at_truth"), built["map"]
-    shifts = (-0.01, 0.0, 0.01)
-    (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
-    assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z"}
+    shifts, turns = (-0.01, 0.0, 0.01), (-0.02, 0.0, 0.02)
+    (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts, turns)
+    assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z", "rx", "ry", "rz"}
     cells = [c for axis in row["axes"].values() for c in axis]
-    assert [c[0] for c in row["axes"]["x"]] == list(shifts)
+    assert [c[0] for c in row["axes"]["x"]] == list(shifts) and [c[0] for c in row["axes"]["rz"]] == list(turns)
     assert all(math.isfinite(c[1]) and c[1] > 0 and c[2] is not None and math.isfinite(c[2]) for c in cells)
     at_zero = {(axis[1][1], axis[1][2]) for axis in row["axes"].values()}
     assert len(at_zero) == 1  # the unshifted exposure, whichever axis
-    assert row["axes"]["x"][0][1] != row["axes"]["x"][1][1]
+    assert row["axes"]["x"][0][1] != row["axes"]["x"][1][1] and row["axes"]["ry"][0][1] != row["axes"]["ry"][1][1]
     (plain,) = tool.scan(seq, load_config("ablation/a1.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
     assert all(c[2] is None for axis in plain["axes"].values() for c in axis)
+    gmap.save_ply(tmp_path / "map.ply")  # --map: the saved map, no map built; every axis printed
+    assert tool.main([str(seq_dir), "--frames", "1", "--map", str(tmp_path / "map.ply"), "--device", str(device),
+                      "--set", "blur.n0=3"]) == 0
+    printed = capsys.readouterr().out
+    assert "frame 1:" in printed and all(f"  {a}: L_photo lowest at" in printed for a in tool.AXES), printed
+    assert "deg" in printed.split("  rx:")[1].splitlines()[0] and "L_LI at" in printed
     assert tool.main([str(seq_dir), "--frames", "7", "--iters", "1", "--device", str(device),
                       "--set", "mapping.final_refine_iters=0"]) == 1
     assert "frame 7 outside 0..3" in capsys.readouterr().err

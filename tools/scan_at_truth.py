@@ -2,10 +2,12 @@
 simulate`, a map is built at the true poses from the sharp frames (`tools/map_at_truth.py`: A0,
 seeded from the true depth), frozen, and for each frame given both terms of the tracker's loss (eq. 10,
 the variant's config) are evaluated with the true exposure shifted as a whole along the camera's own
-x, y and z axes (a common left delta of both exposure poses, metres). A term whose minimum lies at 0
-is unbiased there; how much it rises over the scan is how sharply it localises.
+x, y and z axes, and turned about them (rx, ry, rz): a common left delta of both exposure poses,
+metres and radians. A term whose minimum lies at 0 is unbiased there; how much it rises over the
+scan is how sharply it localises.
 
     python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
+    python tools/scan_at_truth.py data/harsh/living_shaky --frames 1,2 --map true_map.ply ...  # a saved map
 
 docs/results.md section 1 (twenty-third session) reports it.
 """
@@ -22,6 +24,7 @@ import torch
 from motiongs import lie
 from motiongs.data.sequence import read_sequence
 from motiongs.errors import MotionGSError
+from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
@@ -32,11 +35,13 @@ sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a siblin
 import map_at_truth as MAP_AT_TRUTH  # noqa: E402
 
 SHIFTS_M = (-0.02, -0.01, -0.005, 0.0, 0.005, 0.01, 0.02)
+TURNS_RAD = (-0.035, -0.0175, -0.0087, 0.0, 0.0087, 0.0175, 0.035)  # 0.5, 1 and 2 degrees each way
+AXES = ("x", "y", "z", "rx", "ry", "rz")  # the delta's rows: (rho, omega), camera frame
 
 
-def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M) -> list[dict]:
-    """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)]}}
-    at the frozen map ``gmap`` (a GaussianMap in the world frame, metric)."""
+def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M, turns=TURNS_RAD) -> list[dict]:
+    """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)],
+    "rx"|"ry"|"rz": [(turn rad, ...)]}} at the frozen map ``gmap`` (a GaussianMap in the world frame, metric)."""
     slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
     tracker = Tracker(cfg, slam.K, slam.width, slam.height)
     cached = exposure.CachedArgs(gmap.detached())
@@ -50,9 +55,9 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         image, events = slam.image(i), slam.events(i)
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
         axes = {}
-        for a, name in enumerate("xyz"):
+        for a, name in enumerate(AXES):
             cells = []
-            for s in shifts:
+            for s in (shifts if a < 3 else turns):
                 delta = torch.zeros(2, 6)
                 delta[:, a] = float(s)
                 shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
@@ -66,12 +71,20 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
     return rows
 
 
+def lowest_at(axis: str, cells: list[tuple], values: list[float]) -> str:
+    """Where ``values`` (one per cell of ``axis``) is least: millimetres, or degrees on a turn axis."""
+    step = cells[int(np.argmin(values))][0]
+    return f"{step * 1000:+.0f} mm" if len(axis) == 1 else f"{np.degrees(step):+.1f} deg"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sequence", type=Path, help="a sequence written by `motiongs simulate` (sharp frames, depth)")
     p.add_argument("--frames", default="8,14", help="frames to scan, comma-separated")
     p.add_argument("--keyframes", default="", help="the true-pose map's keyframes (default: every 4th frame)")
     p.add_argument("--iters", type=int, default=60, help="window BA iterations per keyframe of that map")
+    p.add_argument("--map", default=None, metavar="PLY",
+                   help="scan at this map (tools/track_at_truth.py --save-map) instead of building one")
     p.add_argument("--config", default="ablation/a2.yaml", help="the tracker whose loss is scanned")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="config overrides for the map and the scanned loss alike, e.g. system.downscale=2")
@@ -83,22 +96,26 @@ def main(argv=None) -> int:
         frames = [int(x) for x in args.frames.split(",")]
         keyframes = ([int(x) for x in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, len(seq.frames), 4)))
-        map_cfg = load_config("ablation/a0.yaml", [*args.overrides, *MAP_AT_TRUTH.AT_TRUTH, "system.input=sharp"])
-        built = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], iters=args.iters,
-                                          log=lambda m: print(m, file=sys.stderr))
-        rows = scan(seq, load_config(args.config, args.overrides), built["map"], device, frames)
+        cfg = load_config(args.config, args.overrides)
+        if args.map:
+            gmap = GaussianMap.load_ply(args.map, device)
+        else:
+            map_cfg = load_config("ablation/a0.yaml", [*args.overrides, *MAP_AT_TRUTH.AT_TRUTH, "system.input=sharp"])
+            gmap = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], iters=args.iters,
+                                             log=lambda m: print(m, file=sys.stderr))["map"]
+        rows = scan(seq, cfg, gmap, device, frames)
     except (MotionGSError, OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     for r in rows:
         print(f"frame {r['frame']}:")
         for name, cells in r["axes"].items():
-            shifts = [c[0] for c in cells]
-            line = f"  {name}: L_photo lowest at {shifts[int(np.argmin([c[1] for c in cells]))] * 1000:+.0f} mm"
+            at = lambda values, name=name, cells=cells: lowest_at(name, cells, values)
+            line = f"  {name}: L_photo lowest at {at([c[1] for c in cells])}"
             line += f" (rise {max(c[1] for c in cells) - min(c[1] for c in cells):.4f})"
             if cells[0][2] is not None:
                 ev = [c[2] for c in cells]
-                line += f", lambda L_LI at {shifts[int(np.argmin(ev))] * 1000:+.0f} mm (rise {max(ev) - min(ev):.4f})"
+                line += f", lambda L_LI at {at(ev)} (rise {max(ev) - min(ev):.4f})"
             print(line)
     return 0
 
