@@ -12,15 +12,16 @@ def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, c
     same exposure on every axis; a shift changes the loss; a frame outside the sequence is named."""
     seq_dir, seq, built = true_pose_map(tmp_path, device)
     tool, gmap = load_tool("scan_at_truth"), built["map"]
-    shifts, turns = (-0.01, 0.0, 0.01), (-0.02, 0.0, 0.02)
-    (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts, turns)
-    assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z", "rx", "ry", "rz"}
+    shifts, turns, spans = (-0.01, 0.0, 0.01), (-0.02, 0.0, 0.02), (0.5, 1.0, 2.0)
+    (row,) = tool.scan(seq, load_config("ablation/a2.yaml", ["blur.n0=3"]), gmap, device, [1], shifts, turns, spans)
+    assert row["frame"] == 1 and set(row["axes"]) == {"x", "y", "z", "rx", "ry", "rz", "span"}
     cells = [c for axis in row["axes"].values() for c in axis]
     assert [c[0] for c in row["axes"]["x"]] == list(shifts) and [c[0] for c in row["axes"]["rz"]] == list(turns)
     assert all(math.isfinite(c[1]) and c[1] > 0 and c[2] is not None and math.isfinite(c[2]) for c in cells)
-    at_zero = {(axis[1][1], axis[1][2]) for axis in row["axes"].values()}
-    assert len(at_zero) == 1  # the unshifted exposure, whichever axis
+    zero = row["axes"]["x"][1]  # the unshifted exposure, whichever axis (the span's 1 rebuilt from its twist)
+    assert all(math.isclose(axis[1][k], zero[k], rel_tol=1e-5) for axis in row["axes"].values() for k in (1, 2))
     assert row["axes"]["x"][0][1] != row["axes"]["x"][1][1] and row["axes"]["ry"][0][1] != row["axes"]["ry"][1][1]
+    assert row["axes"]["span"][0][1] != row["axes"]["span"][1][1]
     (plain,) = tool.scan(seq, load_config("ablation/a1.yaml", ["blur.n0=3"]), gmap, device, [1], shifts)
     assert all(c[2] is None for axis in plain["axes"].values() for c in axis)
     gmap.save_ply(tmp_path / "map.ply")  # --map: the saved map, no map built; every axis printed

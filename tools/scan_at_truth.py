@@ -3,8 +3,9 @@ simulate`, a map is built at the true poses from the sharp frames (`tools/map_at
 seeded from the true depth), frozen, and for each frame given both terms of the tracker's loss (eq. 10,
 the variant's config) are evaluated with the true exposure shifted as a whole along the camera's own
 x, y and z axes, and turned about them (rx, ry, rz): a common left delta of both exposure poses,
-metres and radians. A term whose minimum lies at 0 is unbiased there; how much it rises over the
-scan is how sharply it localises.
+metres and radians; and with the motion inside the exposure scaled about its geodesic midpoint
+(span: 0 is no motion, 1 the truth's). A term whose minimum lies at 0 (span: 1) is unbiased there;
+how much it rises over the scan is how sharply it localises.
 
     python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
     python tools/scan_at_truth.py data/harsh/living_shaky --frames 1,2 --map true_map.ply ...  # a saved map
@@ -36,12 +37,15 @@ import map_at_truth as MAP_AT_TRUTH  # noqa: E402
 
 SHIFTS_M = (-0.02, -0.01, -0.005, 0.0, 0.005, 0.01, 0.02)
 TURNS_RAD = (-0.035, -0.0175, -0.0087, 0.0, 0.0087, 0.0175, 0.035)  # 0.5, 1 and 2 degrees each way
-AXES = ("x", "y", "z", "rx", "ry", "rz")  # the delta's rows: (rho, omega), camera frame
+SPAN_SCALES = (0.0, 0.5, 0.8, 1.0, 1.25, 1.6, 2.0)
+AXES = ("x", "y", "z", "rx", "ry", "rz", "span")  # the delta's rows (rho, omega), camera frame; the span
 
 
-def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M, turns=TURNS_RAD) -> list[dict]:
+def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M, turns=TURNS_RAD,
+         spans=SPAN_SCALES) -> list[dict]:
     """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)],
-    "rx"|"ry"|"rz": [(turn rad, ...)]}} at the frozen map ``gmap`` (a GaussianMap in the world frame, metric)."""
+    "rx"|"ry"|"rz": [(turn rad, ...)], "span": [(scale, ...)]}} at the frozen map ``gmap`` (a GaussianMap in
+    the world frame, metric)."""
     slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
     tracker = Tracker(cfg, slam.K, slam.width, slam.height)
     cached = exposure.CachedArgs(gmap.detached())
@@ -54,13 +58,19 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         vs, ve = MAP_AT_TRUTH.as_rendered(cfg, seq, i, *MAP_AT_TRUTH.true_viewmats(seq, i))
         image, events = slam.image(i), slam.events(i)
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
+        inside = lie.se3_log(ve @ lie.se3_inverse(vs))  # [6] the exposure's motion, a left twist
+        mid = lie.se3_exp(0.5 * inside) @ vs
         axes = {}
         for a, name in enumerate(AXES):
             cells = []
-            for s in (shifts if a < 3 else turns):
-                delta = torch.zeros(2, 6)
-                delta[:, a] = float(s)
-                shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
+            for s in (shifts if a < 3 else turns if a < 6 else spans):
+                if name == "span":
+                    half = lie.se3_exp(torch.stack([-0.5 * s * inside, 0.5 * s * inside]))  # [2, 4, 4]
+                    shifted = half @ mid
+                else:
+                    delta = torch.zeros(2, 6)
+                    delta[:, a] = float(s)
+                    shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
                 with torch.no_grad():
                     photo, event, _, _ = tracker._terms(cached, (shifted[0], shifted[1], None),
                                                         torch.zeros(2, device=device), image, mask, ctx)
@@ -72,8 +82,11 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
 
 
 def lowest_at(axis: str, cells: list[tuple], values: list[float]) -> str:
-    """Where ``values`` (one per cell of ``axis``) is least: millimetres, or degrees on a turn axis."""
+    """Where ``values`` (one per cell of ``axis``) is least: millimetres, degrees on a turn axis, the scale
+    of the span."""
     step = cells[int(np.argmin(values))][0]
+    if axis == "span":
+        return f"x{step:.2f}"
     return f"{step * 1000:+.0f} mm" if len(axis) == 1 else f"{np.degrees(step):+.1f} deg"
 
 
