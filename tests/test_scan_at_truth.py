@@ -30,6 +30,11 @@ def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, c
     printed = capsys.readouterr().out
     assert "frame 1:" in printed and all(f"  {a}: L_photo lowest at" in printed for a in tool.AXES), printed
     assert "deg" in printed.split("  rx:")[1].splitlines()[0] and "L_LI at" in printed
+    assert tool.main([str(seq_dir), "--frames", "1", "--map", str(tmp_path / "map.ply"), "--true-bend"]) == 1
+    assert "--true-bend needs the bent path" in capsys.readouterr().err
+    quad = load_config("ablation/a2.yaml", ["blur.n0=3", "blur.motion_model=quadratic"])
+    (bent,) = tool.scan(seq, quad, gmap, device, [1], shifts, turns, spans, true_bend=True)
+    assert bent["axes"]["span"][1][1] != row["axes"]["span"][1][1]  # the path through the true mid pose
     assert tool.main([str(seq_dir), "--frames", "7", "--iters", "1", "--device", str(device),
                       "--set", "mapping.final_refine_iters=0"]) == 1
     assert "frame 7 outside 0..3" in capsys.readouterr().err

@@ -5,7 +5,9 @@ the variant's config) are evaluated with the true exposure shifted as a whole al
 x, y and z axes, and turned about them (rx, ry, rz): a common left delta of both exposure poses,
 metres and radians; and with the motion inside the exposure scaled about its geodesic midpoint
 (span: 0 is no motion, 1 the truth's). A term whose minimum lies at 0 (span: 1) is unbiased there;
-how much it rises over the scan is how sharply it localises.
+how much it rises over the scan is how sharply it localises. With ``--true-bend`` (and
+blur.motion_model quadratic) the path is bent through the true mid-exposure pose, the bend carried
+along unchanged: the terms of the right path model rather than eq. 2's geodesic.
 
     python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
     python tools/scan_at_truth.py data/harsh/living_shaky --frames 1,2 --map true_map.ply ...  # a saved map
@@ -42,10 +44,11 @@ AXES = ("x", "y", "z", "rx", "ry", "rz", "span")  # the delta's rows (rho, omega
 
 
 def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_M, turns=TURNS_RAD,
-         spans=SPAN_SCALES) -> list[dict]:
+         spans=SPAN_SCALES, true_bend: bool = False) -> list[dict]:
     """Per frame {"frame", "axes": {"x"|"y"|"z": [(shift m, lambda_photo L_photo, lambda_evt L_LI or None)],
     "rx"|"ry"|"rz": [(turn rad, ...)], "span": [(scale, ...)]}} at the frozen map ``gmap`` (a GaussianMap in
-    the world frame, metric)."""
+    the world frame, metric). ``true_bend``: each exposure bent through its true mid pose
+    (`map_at_truth.true_bend`; cfg's blur.motion_model must be quadratic)."""
     slam = SLAM(seq, cfg, device)  # the inputs as a run of cfg sees them (resolution, events)
     tracker = Tracker(cfg, slam.K, slam.width, slam.height)
     cached = exposure.CachedArgs(gmap.detached())
@@ -60,6 +63,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
         inside = lie.se3_log(ve @ lie.se3_inverse(vs))  # [6] the exposure's motion, a left twist
         mid = lie.se3_exp(0.5 * inside) @ vs
+        bend = MAP_AT_TRUTH.true_bend(seq, i, vs, ve) if true_bend else None
         axes = {}
         for a, name in enumerate(AXES):
             cells = []
@@ -72,7 +76,7 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
                     delta[:, a] = float(s)
                     shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
                 with torch.no_grad():
-                    photo, event, _, _ = tracker._terms(cached, (shifted[0], shifted[1], None),
+                    photo, event, _, _ = tracker._terms(cached, (shifted[0], shifted[1], bend),
                                                         torch.zeros(2, device=device), image, mask, ctx)
                 cells.append((float(s), float(photo),
                               None if event is None else lam * float(event)))
@@ -101,6 +105,8 @@ def main(argv=None) -> int:
     p.add_argument("--config", default="ablation/a2.yaml", help="the tracker whose loss is scanned")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="config overrides for the map and the scanned loss alike, e.g. system.downscale=2")
+    p.add_argument("--true-bend", action="store_true",
+                   help="bend each exposure's path through its true mid pose (with blur.motion_model=quadratic)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args(argv)
     try:
@@ -110,13 +116,15 @@ def main(argv=None) -> int:
         keyframes = ([int(x) for x in args.keyframes.split(",")] if args.keyframes
                      else list(range(0, len(seq.frames), 4)))
         cfg = load_config(args.config, args.overrides)
+        if args.true_bend and cfg.blur.motion_model != "quadratic":  # before a map is built
+            raise MotionGSError("--true-bend needs the bent path: --set blur.motion_model=quadratic")
         if args.map:
             gmap = GaussianMap.load_ply(args.map, device)
         else:
             map_cfg = load_config("ablation/a0.yaml", [*args.overrides, *MAP_AT_TRUTH.AT_TRUTH, "system.input=sharp"])
             gmap = MAP_AT_TRUTH.map_at_truth(seq, map_cfg, device, keyframes, [], iters=args.iters,
                                              log=lambda m: print(m, file=sys.stderr))["map"]
-        rows = scan(seq, cfg, gmap, device, frames)
+        rows = scan(seq, cfg, gmap, device, frames, true_bend=args.true_bend)
     except (MotionGSError, OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
