@@ -85,6 +85,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A1-bend-late": ("ablation/a1.yaml", ["blur.motion_model=quadratic", "tracking.bend_start_iter=50"]),
     "A5-map-bend-late": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
                                               "tracking.bend_start_iter=50"]),
+    # ... and L_LI in the tracker joining with the bend (against the true map of living_shaky the best
+    # tracker, where L_LI from the first iteration drifts; section 1, thirty-fifth session)
+    "A2-bend-late": ("ablation/a2.yaml", ["blur.motion_model=quadratic", "tracking.bend_start_iter=50",
+                                          "tracking.event_start_iter=50"]),
+    "A5-bend-late": ("ablation/a5.yaml", ["blur.motion_model=quadratic", "tracking.bend_start_iter=50",
+                                          "tracking.event_start_iter=50"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -103,7 +109,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A1-bend": "A1, exposure path bent by a third pose", "A5-bend": "A5, exposure path bent by a third pose",
           "A5-map-bend": "A5-map, exposure path bent by a third pose",
           "A1-bend-late": "A1-bend, the bend from tracking iteration 50",
-          "A5-map-bend-late": "A5-map-bend, the bend from tracking iteration 50"}
+          "A5-map-bend-late": "A5-map-bend, the bend from tracking iteration 50",
+          "A2-bend-late": "A2-bend, the bend and L_LI from tracking iteration 50",
+          "A5-bend-late": "A5-bend, the bend and L_LI from tracking iteration 50"}
 REPO = Path(__file__).resolve().parents[1]
 
 
