@@ -62,16 +62,15 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         image, events = slam.image(i), slam.events(i)
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
         inside = lie.se3_log(ve @ lie.se3_inverse(vs))  # [6] the exposure's motion, a left twist
-        mid = lie.se3_exp(0.5 * inside) @ vs
+        mid = exposure.mid_pose(vs, ve)
         bend = MAP_AT_TRUTH.true_bend(seq, i, vs, ve) if true_bend else None
         axes = {}
-        for a, name in enumerate(AXES):
+        for a, (name, steps) in enumerate(zip(AXES, (shifts,) * 3 + (turns,) * 3 + (spans,))):
             cells = []
-            for s in (shifts if a < 3 else turns if a < 6 else spans):
-                if name == "span":
-                    half = lie.se3_exp(torch.stack([-0.5 * s * inside, 0.5 * s * inside]))  # [2, 4, 4]
-                    shifted = half @ mid
-                else:
+            for s in steps:
+                if name == "span":  # the motion scaled about the midpoint
+                    shifted = lie.se3_exp(torch.stack([-0.5 * s * inside, 0.5 * s * inside])) @ mid  # [2, 4, 4]
+                else:  # a common left delta on row a of (rho, omega)
                     delta = torch.zeros(2, 6)
                     delta[:, a] = float(s)
                     shifted = lie.apply_delta(torch.stack([vs, ve]), delta)
@@ -91,7 +90,7 @@ def lowest_at(axis: str, cells: list[tuple], values: list[float]) -> str:
     step = cells[int(np.argmin(values))][0]
     if axis == "span":
         return f"x{step:.2f}"
-    return f"{step * 1000:+.0f} mm" if len(axis) == 1 else f"{np.degrees(step):+.1f} deg"
+    return f"{step * 1000:+.0f} mm" if axis in ("x", "y", "z") else f"{np.degrees(step):+.1f} deg"
 
 
 def main(argv=None) -> int:
@@ -131,12 +130,11 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"frame {r['frame']}:")
         for name, cells in r["axes"].items():
-            at = lambda values, name=name, cells=cells: lowest_at(name, cells, values)
-            line = f"  {name}: L_photo lowest at {at([c[1] for c in cells])}"
+            line = f"  {name}: L_photo lowest at {lowest_at(name, cells, [c[1] for c in cells])}"
             line += f" (rise {max(c[1] for c in cells) - min(c[1] for c in cells):.4f})"
             if cells[0][2] is not None:
                 ev = [c[2] for c in cells]
-                line += f", lambda L_LI at {at(ev)} (rise {max(ev) - min(ev):.4f})"
+                line += f", lambda L_LI at {lowest_at(name, cells, ev)} (rise {max(ev) - min(ev):.4f})"
             print(line)
     return 0
 
