@@ -16,7 +16,8 @@ set -uo pipefail
 SEQUENCES=${SEQUENCES:-living_harsh office_harsh}
 DEVICE=${DEVICE:-cuda}
 suite=${SUITE:-/tmp/motiongs-quick} runs=${RUNS:-/tmp/motiongs-quick-runs}
-list=$runs/list.yaml
+# each call its own list: two calls at once that share RUNS must not read each other's sequences
+list=$(mktemp /tmp/motiongs-quick-list.XXXXXX.yaml)
 mkdir -p "$suite" "$runs"
 { echo "sequences:"; for s in $SEQUENCES; do echo "  - $s"; done; } > "$list"
 if [[ -z ${SUITE:-} ]]; then
