@@ -43,11 +43,41 @@ def test_report_shows_pose_refined_psnr_and_asks_only_for_the_missing_eval(tmp_p
     assert not tool.needs_refined_eval(run, args)
     text = tool.report(["seq_a"], args, {})
     row = next(line for line in text.splitlines() if line.startswith("| A0 baseline"))
-    assert "| 20.00 | 23.25 |" in row and "| 2.40 / 1.10 |" in row and "| 0.75 / 0.12 | 1.88 / 0.50 |" in row
+    assert "| 20.00 | – | 23.25 |" in row and "| 2.40 / 1.10 |" in row and "| 0.75 / 0.12 | 1.88 / 0.50 |" in row
     assert "A2, L_LI in mapping only | – | – | – |" in text  # an optional row, not run
     assert "on frames 0, 5, 10, ... less the keyframes" in text  # the protocol's stride ...
     stride = tool.report(["seq_a"], Namespace(**{**vars(args), "set": ["system.eval_every=1"]}), {})
     assert "on frames 0, 1, 2, ... less the keyframes" in stride  # ... or the one the runs were given
+
+
+def test_the_psnr_over_the_blurred_input_is_taken_on_each_run_s_own_frames(tmp_path):
+    """Runs leave their keyframes out of the scoring and may stop early (system.max_frames): the
+    blurred input's row over the whole sequence is then not the same frames."""
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    blurred = {"psnr": 25.0, "per_frame": [{"frame": f, "psnr": 20.0 + f} for f in range(10)]}
+    for k, frames in {0: {1: 23.0, 2: 25.0}, 1: {3: 22.0, 4: 25.0, 9: None}}.items():
+        run = tool.run_dir(tmp_path, "s", "A1", k)
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps({
+            "n_frames": 10, "ate_rmse_cm": 1.0, "psnr": 24.0,
+            "per_frame": [{"frame": f, "psnr": p} for f, p in frames.items()]}))
+    ms = [tool.metrics_of(tool.run_dir(tmp_path, "s", "A1", k)) for k in (0, 1)]
+    assert tool.over_blurred(ms[0], blurred) == 2.5  # (23 - 21 + 25 - 22) / 2
+    assert tool.over_blurred(ms[1], blurred) == 0.0  # (22 - 23 + 25 - 24) / 2; frame 9 unscored
+    assert tool.over_blurred(ms[0], None) is None and tool.over_blurred({}, blurred) is None
+    tool.blurred_rows["s"] = blurred
+    try:
+        args = Namespace(out=tmp_path, variants=["A1"], set=[], max_frames=0, device="cpu", refine_poses=0,
+                         seeds=[0, 1])
+        text = tool.report(["s"], args, {})
+    finally:
+        del tool.blurred_rows["s"]
+    row = next(line for line in text.splitlines() if line.startswith("| A1 blur model only"))
+    assert "| 24.00 ± 0.00 | +1.25 ± 1.77 |" in row
+    assert next(line for line in text.splitlines() if line.startswith("| blurred input")).count("|") == 14
 
 
 def test_every_row_has_a_config_that_loads():

@@ -108,10 +108,10 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-late": "A2, L_LI from tracking iteration 50", "A5-late": "A5, L_LI from tracking iteration 50",
           "A1-bend": "A1, exposure path bent by a third pose", "A5-bend": "A5, exposure path bent by a third pose",
           "A5-map-bend": "A5-map, exposure path bent by a third pose",
-          "A1-bend-late": "A1-bend, the bend from tracking iteration 50",
-          "A5-map-bend-late": "A5-map-bend, the bend from tracking iteration 50",
-          "A2-bend-late": "A2-bend, the bend and L_LI from tracking iteration 50",
-          "A5-bend-late": "A5-bend, the bend and L_LI from tracking iteration 50"}
+          "A1-bend-late": "A1, bent path, the bend from tracking iteration 50",
+          "A5-map-bend-late": "A5-map, bent path, the bend from tracking iteration 50",
+          "A2-bend-late": "A2, bent path, the bend and L_LI from tracking iteration 50",
+          "A5-bend-late": "A5, bent path, the bend and L_LI from tracking iteration 50"}
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -264,6 +264,23 @@ def blur(m: dict) -> str:
     return f"{fmt(em.get('rot_ratio_median'), '.2f')} / {fmt(em.get('trans_ratio_median'), '.2f')}"
 
 
+def over_blurred(m: dict, b: dict | None) -> float | None:
+    """The run's PSNR minus the blurred input's, frame by frame on the run's own eval frames (each row
+    scores other frames: its keyframes are left out), averaged; None without per-frame scores."""
+    blurred = {p["frame"]: p.get("psnr") for p in (b or {}).get("per_frame", [])}
+    diffs = [p["psnr"] - blurred[p["frame"]] for p in m.get("per_frame", [])
+             if p.get("psnr") is not None and blurred.get(p["frame"]) is not None]
+    return sum(diffs) / len(diffs) if diffs else None
+
+
+def mean_sd(vals: list) -> str:
+    """"mean ± sd" of the values that exist ("–" for none, no ± for one)."""
+    v = [x for x in vals if x is not None]
+    if not v:
+        return "–"
+    return f"{sum(v) / len(v):+.2f}" + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
+
+
 def report(names: list[str], args, status: dict) -> str:
     seeds = getattr(args, "seeds", [0])  # a Namespace of an older caller has no seeds
     every = eval_every(args)
@@ -275,7 +292,9 @@ def report(names: list[str], args, status: dict) -> str:
              "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
              f"estimated poses on frames 0, {every}, {2 * every}, ... less the keyframes, "
              "against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
-             "PSNR at that resolution and its ceiling (the ground truth taken there and back). "
+             "PSNR at that resolution and its ceiling (the ground truth taken there and back). `over blurred`: "
+             "the run's PSNR minus the blurred input's on the same frames (the run's eval frames; the blurred "
+             "input's own row scores every frame of the sequence). "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
              "model). `steps / truth`: each frame-to-frame step's length against the truth's, rotation / "
@@ -293,18 +312,19 @@ def report(names: list[str], args, status: dict) -> str:
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
         lines += [f"## {name}", "", "| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
-                  "| PSNR, poses refined [dB] | SSIM | LPIPS | fail | blur / truth | frames/s | status |",
-                  "|---" * 12 + "|"]
+                  "| over blurred [dB] | PSNR, poses refined [dB] | SSIM | LPIPS | fail | blur / truth "
+                  "| frames/s | status |",
+                  "|---" * 13 + "|"]
         b = blurred_rows.get(name)
         if b:
             per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
-            lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | "
+            lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
             ms = [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
-                lines.append(f"| {LABELS[v]} | – | – | – | – | – | – | – | – | – | – | {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} |" + " – |" * 11 + f" {st or 'not run'} |")
                 continue
             m = mean_metrics(ms)
             if len(seeds) > 1:
@@ -321,6 +341,7 @@ def report(names: list[str], args, status: dict) -> str:
                          f"{fmt(rp.get('trans_rmse_cm'), '.2f')} / {fmt(rp.get('rot_rmse_deg'), '.2f')} | "
                          f"{fmt(rp.get('rot_ratio_median'), '.2f')} / {fmt(rp.get('trans_ratio_median'), '.2f')} | "
                          f"{fmt(m.get('psnr'), '.2f')}{_pm(m, 'psnr')}{work(m)} | "
+                         f"{mean_sd([over_blurred(x, b) for x in ms])} | "
                          f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
