@@ -142,3 +142,18 @@ def test_several_seeds_report_their_mean_and_spread(tmp_path):
     row = next(line for line in tool.report(["s"], args, {}).splitlines() if line.startswith("| A0 baseline"))
     assert "| 15.00 ± 3.00 (7.50) |" in row and "| 13.50 ± 0.71 |" in row and "| 2 |" in row
     assert "3 of 4 seeds" in row
+
+
+def test_a_broken_sequence_folder_is_named_and_skipped(tmp_path, capsys):
+    """A sequence folder with meta.yaml but no frames: one line naming the file, the report still written."""
+    tool = _tool()
+    (tmp_path / "suite" / "living_shaky").mkdir(parents=True)
+    (tmp_path / "suite" / "living_shaky" / "meta.yaml").write_text("{}\n")
+    (tmp_path / "list.yaml").write_text("sequences:\n  - living_shaky\n")
+    results = tmp_path / "report.md"
+    assert tool.main(["--suite-dir", str(tmp_path / "suite"), "--suite-list", str(tmp_path / "list.yaml"),
+                      "--out", str(tmp_path / "runs"), "--report-only", "--results", str(results),
+                      "--variants", "A0", "--device", "cpu"]) == 0
+    out = capsys.readouterr().out
+    assert "living_shaky: skipped:" in out and "images.txt" in out
+    assert "A0 baseline" in results.read_text()

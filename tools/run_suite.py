@@ -441,7 +441,11 @@ def main(argv=None) -> int:
         if not (seq / "meta.yaml").is_file():
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
-        blurred_rows[name] = blurred_row(seq, args.out / name, args.device, every)
+        try:
+            blurred_rows[name] = blurred_row(seq, args.out / name, args.device, every)
+        except MotionGSError as e:  # a broken sequence folder: say which, go on with the others
+            print(f"{name}: skipped: {e}")
+            continue
         # seed by seed: a suite stopped early leaves every row of the first seeds
         runs = {(v, k): run_dir(args.out, name, v, k) for k in args.seeds for v in args.variants}
         todo += [(name, seq, v, k, run) for (v, k), run in runs.items()
