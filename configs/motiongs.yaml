@@ -32,6 +32,7 @@ tracking:
   event_start_iter: 0     # > 0: lambda_evt L_LI joins eq. 10 from this iteration (L_photo first)
   bend_start_iter: 0      # blur.motion_model quadratic: the bend joins from this iteration (not in the paper)
   bend_prior: 0.0         # and this x |bend|^2 pulls it towards eq. 2's geodesic (not in the paper)
+  motion_prior: 0.0       # this x |d_end - d_start|^2: the exposure's motion near the prediction's (idem)
 keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and our suite)
   overlap: 0.95
   translation: 0.04

@@ -82,6 +82,8 @@ def test_shipped_defaults_match_dataclasses():
     ("events.li_interp=spline", "li_interp must be one of linear, cubic"),
     ("blur.weights=simpson", "blur.weights must be one of equal, trapezoid"),
     ("events.li_gain_bounds=[2.0,4.0]", "li_gain_bounds"),
+    ("tracking.motion_prior=-1", "motion_prior >= 0"),
+    ("tracking.bend_prior=-0.5", "bend_prior >= 0"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])

@@ -100,6 +100,7 @@ def test_every_row_has_a_config_that_loads():
     assert late.tracking.bend_start_iter == 50 and late.blur.motion_model == "quadratic"
     both = load_config(*tool.VARIANTS["A5-bend-late"])
     assert both.tracking.bend_start_iter == both.tracking.event_start_iter == 50 and both.loss.event_in_tracking
+    assert load_config(*tool.VARIANTS["A5-map-bend-late-motion"]).tracking.motion_prior == 3.0
 
 
 def test_a_run_without_psnr_says_why(tmp_path):

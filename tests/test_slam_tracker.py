@@ -178,6 +178,30 @@ def test_the_bend_waits_for_its_start_iteration_and_shrinks_under_its_prior(rng,
     assert abs(float(shrunk.bend[3])) < 0.5 * float(free.bend[3]), (shrunk.bend, free.bend)
 
 
+def test_the_motion_prior_holds_the_exposure_s_motion_near_the_prediction(rng, device):
+    """tracking.motion_prior: started from a prediction with half the true motion inside the exposure,
+    the tracker lengthens it towards the truth without the prior and stays near the prediction with a
+    strong one."""
+    cfg = Config()
+    cfg.method.event_loss = False
+    cfg.blur.n0, cfg.tracking.iters = 5, 40
+    K, g = intrinsics(device), wall(rng, device)
+    T0, T1 = pose([0.0] * 6, device), pose([0.05, 0.0, 0.0, 0.0, 0.03, 0.0], device)
+    with torch.no_grad():
+        target = blur.render_blurred(*g.render_args(), T0, T1, K, W, H, cfg.blur.n0).image
+    p0, p1 = lie.interpolate(T0, T1, 0.25), lie.interpolate(T0, T1, 0.75)  # the prediction: half the motion
+
+    def motion(res):  # |Log(T_end T_start^-1)|
+        return float(lie.se3_log(res.viewmat_end.double() @ lie.se3_inverse(res.viewmat_start.double())).norm())
+
+    free = Tracker(cfg, K, W, H).track(g, target, p0, p1, None, 0.0, 0.01)
+    cfg.tracking.motion_prior = 100.0
+    held = Tracker(cfg, K, W, H).track(g, target, p0, p1, None, 0.0, 0.01)
+    half = 0.5 * float(lie.se3_log(T1.double() @ lie.se3_inverse(T0.double())).norm())
+    assert motion(free) > 1.4 * half, (motion(free), half)  # the image asks for the whole motion ...
+    assert abs(motion(held) - half) < 0.5 * (motion(free) - half), (motion(held), motion(free), half)  # ... held
+
+
 def test_a_frozen_span_moves_both_exposure_poses_by_the_same_delta(rng, device):
     """mid_span with span_lr_scale 0: the tracker may move the exposure, not change its motion."""
     cfg = Config()

@@ -91,6 +91,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
                                           "tracking.event_start_iter=50"]),
     "A5-bend-late": ("ablation/a5.yaml", ["blur.motion_model=quadratic", "tracking.bend_start_iter=50",
                                           "tracking.event_start_iter=50"]),
+    # the motion inside the exposure held near the constant-velocity prediction's (on office_harsh the
+    # frames tracked against keyframe 0 alone shift where the camera turned; section 1, thirty-sixth
+    # session; the weight as bend_prior's, not tuned)
+    "A1-motion": ("ablation/a1.yaml", ["tracking.motion_prior=3"]),
+    "A5-map-bend-late-motion": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
+                                                     "tracking.bend_start_iter=50", "tracking.motion_prior=3"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -111,7 +117,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A1-bend-late": "A1, bent path, the bend from tracking iteration 50",
           "A5-map-bend-late": "A5-map, bent path, the bend from tracking iteration 50",
           "A2-bend-late": "A2, bent path, the bend and L_LI from tracking iteration 50",
-          "A5-bend-late": "A5, bent path, the bend and L_LI from tracking iteration 50"}
+          "A5-bend-late": "A5, bent path, the bend and L_LI from tracking iteration 50",
+          "A1-motion": "A1, the exposure's motion held near the prediction's",
+          "A5-map-bend-late-motion": "A5-map-bend-late, the exposure's motion held near the prediction's"}
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -193,6 +193,12 @@ class TrackingConfig:
     # and this x |bend|^2 (rotation in rad, translation in m; the bend starts at zero each frame) joins the
     # tracker's loss: a shrinkage towards eq. 2's geodesic where the image says little (0: none)
     bend_prior: float = 0.0
+    # blur model only (not in the paper): this x |delta_end - delta_start|^2 (the left deltas of the two
+    # exposure poses from the tracker's start, the constant-velocity prediction; rad and m) joins the loss:
+    # the motion inside the exposure held near the prediction's, one continuous motion through the blur
+    # and the steps between frames, where the image cannot tell a turn from a shift (0: none;
+    # docs/results.md section 1, thirty-sixth session, office_harsh)
+    motion_prior: float = 0.0
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels
@@ -458,8 +464,8 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.event_moves in ("all", "poses", "geometry"),
          "mapping.event_moves must be 'all', 'poses' or 'geometry'"),
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
-        (cfg.tracking.bend_start_iter >= 0 and cfg.tracking.bend_prior >= 0.0,
-         "tracking: need bend_start_iter >= 0 and bend_prior >= 0"),
+        (cfg.tracking.bend_start_iter >= 0 and cfg.tracking.bend_prior >= 0.0 and cfg.tracking.motion_prior >= 0.0,
+         "tracking: need bend_start_iter >= 0, bend_prior >= 0 and motion_prior >= 0"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),

@@ -11,6 +11,7 @@ ratio over the pixels the map covers, and that coverage itself (a pose that drif
 few covered pixels, however well they fit).
 With the bend, ``tracking.bend_start_iter`` = k holds it at zero for the first k iterations and
 ``tracking.bend_prior`` pulls it towards zero (both not in the paper; off by default).
+``tracking.motion_prior`` pulls the motion inside the exposure towards the prediction's (idem).
 ``tracking.event_moves: span`` keeps L_LI from moving the exposure as a whole: its gradient then
 changes only the motion inside it (a second backward pass; docs/method.md). ``tracking.event_start_iter``
 = k lets L_photo alone move the first k iterations (coarse basin first), L_LI joining after.
@@ -111,6 +112,7 @@ class Tracker:
 
         span_only = blur_model and tc.event_moves == "span"
         prior = tc.bend_prior if n_rows == 3 else 0.0
+        motion_prior = tc.motion_prior if blur_model else 0.0
         lam = self._event_weight()
         uses_event = ctx.events is not None and cfg.loss.event_in_tracking
         converged, done = False, 0
@@ -123,6 +125,9 @@ class Tracker:
             photo, event, _, _ = self._terms(gmap, pose, ab, image, mask, ctx, with_event=not warmup)
             if prior > 0.0:  # (the bend is its own delta: it starts at zero each frame)
                 photo = photo + prior * pose[2].square().sum()
+            if motion_prior > 0.0:  # T_end T_start^-1 against the prediction's, to first order in the deltas
+                d = deltas()
+                photo = photo + motion_prior * (d[1] - d[0]).square().sum()
             if event is None or not span_only:
                 (photo if event is None else photo + lam * event).backward()
             else:  # L_LI moves only the motion inside the exposure; the photometric term places it
