@@ -18,6 +18,7 @@ DEVICE=${DEVICE:-cuda}
 suite=${SUITE:-/tmp/motiongs-quick} runs=${RUNS:-/tmp/motiongs-quick-runs}
 # each call its own list: two calls at once that share RUNS must not read each other's sequences
 list=$(mktemp /tmp/motiongs-quick-list.XXXXXX.yaml)
+trap 'rm -f "$list"' EXIT
 mkdir -p "$suite" "$runs"
 { echo "sequences:"; for s in $SEQUENCES; do echo "  - $s"; done; } > "$list"
 if [[ -z ${SUITE:-} ]]; then
