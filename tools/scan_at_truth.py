@@ -61,15 +61,13 @@ def scan(seq, cfg, gmap, device: torch.device, frames: list[int], shifts=SHIFTS_
         vs, ve = MAP_AT_TRUTH.as_rendered(cfg, seq, i, *MAP_AT_TRUTH.true_viewmats(seq, i))
         image, events = slam.image(i), slam.events(i)
         ctx, mask = tracker.frame_inputs(cached, vs, ve, image, events, f.t_start, f.t_end)
-        inside = lie.se3_log(ve @ lie.se3_inverse(vs))  # [6] the exposure's motion, a left twist
-        mid = exposure.mid_pose(vs, ve)
         bend = MAP_AT_TRUTH.true_bend(seq, i, vs, ve) if true_bend else None
         axes = {}
         for a, (name, steps) in enumerate(zip(AXES, (shifts,) * 3 + (turns,) * 3 + (spans,))):
             cells = []
             for s in steps:
-                if name == "span":  # the motion scaled about the midpoint
-                    shifted = lie.se3_exp(torch.stack([-0.5 * s * inside, 0.5 * s * inside])) @ mid  # [2, 4, 4]
+                if name == "span":  # the motion scaled about the midpoint: eq. 2's geodesic at (1 -+ s) / 2
+                    shifted = lie.interpolate(vs, ve, torch.tensor([0.5 * (1 - s), 0.5 * (1 + s)]))  # [2, 4, 4]
                 else:  # a common left delta on row a of (rho, omega)
                     delta = torch.zeros(2, 6)
                     delta[:, a] = float(s)

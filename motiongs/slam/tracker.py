@@ -105,8 +105,7 @@ class Tracker:
             params = torch.cat([rho, omega], -1)
             return exposure.exposure_deltas(params, cfg) if blur_model else params
 
-        def poses():  # (T_start, T_end, bend [6] or None)
-            d = deltas()
+        def poses(d):  # (T_start, T_end, bend [6] or None) of the deltas d [R, 6]
             T = lie.apply_delta(init, d[:len(init)])  # [P, 4, 4]
             return T[0], T[-1], (d[2] if n_rows == 3 else None)
 
@@ -121,12 +120,12 @@ class Tracker:
             opt.zero_grad(set_to_none=True)
             warmup = it < tc.event_start_iter  # L_photo alone (the event term waits)
             bend_waits = n_rows == 3 and it < tc.bend_start_iter  # the exposure poses alone move
-            pose = poses()
+            d = deltas()
+            pose = poses(d)
             photo, event, _, _ = self._terms(gmap, pose, ab, image, mask, ctx, with_event=not warmup)
             if prior > 0.0:  # (the bend is its own delta: it starts at zero each frame)
                 photo = photo + prior * pose[2].square().sum()
             if motion_prior > 0.0:  # T_end T_start^-1 against the prediction's, to first order in the deltas
-                d = deltas()
                 photo = photo + motion_prior * (d[1] - d[0]).square().sum()
             if event is None or not span_only:
                 (photo if event is None else photo + lam * event).backward()
@@ -149,7 +148,7 @@ class Tracker:
                 break
 
         with torch.no_grad():
-            vs, ve, bend = pose = poses()
+            vs, ve, bend = pose = poses(deltas())
             total, result, residual = self._loss(gmap, pose, ab, image, mask, ctx)
             seen = mask * (result.alpha[..., 0] > tc.visible_alpha).float()
             inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
