@@ -35,5 +35,7 @@ tar czf "$OUT/runs.tgz" -C "$runs" --exclude=renders --exclude='*.ply' --exclude
 for s in $SEQUENCES; do
   finished=()
   for m in "$runs/$s"/*/metrics.json; do [[ -f $m ]] && finished+=("$(dirname "$m")"); done
-  (( ${#finished[@]} )) && timeout 90 python3 tools/common_frames.py "${finished[@]}" --device "$DEVICE" > "$OUT/common_$s.txt" 2>&1
+  if (( ${#finished[@]} )); then
+    timeout 90 python3 tools/common_frames.py "${finished[@]}" --device "$DEVICE" > "$OUT/common_$s.txt" 2>&1
+  fi
 done

@@ -97,6 +97,13 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A1-motion": ("ablation/a1.yaml", ["tracking.motion_prior=3"]),
     "A5-map-bend-late-motion": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
                                                      "tracking.bend_start_iter=50", "tracking.motion_prior=3"]),
+    # a keyframe at the latest every third frame (keyframes.max_frame_gap, not in the paper): on office_harsh
+    # the second keyframe came at frame 9-12 and the frames before it, tracked against keyframe 0's map
+    # alone, shifted where the camera turned (section 1, thirty-sixth session)
+    "A0-gap": ("ablation/a0.yaml", ["keyframes.max_frame_gap=3"]),
+    "A1-gap": ("ablation/a1.yaml", ["keyframes.max_frame_gap=3"]),
+    "A5-map-bend-late-gap": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
+                                                  "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -119,7 +126,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-bend-late": "A2, bent path, the bend and L_LI from tracking iteration 50",
           "A5-bend-late": "A5, bent path, the bend and L_LI from tracking iteration 50",
           "A1-motion": "A1, the exposure's motion held near the prediction's",
-          "A5-map-bend-late-motion": "A5-map-bend-late, the exposure's motion held near the prediction's"}
+          "A5-map-bend-late-motion": "A5-map-bend-late, the exposure's motion held near the prediction's",
+          "A0-gap": "A0, a keyframe at least every third frame", "A1-gap": "A1, a keyframe at least every third frame",
+          "A5-map-bend-late-gap": "A5-map-bend-late, a keyframe at least every third frame"}
 REPO = Path(__file__).resolve().parents[1]
 
 

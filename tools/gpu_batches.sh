@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Several tools/gpu_quick.sh batches at once in one lent-GPU call, each with its own sequences, rows,
+# seeds and overrides (gpu_quick.sh runs one set of rows on every sequence it is given). Run through
+# tools/gpu_session.sh, which installs Warp and the project:
+#
+#   BATCHES='office|office_harsh|A0,A1|0,1|mapping.iters=30;living|living_shaky living_harsh|A0|0|' \
+#     bash tools/gpu_session.sh 'bash tools/gpu_batches.sh'
+#
+# BATCHES: ';'-separated batches NAME|SEQUENCES|VARIANTS|SEEDS|EXTRA_SETS (sequences and extra sets
+# space-separated). The sequences are simulated once into SUITE (default /tmp/motiongs-quick; those already
+# there are kept, so a later call on the same warm machine simulates nothing). Each batch runs in
+# RUNS_ROOT/NAME (default /tmp/motiongs-quick-runs/NAME; the maps stay there for `motiongs eval
+# --refine-poses` in a later call). What gpu_quick.sh writes for each batch comes back packed, as the
+# lent machine returns at most 8 files: $OUT/batches.tgz (NAME/results.md, NAME/runs.tgz,
+# NAME/common_<sequence>.txt, NAME/batch.log) and each report again as $OUT/NAME.md. JOBS (default 16)
+# is shared out evenly; FINAL_REFINE, BUDGET_MIN and DEVICE pass through to gpu_quick.sh.
+set -uo pipefail
+: "${BATCHES:?set BATCHES (see the header)}"
+export DEVICE=${DEVICE:-cuda}
+suite=${SUITE:-/tmp/motiongs-quick} runs_root=${RUNS_ROOT:-/tmp/motiongs-quick-runs}
+IFS=';' read -ra batches <<< "$BATCHES"
+jobs=$(( ${JOBS:-16} / ${#batches[@]} )); (( jobs >= 1 )) || jobs=1
+
+missing=()
+for b in "${batches[@]}"; do
+  IFS='|' read -r _ seqs _ _ _ <<< "$b"
+  for s in $seqs; do
+    [[ -f $suite/$s/meta.yaml || " ${missing[*]} " == *" $s "* ]] || missing+=("$s")
+  done
+done
+if (( ${#missing[@]} )); then
+  list=$(mktemp /tmp/motiongs-batches-list.XXXXXX.yaml)
+  { echo "sequences:"; for s in "${missing[@]}"; do echo "  - $s"; done; } > "$list"
+  python3 -m motiongs.cli simulate "$suite" --suite --suite-list "$list" --device "$DEVICE" --frames 30 --time 2>&1 | tail -4
+  rm -f "$list"
+fi
+
+out=$(mktemp -d /tmp/motiongs-batches-out.XXXXXX)
+pids=()
+for b in "${batches[@]}"; do
+  IFS='|' read -r name seqs variants seeds extra <<< "$b"
+  mkdir -p "$out/$name"
+  OUT=$out/$name SUITE=$suite RUNS=$runs_root/$name SEQUENCES=$seqs VARIANTS=$variants SEEDS=$seeds \
+    EXTRA_SETS=$extra JOBS=$jobs bash "$(dirname "$0")/gpu_quick.sh" > "$out/$name/batch.log" 2>&1 &
+  pids+=($!)
+done
+rc=0
+for p in "${pids[@]}"; do wait "$p" || rc=1; done
+tar czf "$OUT/batches.tgz" -C "$out" .
+for b in "${batches[@]}"; do
+  IFS='|' read -r name _ <<< "$b"
+  cp "$out/$name/results.md" "$OUT/$name.md" 2>/dev/null
+  echo "--- $name"; tail -12 "$out/$name/batch.log"
+done
+rm -rf "$out"
+exit $rc
