@@ -104,6 +104,9 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A1-gap": ("ablation/a1.yaml", ["keyframes.max_frame_gap=3"]),
     "A5-map-bend-late-gap": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
                                                   "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3"]),
+    "A5-map-bend-late-gap-motion": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
+                                                         "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3",
+                                                         "tracking.motion_prior=3"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -128,7 +131,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A1-motion": "A1, the exposure's motion held near the prediction's",
           "A5-map-bend-late-motion": "A5-map-bend-late, the exposure's motion held near the prediction's",
           "A0-gap": "A0, a keyframe at least every third frame", "A1-gap": "A1, a keyframe at least every third frame",
-          "A5-map-bend-late-gap": "A5-map-bend-late, a keyframe at least every third frame"}
+          "A5-map-bend-late-gap": "A5-map-bend-late, a keyframe at least every third frame",
+          "A5-map-bend-late-gap-motion": "A5-map-bend-late-gap, the exposure's motion held near the prediction's"}
 REPO = Path(__file__).resolve().parents[1]
 
 
