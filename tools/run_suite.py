@@ -307,7 +307,8 @@ def report(names: list[str], args, status: dict) -> str:
     every = eval_every(args)
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
-             f"device: **{getattr(args, 'card', None) or card_name(args.device)}**. Sequences: `motiongs simulate --suite` "
+             f"device: **{getattr(args, 'card', None) or card_name(args.device)}**. "
+             "Sequences: `motiongs simulate --suite` "
              "(configs/benchmark/). ATE: RMSE in cm after Sim(3) alignment on keyframes (all frames in "
              "brackets); RPE: the TUM relative pose error between consecutive frames, translation / rotation "
              "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
