@@ -49,8 +49,12 @@ for p in "${pids[@]}"; do wait "$p" || rc=1; done
 tar czf "$OUT/batches.tgz" -C "$out" .
 for b in "${batches[@]}"; do
   IFS='|' read -r name _ <<< "$b"
-  cp "$out/$name/results.md" "$OUT/$name.md" 2>/dev/null
   echo "--- $name"; tail -12 "$out/$name/batch.log"
+  if [[ -f $out/$name/results.md ]]; then
+    cp "$out/$name/results.md" "$OUT/$name.md"
+  else
+    echo "batch $name wrote no report (its batch.log is in batches.tgz)"; rc=1
+  fi
 done
 rm -rf "$out"
 exit $rc

@@ -1,0 +1,53 @@
+"""tools/gpu_batches.sh: several gpu_quick.sh batches in one lent-GPU call, packed into the few files
+the machine returns. Run here with no time budget (no SLAM run starts), so only the plumbing is tested:
+each batch gets its own rows and overrides, and everything comes back in batches.tgz plus one report
+per batch."""
+
+import os
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(tmp_path: Path, batches: str | None) -> subprocess.CompletedProcess:
+    # gpu_quick.sh calls `python3`: make it this interpreter, whichever environment the tests run in
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir(exist_ok=True)
+    (bin_dir / "python3").write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')  # a link would lose a venv
+    (bin_dir / "python3").chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", OUT=str(tmp_path / "out"),
+               SUITE=str(tmp_path / "suite"), RUNS_ROOT=str(tmp_path / "runs"), BUDGET_MIN="0", DEVICE="cpu")
+    env.pop("BATCHES", None)
+    if batches is not None:
+        env["BATCHES"] = batches
+    (tmp_path / "out").mkdir(exist_ok=True)
+    return subprocess.run(["bash", str(REPO / "tools" / "gpu_batches.sh")], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_batches_run_apart_and_come_back_packed(tmp_path):
+    # suite names whose folders exist (nothing to simulate) but hold no frames
+    for name in ("office_harsh", "living_shaky"):
+        (tmp_path / "suite" / name).mkdir(parents=True)
+        (tmp_path / "suite" / name / "meta.yaml").write_text("{}\n")
+    result = _run(tmp_path, "one|office_harsh|A0|0|;two|office_harsh living_shaky|A0,A1-gap|0,1|mapping.iters=30")
+    assert result.returncode == 0, result.stdout + result.stderr
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["batches.tgz", "one.md", "two.md"]
+    with tarfile.open(out / "batches.tgz") as tar:
+        members = {m.name.lstrip("./") for m in tar.getmembers()}
+    for batch in ("one", "two"):
+        assert {f"{batch}/results.md", f"{batch}/runs.tgz", f"{batch}/batch.log"} <= members
+    one, two = (out / "one.md").read_text(), (out / "two.md").read_text()
+    assert "mapping.iters=30" in two and "mapping.iters=30" not in one  # each batch its own overrides
+    assert "## living_shaky" not in one and "A1, a keyframe" in two and "A1, a keyframe" not in one
+    assert "living_shaky: skipped" in result.stdout and "--- two" in result.stdout
+    assert (tmp_path / "runs" / "one").is_dir() and (tmp_path / "runs" / "two").is_dir()
+
+
+def test_no_batches_is_a_clear_error(tmp_path):
+    result = _run(tmp_path, None)
+    assert result.returncode != 0 and "BATCHES" in result.stderr
