@@ -97,6 +97,7 @@ def test_every_row_has_a_config_that_loads():
     assert load_config(*tool.VARIANTS["A1-bend"]).blur.motion_model == "quadratic"
     assert not load_config(*tool.VARIANTS["A5-map-bend"]).loss.event_in_tracking
     assert load_config(*tool.VARIANTS["A5-map-bend-late-gap"]).keyframes.max_frame_gap == 3
+    assert load_config(*tool.VARIANTS["A5-map-bend-late-gap-retrack"]).tracking.final_retrack
     late = load_config(*tool.VARIANTS["A5-map-bend-late"])
     assert late.tracking.bend_start_iter == 50 and late.blur.motion_model == "quadratic"
     both = load_config(*tool.VARIANTS["A5-bend-late"])

@@ -146,3 +146,49 @@ def test_the_trajectory_reads_a_bent_exposure_at_its_own_mid_pose(rng):
     geodesic_mid = lie.se3_inverse(exposure.mid_pose(vs, ve)).double()
     bent = torch.from_numpy(frame_c2w(FrameRecord(vs, ve, torch.zeros(2), bend=bend), frame))
     assert (bent - geodesic_mid).abs().max() > 1e-3
+
+
+def test_final_retrack_tracks_non_keyframes_again_and_keeps_only_gains(tmp_path, device):
+    """tracking.final_retrack: after the final refinement each non-keyframe is tracked again against the
+    final map from its own poses (and bend); it keeps new poses only where they lower its loss there.
+    Keyframes and the map are untouched; the rest of the run is the same as without it (sequential
+    mode is deterministic)."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    base = [*TINY, "blur.motion_model=quadratic", "system.checkpoint_every=0"]
+    plain = SLAM(seq, load_config("a2", base), device)
+    plain.run()
+    again = SLAM(seq, load_config("a2", [*base, "tracking.final_retrack=true"]), device)
+    again.run()
+    assert plain.state.keyframes == again.state.keyframes
+    for name, value in plain.mapper.gmap.params.items():
+        torch.testing.assert_close(again.mapper.gmap.params[name], value)
+    final, moved = again.mapper.snapshot(), 0
+    for i, old in plain.state.records.items():
+        new = again.state.records[i]
+        if old.keyframe:
+            torch.testing.assert_close(new.viewmat_end, old.viewmat_end)
+            continue
+        if torch.equal(new.viewmat_end, old.viewmat_end):
+            continue
+        moved += 1
+        f, image, events = seq.frames[i], again.image(i), again.events(i)
+        # the frame's tracking loss on the final map at each record's poses
+        loss = [again.tracker.track(final, image, r.viewmat_start, r.viewmat_end, events, f.t_start, f.t_end,
+                                    r.brightness, init_bend=r.bend, iters=0).loss for r in (new, old)]
+        assert loss[0] < loss[1]
+    assert moved > 0  # the map moved after these frames were tracked: tracking again finds a better fit
+    assert len(again.state.retracked) == moved and plain.state.retracked is None
+
+
+def test_zero_tracking_iterations_score_the_initial_poses_and_bend(tmp_path, device):
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=2, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a1", [*TINY, "blur.motion_model=quadratic"]), device)
+    slam.run()
+    rec, f = slam.state.records[1], seq.frames[1]
+    bend = torch.tensor([1e-3, -2e-3, 0.0, 2e-3, 0.0, -1e-3])
+    res = slam.tracker.track(slam.mapper.snapshot(), slam.image(1), rec.viewmat_start, rec.viewmat_end, None,
+                             f.t_start, f.t_end, rec.brightness, init_bend=bend, iters=0)
+    assert res.iters == 0
+    torch.testing.assert_close(res.viewmat_start, rec.viewmat_start)
+    torch.testing.assert_close(res.viewmat_end, rec.viewmat_end)
+    torch.testing.assert_close(res.bend.cpu(), bend)

@@ -107,6 +107,14 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A5-map-bend-late-gap-motion": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
                                                          "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3",
                                                          "tracking.motion_prior=3"]),
+    # every non-keyframe tracked again against the final map (tracking.final_retrack, not in the paper): with
+    # the scored poses refined on the ground truth the event rows' maps gain 1.7-3.1 dB, A0's 0.7-1.6
+    # (section 1, thirty-seventh session)
+    "A0-gap-retrack": ("ablation/a0.yaml", ["keyframes.max_frame_gap=3", "tracking.final_retrack=true"]),
+    "A1-gap-retrack": ("ablation/a1.yaml", ["keyframes.max_frame_gap=3", "tracking.final_retrack=true"]),
+    "A5-map-bend-late-gap-retrack": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
+                                                          "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3",
+                                                          "tracking.final_retrack=true"]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -132,7 +140,10 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A5-map-bend-late-motion": "A5-map-bend-late, the exposure's motion held near the prediction's",
           "A0-gap": "A0, a keyframe at least every third frame", "A1-gap": "A1, a keyframe at least every third frame",
           "A5-map-bend-late-gap": "A5-map-bend-late, a keyframe at least every third frame",
-          "A5-map-bend-late-gap-motion": "A5-map-bend-late-gap, the exposure's motion held near the prediction's"}
+          "A5-map-bend-late-gap-motion": "A5-map-bend-late-gap, the exposure's motion held near the prediction's",
+          "A0-gap-retrack": "A0-gap, the frames tracked again against the final map",
+          "A1-gap-retrack": "A1-gap, the frames tracked again against the final map",
+          "A5-map-bend-late-gap-retrack": "A5-map-bend-late-gap, the frames tracked again against the final map"}
 REPO = Path(__file__).resolve().parents[1]
 
 

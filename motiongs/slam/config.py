@@ -199,6 +199,12 @@ class TrackingConfig:
     # and the steps between frames, where the image cannot tell a turn from a shift (0: none;
     # docs/results.md section 1, thirty-sixth session, office_harsh)
     motion_prior: float = 0.0
+    # not in the paper: after the final refinement every non-keyframe is tracked again against the final
+    # map, from its own tracked poses, and keeps the new poses where they lower its tracking loss. A
+    # frame's poses are fixed once tracked while the window BA and the final refinement go on moving the
+    # map: refining the scored poses on the ground truth gains the event rows 1.7-3.1 dB, A0 0.7-1.6
+    # (docs/results.md section 1, thirty-seventh session). Uses the frames' own images and events only
+    final_retrack: bool = False
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels

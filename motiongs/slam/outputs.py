@@ -84,6 +84,8 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
         "tracking_coverage_min": float(min(r.coverage for r in records.values())),
         "subframes_mean": float(np.mean([r.n_samples for r in records.values()])),
     }
+    if slam.state.retracked is not None:  # tracking.final_retrack
+        run_metrics["retracked_frames"] = slam.state.retracked
     protocol.write_metrics(run_dir / "metrics.json", run_metrics)
     metrics = dict(run_metrics)
     if evaluate:

@@ -64,6 +64,7 @@ class RunState:
     records: dict[int, FrameRecord] = field(default_factory=dict)
     keyframes: list[int] = field(default_factory=list)  # frame indices
     seconds: float = 0.0
+    retracked: list[int] | None = None  # frames whose poses tracking.final_retrack changed (None: not run)
 
 
 class SLAM:
@@ -146,6 +147,10 @@ class SLAM:
             self.progress.message("final refinement")
         self.mapper.final_refine(cfg.mapping.final_refine_iters)
         self._sync_keyframe_poses()
+        if cfg.tracking.final_retrack:
+            if self.progress is not None:
+                self.progress.message("tracking the frames again against the final map")
+            self.state.retracked = retrack(self, self.mapper.snapshot())
         self.state.seconds = time.perf_counter() - t0
         return self.state
 
@@ -264,6 +269,26 @@ def track_only(seq: Sequence, cfg: Config, gmap: GaussianMap, device: torch.devi
             progress.update(slam, i, n_gaussians=len(frozen))
     slam.mapper.gmap = frozen
     return slam.state
+
+
+def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
+    """Every non-keyframe of ``slam.state`` tracked again against ``gmap`` (the final map; tracking.
+    final_retrack), starting from its own tracked poses and bend; a frame keeps the new poses where they
+    lower its tracking loss against that map (a poor start must not make it worse). Returns the frames
+    whose poses changed."""
+    moved = []
+    for i, rec in sorted(slam.state.records.items()):
+        if rec.keyframe:
+            continue
+        f = slam.seq.frames[i]
+        args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
+                rec.brightness)
+        before = slam.tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
+        after = slam.tracker.track(*args, init_bend=rec.bend)
+        if after.loss < before.loss:
+            slam.state.records[i] = FrameRecord.tracked(after)
+            moved.append(i)
+    return moved
 
 
 class Backend(threading.Thread):

@@ -79,9 +79,13 @@ class Tracker:
 
     def track(self, gmap: GaussianMap, image: torch.Tensor, init_start: torch.Tensor, init_end: torch.Tensor,
               events: EventStream | None, t_start: float, t_end: float,
-              brightness: torch.Tensor | None = None) -> TrackResult:
-        """image [H, W, 3]; init_start, init_end [4, 4]; brightness [2] initial (a, b) or None."""
+              brightness: torch.Tensor | None = None, init_bend: torch.Tensor | None = None,
+              iters: int | None = None) -> TrackResult:
+        """image [H, W, 3]; init_start, init_end [4, 4]; brightness [2] initial (a, b) or None; init_bend [6]
+        the path's initial bend (blur.motion_model "quadratic"; None: zero, as for a newly tracked frame);
+        iters: instead of tracking.iters (0 scores the initial poses)."""
         cfg, tc = self.cfg, self.cfg.tracking
+        n_iters = tc.iters if iters is None else iters
         dev = image.device
         blur_model = cfg.method.blur_model
         init_start, init_end = init_start.detach(), (init_end if blur_model else init_start).detach()
@@ -105,9 +109,12 @@ class Tracker:
             params = torch.cat([rho, omega], -1)
             return exposure.exposure_deltas(params, cfg) if blur_model else params
 
+        bend0 = (init_bend.detach().to(pdev, rho.dtype) if init_bend is not None and n_rows == 3
+                 else torch.zeros(6, device=pdev, dtype=rho.dtype))
+
         def poses(d):  # (T_start, T_end, bend [6] or None) of the deltas d [R, 6]
             T = lie.apply_delta(init, d[:len(init)])  # [P, 4, 4]
-            return T[0], T[-1], (d[2] if n_rows == 3 else None)
+            return T[0], T[-1], (bend0 + d[2] if n_rows == 3 else None)
 
         span_only = blur_model and tc.event_moves == "span"
         prior = tc.bend_prior if n_rows == 3 else 0.0
@@ -115,7 +122,7 @@ class Tracker:
         lam = self._event_weight()
         uses_event = ctx.events is not None and cfg.loss.event_in_tracking
         converged, done = False, 0
-        for it in range(tc.iters):
+        for it in range(n_iters):
             done += 1
             opt.zero_grad(set_to_none=True)
             warmup = it < tc.event_start_iter  # L_photo alone (the event term waits)
