@@ -32,6 +32,10 @@ from pathlib import Path
 from motiongs.errors import MotionGSError
 from motiongs.sim.params import suite_sequences
 
+# override groups the later rows share: A5-map-bend-late's (L_LI in the BA only, the bend from tracking
+# iteration 50), the keyframe gap, the final retrack
+_MAP_BEND_LATE = ["loss.event_in_tracking=false", "blur.motion_model=quadratic", "tracking.bend_start_iter=50"]
+_GAP, _RETRACK = "keyframes.max_frame_gap=3", "tracking.final_retrack=true"
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
     "A1": ("ablation/a1.yaml", []),
@@ -100,21 +104,16 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # a keyframe at the latest every third frame (keyframes.max_frame_gap, not in the paper): on office_harsh
     # the second keyframe came at frame 9-12 and the frames before it, tracked against keyframe 0's map
     # alone, shifted where the camera turned (section 1, thirty-sixth session)
-    "A0-gap": ("ablation/a0.yaml", ["keyframes.max_frame_gap=3"]),
-    "A1-gap": ("ablation/a1.yaml", ["keyframes.max_frame_gap=3"]),
-    "A5-map-bend-late-gap": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
-                                                  "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3"]),
-    "A5-map-bend-late-gap-motion": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
-                                                         "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3",
-                                                         "tracking.motion_prior=3"]),
+    "A0-gap": ("ablation/a0.yaml", [_GAP]),
+    "A1-gap": ("ablation/a1.yaml", [_GAP]),
+    "A5-map-bend-late-gap": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP]),
+    "A5-map-bend-late-gap-motion": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "tracking.motion_prior=3"]),
     # every non-keyframe tracked again against the final map (tracking.final_retrack, not in the paper): with
     # the scored poses refined on the ground truth the event rows' maps gain 1.7-3.1 dB, A0's 0.7-1.6
     # (section 1, thirty-seventh session)
-    "A0-gap-retrack": ("ablation/a0.yaml", ["keyframes.max_frame_gap=3", "tracking.final_retrack=true"]),
-    "A1-gap-retrack": ("ablation/a1.yaml", ["keyframes.max_frame_gap=3", "tracking.final_retrack=true"]),
-    "A5-map-bend-late-gap-retrack": ("ablation/a5.yaml", ["loss.event_in_tracking=false", "blur.motion_model=quadratic",
-                                                          "tracking.bend_start_iter=50", "keyframes.max_frame_gap=3",
-                                                          "tracking.final_retrack=true"]),
+    "A0-gap-retrack": ("ablation/a0.yaml", [_GAP, _RETRACK]),
+    "A1-gap-retrack": ("ablation/a1.yaml", [_GAP, _RETRACK]),
+    "A5-map-bend-late-gap-retrack": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",

@@ -109,12 +109,13 @@ class Tracker:
             params = torch.cat([rho, omega], -1)
             return exposure.exposure_deltas(params, cfg) if blur_model else params
 
-        bend0 = (init_bend.detach().to(pdev, rho.dtype) if init_bend is not None and n_rows == 3
-                 else torch.zeros(6, device=pdev, dtype=rho.dtype))
+        bend0 = init_bend.detach().to(pdev, rho.dtype) if init_bend is not None and n_rows == 3 else None
 
         def poses(d):  # (T_start, T_end, bend [6] or None) of the deltas d [R, 6]
             T = lie.apply_delta(init, d[:len(init)])  # [P, 4, 4]
-            return T[0], T[-1], (bend0 + d[2] if n_rows == 3 else None)
+            if n_rows != 3:
+                return T[0], T[-1], None
+            return T[0], T[-1], (d[2] if bend0 is None else bend0 + d[2])
 
         span_only = blur_model and tc.event_moves == "span"
         prior = tc.bend_prior if n_rows == 3 else 0.0
