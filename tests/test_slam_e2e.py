@@ -79,6 +79,10 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     assert metrics["n_eval_frames"] == len(metrics["eval_frames"])  # a render was saved for each
     assert metrics["n_tracking_failures"] <= 2
     assert metrics["tracking_coverage_min"] > 0.5  # the map covers the frames it tracked
+    per_frame = metrics["tracking_per_frame"]  # one record per frame, keyframes marked as keyframes.txt
+    assert [r["frame"] for r in per_frame] == list(range(len(seq.frames)))
+    assert {r["frame"] for r in per_frame if r["keyframe"]} == keyframes
+    assert min(r["coverage"] for r in per_frame) == metrics["tracking_coverage_min"]
     motion = metrics["exposure_motion"]  # the blur the run estimated, against the truth
     assert motion["n_frames"] == len(seq.frames) and motion["rot_gt_deg_median"] > 0
     if config == "a0":  # one sharp pose per frame: no motion inside the exposure

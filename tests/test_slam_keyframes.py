@@ -39,6 +39,11 @@ def test_keyframe_rules():
     cfg.max_frame_gap = 4
     assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, frames_since=3)
     assert is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, frames_since=4)
+    # min_coverage: a frame the map covers less than that share of is a keyframe; off at 0
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, coverage=0.2)
+    cfg.min_coverage = 0.9
+    assert is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, coverage=0.85)
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, coverage=0.95)
 
 
 def test_rotation_between_viewmats():

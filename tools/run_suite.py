@@ -35,7 +35,7 @@ from motiongs.sim.params import suite_sequences
 # override groups the later rows share: A5-map-bend-late's (L_LI in the BA only, the bend from tracking
 # iteration 50), the keyframe gap, the final retrack
 _MAP_BEND_LATE = ["loss.event_in_tracking=false", "blur.motion_model=quadratic", "tracking.bend_start_iter=50"]
-_GAP, _RETRACK = "keyframes.max_frame_gap=3", "tracking.final_retrack=true"
+_GAP, _RETRACK, _COVER = "keyframes.max_frame_gap=3", "tracking.final_retrack=true", "keyframes.min_coverage=0.9"
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
     "A1": ("ablation/a1.yaml", []),
@@ -114,6 +114,21 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A0-gap-retrack": ("ablation/a0.yaml", [_GAP, _RETRACK]),
     "A1-gap-retrack": ("ablation/a1.yaml", [_GAP, _RETRACK]),
     "A5-map-bend-late-gap-retrack": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK]),
+    # the paper's ladder in the gap form, for its ordering (A1 has no L_LI to keep out of the tracker)
+    "A1-bend-late-gap": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP]),
+    "A2-map-bend-late-gap": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP]),
+    "A3-map-bend-late-gap": ("ablation/a3.yaml", [*_MAP_BEND_LATE, _GAP]),
+    "A4-map-bend-late-gap": ("ablation/a4.yaml", [*_MAP_BEND_LATE, _GAP]),
+    # office_harsh with the gap: A0-gap and A1-gap beat every event row by 3.6 dB; what L_LI in the BA
+    # moves there (section 1, thirty-seventh session)
+    "A5-map-bend-late-gap-bapose": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "mapping.event_moves=poses"]),
+    "A5-map-bend-late-gap-bageo": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "mapping.event_moves=geometry"]),
+    "A5-map-bend-late-gap-evt1": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=1.0"]),
+    # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
+    # the paper), the tracker's signal in place of the fixed gap
+    "A0-cover": ("ablation/a0.yaml", [_COVER]),
+    "A1-cover": ("ablation/a1.yaml", [_COVER]),
+    "A5-map-bend-late-cover": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _COVER]),
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -142,7 +157,17 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A5-map-bend-late-gap-motion": "A5-map-bend-late-gap, the exposure's motion held near the prediction's",
           "A0-gap-retrack": "A0-gap, the frames tracked again against the final map",
           "A1-gap-retrack": "A1-gap, the frames tracked again against the final map",
-          "A5-map-bend-late-gap-retrack": "A5-map-bend-late-gap, the frames tracked again against the final map"}
+          "A5-map-bend-late-gap-retrack": "A5-map-bend-late-gap, the frames tracked again against the final map",
+          "A1-bend-late-gap": "A1-bend-late, a keyframe at least every third frame",
+          "A2-map-bend-late-gap": "A2, L_LI in mapping only, bent path from iteration 50, keyframe gap 3",
+          "A3-map-bend-late-gap": "A3, L_LI in mapping only, bent path from iteration 50, keyframe gap 3",
+          "A4-map-bend-late-gap": "A4, L_LI in mapping only, bent path from iteration 50, keyframe gap 3",
+          "A5-map-bend-late-gap-bapose": "A5-map-bend-late-gap, L_LI moves the BA's poses only",
+          "A5-map-bend-late-gap-bageo": "A5-map-bend-late-gap, L_LI moves no colour",
+          "A5-map-bend-late-gap-evt1": "A5-map-bend-late-gap, lambda_evt 1 in the BA",
+          "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
+          "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
+          "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -232,6 +232,10 @@ class KeyframeConfig:
     # has such a bound). Keeps the map growing when a monocular run's translation scale, which both other
     # clauses read, shrinks (the event rows of docs/results.md section 1, twenty-second session)
     max_frame_gap: int = 0
+    # A frame whose tracked view the map covers less than this share of (TrackResult.coverage: the
+    # informative pixels rendered above tracking.visible_alpha) is a keyframe (0: off, as the paper and
+    # MonoGS). The tracker's own signal that the map is running out, where a fixed gap guesses
+    min_coverage: float = 0.0
     window: int = 10
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
     protect_newest: int = 2  # the newest keyframes are never evicted
@@ -476,6 +480,7 @@ def validate(cfg: Config) -> None:
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),
+        (0.0 <= cfg.keyframes.min_coverage <= 1.0, "keyframes.min_coverage must lie in [0, 1]"),
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),

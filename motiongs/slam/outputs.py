@@ -83,6 +83,10 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
         "tracking_inlier_ratio_min": float(min(r.inlier_ratio for r in records.values())),
         "tracking_coverage_min": float(min(r.coverage for r in records.values())),
         "subframes_mean": float(np.mean([r.n_samples for r in records.values()])),
+        # what the tracker saw per frame: where a run went wrong, and what a keyframe policy would read
+        "tracking_per_frame": [{"frame": i, "loss": r.loss, "inlier_ratio": r.inlier_ratio, "coverage": r.coverage,
+                                "iters": r.iters, "keyframe": r.keyframe, "failed": r.failed}
+                               for i, r in sorted(records.items())],
     }
     if slam.state.retracked is not None:  # tracking.final_retrack
         run_metrics["retracked_frames"] = slam.state.retracked
