@@ -96,6 +96,21 @@ def test_evaluate_run_scores_the_protocol(tiny):
     assert saved["per_frame"][0]["frame"] == 5
 
 
+def test_an_evaluation_without_lpips_keeps_the_earlier_lpips_of_the_same_frames(tiny):
+    seq, run = tiny
+    earlier = {"eval_frames": [5], "lpips": 0.25, "per_frame": [{"frame": 5, "psnr": 1.0, "lpips": 0.25}]}
+    (run / "metrics.json").write_text(json.dumps(earlier))
+    m = evaluate_run(run, seq, use_lpips=False)
+    assert m["lpips"] is None  # not computed this time
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["lpips"] == 0.25 and saved["per_frame"][0]["lpips"] == 0.25
+    assert saved["psnr"] == m["psnr"] and saved["per_frame"][0]["psnr"] == m["per_frame"][0]["psnr"] != 1.0
+    (run / "metrics.json").write_text(json.dumps({**earlier, "eval_frames": [4]}))  # scored on other frames
+    evaluate_run(run, seq, use_lpips=False)
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["lpips"] is None and "lpips" not in saved["per_frame"][0]
+
+
 def test_blurred_input_baseline_scores_the_input_frames(tiny):
     seq, _ = tiny
     m = blurred_input_baseline(seq, KEYFRAMES, use_lpips=L.available())

@@ -317,8 +317,24 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
     metrics["per_frame"] = img.get("per_frame", [])
     metrics["messages"] = messages
     if write:
-        write_metrics(run_dir / "metrics.json", metrics)
+        path = run_dir / "metrics.json"
+        write_metrics(path, metrics if use_lpips else _with_earlier_lpips(path, metrics))
     return metrics
+
+
+def _with_earlier_lpips(path: Path, metrics: dict) -> dict:
+    """An evaluation without LPIPS (--no-lpips) keeps the LPIPS an earlier one wrote for the same
+    frames, so that a quick re-score does not lose it; scored on other frames, it is dropped."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return metrics  # write_metrics names a broken file
+    if not isinstance(old, dict) or old.get("lpips") is None or old.get("eval_frames") != metrics["eval_frames"]:
+        return metrics
+    earlier = {r.get("frame"): r.get("lpips") for r in old.get("per_frame", []) if isinstance(r, dict)}
+    per_frame = [{**r, "lpips": earlier[r["frame"]]} if earlier.get(r["frame"]) is not None else r
+                 for r in metrics["per_frame"]]
+    return {**metrics, "lpips": old["lpips"], "per_frame": per_frame}
 
 
 def write_metrics(path: Path, metrics: dict) -> None:
