@@ -12,15 +12,17 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _run(tmp_path: Path, batches: str | None) -> subprocess.CompletedProcess:
+def _run(tmp_path: Path, batches: str | None, **extra: str) -> subprocess.CompletedProcess:
     # gpu_quick.sh calls `python3`: make it this interpreter, whichever environment the tests run in
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir(exist_ok=True)
     (bin_dir / "python3").write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')  # a link would lose a venv
     (bin_dir / "python3").chmod(0o755)
     env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", OUT=str(tmp_path / "out"),
-               SUITE=str(tmp_path / "suite"), RUNS_ROOT=str(tmp_path / "runs"), BUDGET_MIN="0", DEVICE="cpu")
-    env.pop("BATCHES", None)
+               SUITE=str(tmp_path / "suite"), RUNS_ROOT=str(tmp_path / "runs"), BUDGET_MIN="0", DEVICE="cpu", **extra)
+    for key in ("BATCHES", "REFINE"):  # none from the caller's environment
+        if key not in extra:
+            env.pop(key, None)
     if batches is not None:
         env["BATCHES"] = batches
     (tmp_path / "out").mkdir(exist_ok=True)
@@ -50,4 +52,29 @@ def test_batches_run_apart_and_come_back_packed(tmp_path):
 
 def test_no_batches_is_a_clear_error(tmp_path):
     result = _run(tmp_path, None)
-    assert result.returncode != 0 and "BATCHES" in result.stderr
+    assert result.returncode != 0 and "BATCHES" in result.stderr and "REFINE" in result.stderr
+
+
+def test_refine_scores_kept_maps_and_names_missing_ones(tmp_path, device):
+    import json
+
+    from motiongs.cli import main
+    from motiongs.sim.demo import demo_sequence
+
+    demo_sequence(tmp_path / "suite" / "tiny", frames=11, size=(32, 24), device=str(device))
+    run = tmp_path / "runs" / "b" / "tiny" / "A0"
+    assert main(["map", str(tmp_path / "suite" / "tiny"), "--out", str(run), "--config", "a0", "--device", "cpu",
+                 "--set", "tracking.iters=5", "--set", "mapping.init_iters=20", "--set", "mapping.iters=2",
+                 "--set", "mapping.final_refine_iters=2", "--set", "system.progress=false",
+                 "--set", "keyframes.translation=0.2", "--set", "keyframes.overlap=0.5"]) == 0
+    result = _run(tmp_path, None, REFINE="b/tiny/A0 b/tiny/A1", REFINE_STEPS="2")
+    assert result.returncode != 0, result.stdout + result.stderr  # b/tiny/A1 has no map
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["refined.tgz"]  # no batches, no batches.tgz
+    with tarfile.open(out / "refined.tgz") as tar:
+        files = {Path(m.name).name: m for m in tar.getmembers() if m.isfile()}
+        assert set(files) == {"b_tiny_A0.txt", "b_tiny_A0.metrics.json", "b_tiny_A1.txt"}
+        text = {k: tar.extractfile(v).read().decode() for k, v in files.items()}
+    assert "refined b/tiny/A0: rc 0" in text["b_tiny_A0.txt"]
+    assert json.loads(text["b_tiny_A0.metrics.json"])["pose_refine_iters"] == 2
+    assert "no map to refine" in text["b_tiny_A1.txt"] and "b/tiny/A1/map.ply" in text["b_tiny_A1.txt"]

@@ -14,12 +14,35 @@
 # lent machine returns at most 8 files: $OUT/batches.tgz (NAME/results.md, NAME/runs.tgz,
 # NAME/common_<sequence>.txt, NAME/batch.log) and each report again as $OUT/NAME.md. JOBS (default 16)
 # is shared out evenly; FINAL_REFINE, BUDGET_MIN and DEVICE pass through to gpu_quick.sh.
+#
+# REFINE: space-separated run folders under RUNS_ROOT kept from an earlier call (NAME/SEQUENCE/ROW[.seedK]),
+# scored meanwhile with `motiongs eval RUN --refine-poses REFINE_STEPS (default 100) --no-lpips` against
+# SUITE/SEQUENCE, each under REFINE_TIMEOUT_S (default 480) s: $OUT/refined.tgz holds each run's printed
+# table and metrics.json as refined/NAME_SEQUENCE_ROW.{txt,metrics.json}. BATCHES may be empty then.
 set -uo pipefail
-: "${BATCHES:?set BATCHES (see the header)}"
+BATCHES=${BATCHES:-} REFINE=${REFINE:-}
+if [[ -z $BATCHES && -z $REFINE ]]; then
+  echo "set BATCHES and/or REFINE (see the header of $0)" >&2; exit 2
+fi
 export DEVICE=${DEVICE:-cuda}
 suite=${SUITE:-/tmp/motiongs-quick} runs_root=${RUNS_ROOT:-/tmp/motiongs-quick-runs}
+
+refined=$(mktemp -d /tmp/motiongs-refined.XXXXXX)
+refine_pids=()
+for r in $REFINE; do
+  name=${r//\//_} seq=$(cut -d/ -f2 <<< "$r")
+  if [[ ! -f $runs_root/$r/map.ply ]]; then
+    echo "no map to refine: $runs_root/$r/map.ply not found" | tee "$refined/$name.txt"; continue
+  fi
+  ( timeout "${REFINE_TIMEOUT_S:-480}" python3 -m motiongs.cli eval "$runs_root/$r" --gt "$suite/$seq" \
+      --refine-poses "${REFINE_STEPS:-100}" --no-lpips --device "$DEVICE" > "$refined/$name.txt" 2>&1
+    echo "refined $r: rc $?" | tee -a "$refined/$name.txt"
+    cp "$runs_root/$r/metrics.json" "$refined/$name.metrics.json" ) &
+  refine_pids+=($!)
+done
+
 IFS=';' read -ra batches <<< "$BATCHES"
-jobs=$(( ${JOBS:-16} / ${#batches[@]} )); (( jobs >= 1 )) || jobs=1
+jobs=$(( ${JOBS:-16} / (${#batches[@]} > 0 ? ${#batches[@]} : 1) )); (( jobs >= 1 )) || jobs=1
 
 missing=()
 for b in "${batches[@]}"; do
@@ -46,6 +69,13 @@ for b in "${batches[@]}"; do
 done
 rc=0
 for p in "${pids[@]}"; do wait "$p" || rc=1; done
+for p in "${refine_pids[@]}"; do wait "$p"; done
+if [[ -n $REFINE ]]; then
+  tar czf "$OUT/refined.tgz" -C "$refined" --transform 's,^\.,refined,' .
+  grep -q "no map to refine\|: rc [1-9]" "$refined"/*.txt && rc=1
+fi
+rm -rf "$refined"
+if (( ! ${#batches[@]} )); then rm -rf "$out"; exit $rc; fi
 tar czf "$OUT/batches.tgz" -C "$out" .
 for b in "${batches[@]}"; do
   IFS='|' read -r name _ <<< "$b"
