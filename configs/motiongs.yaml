@@ -34,6 +34,7 @@ tracking:
   bend_prior: 0.0         # and this x |bend|^2 pulls it towards eq. 2's geodesic (not in the paper)
   motion_prior: 0.0       # this x |d_end - d_start|^2: the exposure's motion near the prediction's (idem)
   final_retrack: false    # true: every non-keyframe tracked again against the final map (idem)
+  retrack_event_loss: false  # true: that retrack with lambda_evt L_LI even where event_in_tracking is off
 keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and our suite)
   overlap: 0.95
   translation: 0.04

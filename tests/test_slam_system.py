@@ -180,6 +180,48 @@ def test_final_retrack_tracks_non_keyframes_again_and_keeps_only_gains(tmp_path,
     assert len(again.state.retracked) == moved and plain.state.retracked is None
 
 
+def test_retrack_event_loss_puts_li_into_the_retrack_only(tmp_path, device, monkeypatch):
+    """tracking.retrack_event_loss: the retrack of an A*-map run (L_LI kept out of the first tracking)
+    tracks and scores with lambda_evt L_LI; the first tracking and the map are as without the retrack."""
+    from dataclasses import replace
+
+    from motiongs.slam import system
+    from motiongs.slam.tracker import Tracker
+
+    built = []  # event_in_tracking of every tracker the system builds
+
+    class Recording(Tracker):
+        def __init__(self, cfg, *args):
+            built.append(cfg.loss.event_in_tracking)
+            super().__init__(cfg, *args)
+
+    monkeypatch.setattr(system, "Tracker", Recording)
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    base = [*TINY, "loss.event_in_tracking=false", "system.checkpoint_every=0"]
+    plain = SLAM(seq, load_config("a2", base), device)
+    plain.run()
+    slam = SLAM(seq, load_config("a2", [*base, "tracking.final_retrack=true", "tracking.retrack_event_loss=true"]),
+                device)
+    slam.run()
+    assert built == [False, False, True]  # each run's own tracker without L_LI, the retrack's with it
+    assert slam.state.keyframes == plain.state.keyframes
+    for name, value in plain.mapper.gmap.params.items():
+        torch.testing.assert_close(slam.mapper.gmap.params[name], value)
+    cfg = slam.cfg
+    with_li = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width, slam.height)
+    final = slam.mapper.snapshot()
+    for i, first in plain.state.records.items():
+        new = slam.state.records[i]
+        if i not in slam.state.retracked:
+            torch.testing.assert_close(new.viewmat_end, first.viewmat_end)
+            continue
+        f, image, events = seq.frames[i], slam.image(i), slam.events(i)
+        score = [with_li.track(final, image, r.viewmat_start, r.viewmat_end, events, f.t_start, f.t_end,
+                               r.brightness, iters=0).loss for r in (new, first)]
+        assert score[0] < score[1]  # kept where L_photo + lambda_evt L_LI is lower on the final map
+    assert slam.state.retracked
+
+
 def test_zero_tracking_iterations_score_the_initial_poses_and_bend(tmp_path, device):
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=2, size=(32, 24), device=str(device)))
     slam = SLAM(seq, load_config("a1", [*TINY, "blur.motion_model=quadratic"]), device)

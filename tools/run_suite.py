@@ -36,6 +36,7 @@ from motiongs.sim.params import suite_sequences
 # iteration 50), the keyframe gap, the final retrack
 _MAP_BEND_LATE = ["loss.event_in_tracking=false", "blur.motion_model=quadratic", "tracking.bend_start_iter=50"]
 _GAP, _RETRACK, _COVER = "keyframes.max_frame_gap=3", "tracking.final_retrack=true", "keyframes.min_coverage=0.9"
+_RETRACK_EVT = "tracking.retrack_event_loss=true"
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
     "A1": ("ablation/a1.yaml", []),
@@ -124,6 +125,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A5-map-bend-late-gap-bapose": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "mapping.event_moves=poses"]),
     "A5-map-bend-late-gap-bageo": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "mapping.event_moves=geometry"]),
     "A5-map-bend-late-gap-evt1": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=1.0"]),
+    # next (section 6, thirty-eighth session): the best form with the retrack, with the BA's lambda_evt 1, and
+    # the retrack with L_LI in its tracker (tracking.retrack_event_loss)
+    "A2-map-bend-late-gap-retrack": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK]),
+    "A2-map-bend-late-gap-evt1": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=1.0"]),
+    "A2-map-bend-late-gap-retrack-evt": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT]),
+    "A5-map-bend-late-gap-retrack-evt": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -165,6 +172,10 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A5-map-bend-late-gap-bapose": "A5-map-bend-late-gap, L_LI moves the BA's poses only",
           "A5-map-bend-late-gap-bageo": "A5-map-bend-late-gap, L_LI moves no colour",
           "A5-map-bend-late-gap-evt1": "A5-map-bend-late-gap, lambda_evt 1 in the BA",
+          "A2-map-bend-late-gap-retrack": "A2-map-bend-late-gap, the frames tracked again against the final map",
+          "A2-map-bend-late-gap-evt1": "A2-map-bend-late-gap, lambda_evt 1 in the BA",
+          "A2-map-bend-late-gap-retrack-evt": "A2-map-bend-late-gap, tracked again with L_LI against the final map",
+          "A5-map-bend-late-gap-retrack-evt": "A5-map-bend-late-gap, tracked again with L_LI against the final map",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}

@@ -205,6 +205,11 @@ class TrackingConfig:
     # map: refining the scored poses on the ground truth gains the event rows 1.7-3.1 dB, A0 0.7-1.6
     # (docs/results.md section 1, thirty-seventh session). Uses the frames' own images and events only
     final_retrack: bool = False
+    # the retrack with lambda_evt L_LI in the tracker (eq. 10) where loss.event_in_tracking keeps it out of
+    # the first tracking: L_LI is unbiased on the right path at a sharp map (docs/results.md section 1,
+    # thirty-fifth session), and the final map is the sharpest the run has; the retrack starts from
+    # poses the photometric term already placed
+    retrack_event_loss: bool = False
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels

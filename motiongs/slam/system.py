@@ -11,7 +11,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -275,7 +275,12 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
     """Every non-keyframe of ``slam.state`` tracked again against ``gmap`` (the final map; tracking.
     final_retrack), starting from its own tracked poses and bend; a frame keeps the new poses where they
     lower its tracking loss against that map (a poor start must not make it worse). Returns the frames
-    whose poses changed."""
+    whose poses changed. With tracking.retrack_event_loss the tracker has lambda_evt L_LI in its loss
+    (both scores) where loss.event_in_tracking kept it out of the first tracking."""
+    tracker, cfg = slam.tracker, slam.cfg
+    if cfg.tracking.retrack_event_loss and cfg.method.uses_events and not cfg.loss.event_in_tracking:
+        tracker = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width,
+                          slam.height)
     moved = []
     for i, rec in sorted(slam.state.records.items()):
         if rec.keyframe:
@@ -283,8 +288,8 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
         f = slam.seq.frames[i]
         args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
                 rec.brightness)
-        before = slam.tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
-        after = slam.tracker.track(*args, init_bend=rec.bend)
+        before = tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
+        after = tracker.track(*args, init_bend=rec.bend)
         if after.loss < before.loss:
             slam.state.records[i] = FrameRecord.tracked(after)
             moved.append(i)
