@@ -50,10 +50,16 @@ def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
                  # few keyframes, so that frames 5 and 10 stay evaluation frames
                  "--set", "keyframes.translation=0.2", "--set", "keyframes.overlap=0.5"]) == 0
     capsys.readouterr()
+    # an LPIPS an earlier evaluation wrote (these 32x24 images are below LPIPS's size, so the run has none)
+    earlier = json.loads((run / "metrics.json").read_text())
+    lpips_of_the_run = 0.25
+    (run / "metrics.json").write_text(json.dumps({**earlier, "lpips": lpips_of_the_run}))
     assert main(["eval", str(run), "--refine-poses", "3", "--no-lpips", "--json", "--device", str(device)]) == 0
     m = json.loads(capsys.readouterr().out)
     assert m["pose_refine_iters"] == 3 and 0.0 < m["psnr_pose_refined"] < 100.0 and 0.0 < m["ssim_pose_refined"] <= 1.0
-    assert json.loads((run / "metrics.json").read_text())["psnr_pose_refined"] == m["psnr_pose_refined"]
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["psnr_pose_refined"] == m["psnr_pose_refined"]
+    assert saved["lpips"] == lpips_of_the_run  # the re-score without LPIPS keeps the run's own
 
     # tools/common_frames.py: the frames no run made a keyframe, the map at the estimated poses
     import shutil

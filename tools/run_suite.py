@@ -131,6 +131,14 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-evt1": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=1.0"]),
     "A2-map-bend-late-gap-retrack-evt": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT]),
     "A5-map-bend-late-gap-retrack-evt": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT]),
+    # the BA's (and the L_LI retrack's) weight below the paper's 2: 0.5 was the best of 0.25-2 on the three
+    # harsh sequences, with the retrack above A0-gap in ATE and PSNR (section 1, thirty-ninth session)
+    "A2-map-bend-late-gap-evt05": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.5"]),
+    "A2-map-bend-late-gap-evt025": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.25"]),
+    "A2-map-bend-late-gap-retrack-evt05": ("ablation/a2.yaml",
+                                           [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]),
+    "A5-map-bend-late-gap-retrack-evt05": ("ablation/a5.yaml",
+                                           [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -176,6 +184,10 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-evt1": "A2-map-bend-late-gap, lambda_evt 1 in the BA",
           "A2-map-bend-late-gap-retrack-evt": "A2-map-bend-late-gap, tracked again with L_LI against the final map",
           "A5-map-bend-late-gap-retrack-evt": "A5-map-bend-late-gap, tracked again with L_LI against the final map",
+          "A2-map-bend-late-gap-evt05": "A2-map-bend-late-gap, lambda_evt 0.5",
+          "A2-map-bend-late-gap-evt025": "A2-map-bend-late-gap, lambda_evt 0.25",
+          "A2-map-bend-late-gap-retrack-evt05": "A2-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
+          "A5-map-bend-late-gap-retrack-evt05": "A5-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}

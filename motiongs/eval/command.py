@@ -113,7 +113,8 @@ def run(args: argparse.Namespace) -> int:
         if args.fps:
             metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
             metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
-            write_metrics(run_dir / "metrics.json", metrics)
+            # only the new keys: evaluate_run wrote the rest, with the earlier LPIPS kept under --no-lpips
+            write_metrics(run_dir / "metrics.json", {k: metrics[k] for k in ("render_fps", "render_fps_device")})
         if args.refine_poses > 0:
             from motiongs.eval.pose_refine import PoseRefineConfig, pose_refined_metrics
             from motiongs.eval.protocol import run_downscale
@@ -124,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
                 metrics["messages"].append("pose-refined metrics skipped: no eval frame with a sharp ground truth "
                                            "and a pose")
             metrics.update(refined)
-            write_metrics(run_dir / "metrics.json", metrics)
+            write_metrics(run_dir / "metrics.json", {**refined, "messages": metrics["messages"]})
     if args.json:
         json.dump(metrics, sys.stdout, indent=2)
         sys.stdout.write("\n")
