@@ -1,0 +1,17 @@
+# The best form measured so far (docs/results.md section 1, thirty-ninth session: 40 % less keyframe ATE
+# and +1.0 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
+# on a GPU at 15 frames; not the paper's method: six departures, each a switch of its own, all off in
+# motiongs.yaml). `motiongs map SEQ --config best`; row `A2-map-bend-late-gap-retrack-evt05` of
+# tools/run_suite.py runs the same (tests/test_config.py keeps the two equal).
+inherit_from: ablation/a2.yaml   # A5's kernel modulations cost 0.5-0.7 dB here and moved no ATE
+loss:
+  event_in_tracking: false   # L_LI in the window BA only: in the tracker it over-rotated the exposures
+  lambda_evt: 0.5            # of 0.25, 0.5, 1 and the paper's 2, the best PSNR and ATE here
+blur:
+  motion_model: quadratic    # each exposure's path bent through a mid pose (eq. 2's geodesic: no bend)
+tracking:
+  bend_start_iter: 50        # the bend joins the tracker once L_photo has placed the exposure
+  final_retrack: true        # every non-keyframe tracked again against the final map ...
+  retrack_event_loss: true   # ... with lambda_evt L_LI in that tracker
+keyframes:
+  max_frame_gap: 3           # a keyframe at least every third frame
