@@ -1,6 +1,6 @@
 # The best form measured so far (docs/results.md section 1, thirty-ninth session: 40 % less keyframe ATE
 # and +1.0 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
-# on a GPU at 15 frames; not the paper's method: six departures, each a switch of its own, all off in
+# on a GPU at 15 frames; not the paper's method: seven switches away from it, all at the paper's in
 # motiongs.yaml). `motiongs map SEQ --config best`; row `A2-map-bend-late-gap-retrack-evt05` of
 # tools/run_suite.py runs the same (tests/test_config.py keeps the two equal).
 inherit_from: ablation/a2.yaml   # A5's kernel modulations cost 0.5-0.7 dB here and moved no ATE
