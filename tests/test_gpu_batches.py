@@ -55,6 +55,20 @@ def test_no_batches_is_a_clear_error(tmp_path):
     assert result.returncode != 0 and "BATCHES" in result.stderr and "REFINE" in result.stderr
 
 
+def test_a_bare_machine_is_named_before_anything_runs(tmp_path):
+    # a lent machine given back between calls comes back without Warp: say so, not 20 tracebacks
+    bin_dir = tmp_path / "bare"
+    bin_dir.mkdir()
+    (bin_dir / "python3").write_text("#!/bin/sh\nexit 1\n")  # an interpreter that imports nothing
+    (bin_dir / "python3").chmod(0o755)
+    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", OUT=str(tmp_path),
+               BATCHES="one|office_harsh|A0|0|")
+    result = subprocess.run(["bash", str(REPO / "tools" / "gpu_batches.sh")], cwd=REPO, env=env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 3 and "gpu_session.sh" in result.stderr
+    assert list(tmp_path.iterdir()) == [bin_dir]  # nothing simulated, nothing packed
+
+
 def test_refine_scores_kept_maps_and_names_missing_ones(tmp_path, device):
     import json
 

@@ -19,10 +19,15 @@
 # scored meanwhile with `motiongs eval RUN --refine-poses REFINE_STEPS (default 100) --no-lpips` against
 # SUITE/SEQUENCE, each under REFINE_TIMEOUT_S (default 480) s: $OUT/refined.tgz holds each run's printed
 # table and metrics.json as refined/NAME_SEQUENCE_ROW.{txt,metrics.json}. BATCHES may be empty then.
+# Exit 3 before anything runs where warp or motiongs does not import (a bare machine).
 set -uo pipefail
 BATCHES=${BATCHES:-} REFINE=${REFINE:-}
 if [[ -z $BATCHES && -z $REFINE ]]; then
   echo "set BATCHES and/or REFINE (see the header of $0)" >&2; exit 2
+fi
+if ! python3 -c "import warp, motiongs" 2> /dev/null; then  # a lent machine given back meanwhile is bare
+  echo "warp or motiongs is not importable here: on a fresh lent machine, run through tools/gpu_session.sh" \
+       "(which installs both), or export PYTHONPATH=/tmp/site on the warm one it set up" >&2; exit 3
 fi
 export DEVICE=${DEVICE:-cuda}
 suite=${SUITE:-/tmp/motiongs-quick} runs_root=${RUNS_ROOT:-/tmp/motiongs-quick-runs}

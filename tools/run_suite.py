@@ -37,6 +37,8 @@ from motiongs.sim.params import suite_sequences
 _MAP_BEND_LATE = ["loss.event_in_tracking=false", "blur.motion_model=quadratic", "tracking.bend_start_iter=50"]
 _GAP, _RETRACK, _COVER = "keyframes.max_frame_gap=3", "tracking.final_retrack=true", "keyframes.min_coverage=0.9"
 _RETRACK_EVT = "tracking.retrack_event_loss=true"
+# the best form measured (configs/best.yaml): the above with L_LI in the retrack, at lambda_evt 0.5
+_BEST = [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
     "A1": ("ablation/a1.yaml", []),
@@ -135,10 +137,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # harsh sequences, with the retrack above A0-gap in ATE and PSNR (section 1, thirty-ninth session)
     "A2-map-bend-late-gap-evt05": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.5"]),
     "A2-map-bend-late-gap-evt025": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.25"]),
-    "A2-map-bend-late-gap-retrack-evt05": ("ablation/a2.yaml",
-                                           [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]),
-    "A5-map-bend-late-gap-retrack-evt05": ("ablation/a5.yaml",
-                                           [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]),
+    "A2-map-bend-late-gap-retrack-evt05": ("ablation/a2.yaml", _BEST),  # = configs/best.yaml
+    # the ladder in that form, for the paper's ordering (A1 has no L_LI for the BA or the retrack)
+    "A1-bend-late-gap-retrack": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK]),
+    "A3-map-bend-late-gap-retrack-evt05": ("ablation/a3.yaml", _BEST),
+    "A4-map-bend-late-gap-retrack-evt05": ("ablation/a4.yaml", _BEST),
+    "A5-map-bend-late-gap-retrack-evt05": ("ablation/a5.yaml", _BEST),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -187,6 +191,9 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-evt05": "A2-map-bend-late-gap, lambda_evt 0.5",
           "A2-map-bend-late-gap-evt025": "A2-map-bend-late-gap, lambda_evt 0.25",
           "A2-map-bend-late-gap-retrack-evt05": "A2-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
+          "A1-bend-late-gap-retrack": "A1-bend-late-gap, the frames tracked again against the final map",
+          "A3-map-bend-late-gap-retrack-evt05": "A3-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
+          "A4-map-bend-late-gap-retrack-evt05": "A4-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
           "A5-map-bend-late-gap-retrack-evt05": "A5-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
