@@ -102,3 +102,10 @@ def test_best_config_is_the_suite_row_it_names():
     assert best == load_config(config, overrides)
     assert best != load_config(config)  # the departures are there
     assert best.loss.lambda_evt == 0.5 and not best.loss.event_in_tracking and best.tracking.final_retrack
+
+
+def test_a_late_bend_past_the_last_tracking_iteration_is_named():
+    with pytest.raises(ConfigError, match=r"bend_start_iter \(50\) must be below tracking.iters \(40\)"):
+        load_config("best", ["tracking.iters=40"])
+    assert load_config("best", ["tracking.iters=40", "tracking.bend_start_iter=20"]).tracking.iters == 40
+    assert load_config("a2", ["tracking.iters=40", "tracking.bend_start_iter=50"])  # geodesic: no bend to wait

@@ -481,6 +481,12 @@ def validate(cfg: Config) -> None:
         (cfg.tracking.span_lr_scale >= 0.0, "tracking.span_lr_scale must be >= 0"),
         (cfg.tracking.bend_start_iter >= 0 and cfg.tracking.bend_prior >= 0.0 and cfg.tracking.motion_prior >= 0.0,
          "tracking: need bend_start_iter >= 0, bend_prior >= 0 and motion_prior >= 0"),
+        # a late bend past the last iteration never joins the tracker: with fewer iterations (a quick run)
+        # the bent path would silently be eq. 2's geodesic in tracking
+        (cfg.blur.motion_model != "quadratic" or cfg.tracking.iters == 0
+         or cfg.tracking.bend_start_iter < cfg.tracking.iters,
+         f"tracking.bend_start_iter ({cfg.tracking.bend_start_iter}) must be below tracking.iters "
+         f"({cfg.tracking.iters}) with blur.motion_model quadratic, or the bend never joins the tracker"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
