@@ -111,10 +111,11 @@ def run(args: argparse.Namespace) -> int:
         metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, association=args.association,
                                device=device, use_lpips=not args.no_lpips)
         if args.fps:
-            metrics["render_fps"] = final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device)
-            metrics["render_fps_device"] = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+            fps = {"render_fps": final_map_fps(run_dir, read_sequence(seq_dir, load_events=False), device),
+                   "render_fps_device": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"}
+            metrics.update(fps)
             # only the new keys: evaluate_run wrote the rest, with the earlier LPIPS kept under --no-lpips
-            write_metrics(run_dir / "metrics.json", {k: metrics[k] for k in ("render_fps", "render_fps_device")})
+            write_metrics(run_dir / "metrics.json", fps)
         if args.refine_poses > 0:
             from motiongs.eval.pose_refine import PoseRefineConfig, pose_refined_metrics
             from motiongs.eval.protocol import run_downscale
