@@ -60,6 +60,14 @@ def test_eval_command_adds_pose_refined_metrics(tmp_path, device, capsys):
     saved = json.loads((run / "metrics.json").read_text())
     assert saved["psnr_pose_refined"] == m["psnr_pose_refined"]
     assert saved["lpips"] == lpips_of_the_run  # the re-score without LPIPS keeps the run's own
+    # --fps alike: it adds its two keys and keeps the earlier LPIPS and the pose-refined scores
+    assert main(["eval", str(run), "--fps", "--no-lpips", "--json", "--device", str(device)]) == 0
+    timed = json.loads(capsys.readouterr().out)
+    assert timed["render_fps"] > 0.0 and timed["render_fps_device"] == ("cpu" if device.type == "cpu"
+                                                                       else torch.cuda.get_device_name(device))
+    saved = json.loads((run / "metrics.json").read_text())
+    assert saved["render_fps"] == timed["render_fps"] and saved["lpips"] == lpips_of_the_run
+    assert saved["psnr_pose_refined"] == m["psnr_pose_refined"]
 
     # tools/common_frames.py: the frames no run made a keyframe, the map at the estimated poses
     import shutil
