@@ -77,7 +77,42 @@ def test_the_psnr_over_the_blurred_input_is_taken_on_each_run_s_own_frames(tmp_p
         del tool.blurred_rows["s"]
     row = next(line for line in text.splitlines() if line.startswith("| A1 blur model only"))
     assert "| 24.00 ± 0.00 | +1.25 ± 1.77 |" in row
-    assert next(line for line in text.splitlines() if line.startswith("| blurred input")).count("|") == 14
+    assert next(line for line in text.splitlines() if line.startswith("| blurred input")).count("|") == 15
+
+
+def test_rows_compare_psnr_on_the_frames_every_row_scored(tmp_path):
+    """Each run leaves its own keyframes out of the scoring: the shared-frames column takes every row and
+    seed on the same frames (a run without per-frame scores, an older record, neither has one nor empties it)."""
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    runs = {("A0", 0): {1: 20.0, 2: 22.0, 4: 24.0}, ("A1", 0): {2: 23.0, 3: 25.0, 4: 27.0},
+            ("A1", 1): {2: 21.0, 4: 25.0, 5: 30.0, 6: None}, ("A5", 0): None}
+    for (v, k), frames in runs.items():
+        run = tool.run_dir(tmp_path, "s", v, k)
+        run.mkdir(parents=True)
+        per_frame = {} if frames is None else {"per_frame": [{"frame": f, "psnr": p} for f, p in frames.items()]}
+        (run / "metrics.json").write_text(json.dumps({"n_frames": 7, "ate_rmse_cm": 1.0, "psnr": 24.0, **per_frame}))
+    ms = [tool.metrics_of(tool.run_dir(tmp_path, "s", v, k)) for v, k in runs]
+    assert tool.shared_frames(ms) == [2, 4] and tool.shared_frames([]) == []
+    assert tool.psnr_on(ms[0], [2, 4]) == 23.0 and tool.psnr_on(ms[0], [2, 3]) is None  # frame 3 unscored
+    tool.blurred_rows["s"] = {"psnr": 25.0, "per_frame": [{"frame": f, "psnr": 20.0 + f} for f in range(7)]}
+    try:
+        args = Namespace(out=tmp_path, variants=["A0", "A1", "A5"], set=[], max_frames=0, device="cpu",
+                         refine_poses=0, seeds=[0, 1])
+        lines = tool.report(["s"], args, {}).splitlines()
+    finally:
+        del tool.blurred_rows["s"]
+    assert "Shared frames (2): 2, 4." in lines
+    row = {label: next(line for line in lines if line.startswith(f"| {tool.LABELS[label]} |"))
+           for label in ("blurred", "A0", "A1", "A5")}
+    assert "| – | 23.00 |" in row["blurred"]  # frames 2 and 4 of the blurred input: 22, 24
+    assert "| – | 23.00 |" in row["A0"]  # (22 + 24) / 2
+    assert "| – | 24.00 ± 1.41 |" in row["A1"]  # seeds (23 + 27) / 2 and (21 + 25) / 2
+    assert "| 24.00 | – | – | – |" in row["A5"]  # PSNR 24, no per-frame scores, nothing shared
+    avg = next(line for line in lines if line.startswith(f"| {tool.LABELS['A1']} | 1 |"))
+    assert "| 24.00 | 24.00 |" in avg  # the PSNR of both seeds and their shared-frames PSNR
 
 
 def test_every_row_has_a_config_that_loads():

@@ -359,12 +359,27 @@ def over_blurred(m: dict, b: dict | None) -> float | None:
     return sum(diffs) / len(diffs) if diffs else None
 
 
-def mean_sd(vals: list) -> str:
+def shared_frames(runs: list[dict]) -> list[int]:
+    """The frames every run with per-frame scores scored: each run leaves its own keyframes out, so the
+    rows of a sequence compare on these alone."""
+    sets = [s for s in ({p["frame"] for p in m.get("per_frame", []) if p.get("psnr") is not None} for m in runs) if s]
+    return sorted(set.intersection(*sets)) if sets else []
+
+
+def psnr_on(m: dict, frames: list[int]) -> float | None:
+    """The mean PSNR of a run (or of the blurred input) on the given frames; None unless it scored all."""
+    scored = {p["frame"]: p["psnr"] for p in m.get("per_frame", []) if p.get("psnr") is not None}
+    if not frames or any(f not in scored for f in frames):
+        return None
+    return sum(scored[f] for f in frames) / len(frames)
+
+
+def mean_sd(vals: list, spec: str = "+.2f") -> str:
     """"mean ± sd" of the values that exist ("–" for none, no ± for one)."""
     v = [x for x in vals if x is not None]
     if not v:
         return "–"
-    return f"{sum(v) / len(v):+.2f}" + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
+    return format(sum(v) / len(v), spec) + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
 
 
 def report(names: list[str], args, status: dict) -> str:
@@ -381,7 +396,9 @@ def report(names: list[str], args, status: dict) -> str:
              "against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
              "PSNR at that resolution and its ceiling (the ground truth taken there and back). `over blurred`: "
              "the run's PSNR minus the blurred input's on the same frames (the run's eval frames; the blurred "
-             "input's own row scores every frame of the sequence). "
+             "input's own row scores every frame of the sequence). `PSNR, shared frames`: the mean PSNR on the "
+             "frames that every row and seed of the sequence scored (listed under its heading; the blurred input "
+             "on the same frames): rows whose keyframes differ score different frames, so compare PSNR there. "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
              "model). `steps / truth`: each frame-to-frame step's length against the truth's, rotation / "
@@ -398,22 +415,33 @@ def report(names: list[str], args, status: dict) -> str:
     per_variant: dict[str, list[dict]] = {v: [] for v in ["blurred", *args.variants]}
     finished: dict[str, dict[str, dict]] = {v: {} for v in args.variants}  # variant -> sequence -> metrics
     for name in names:
-        lines += [f"## {name}", "", "| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
-                  "| over blurred [dB] | PSNR, poses refined [dB] | SSIM | LPIPS | fail | blur / truth "
-                  "| frames/s | status |",
-                  "|---" * 13 + "|"]
+        runs = {v: [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
+                for v in args.variants}
+        shared = shared_frames([m for ms in runs.values() for m in ms])
+        lines += [f"## {name}", ""]
+        if shared:
+            lines += [f"Shared frames ({len(shared)}): {', '.join(map(str, shared))}.", ""]
+        lines += ["| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
+                  "| over blurred [dB] | PSNR, poses refined [dB] | PSNR, shared frames [dB] | SSIM | LPIPS | fail "
+                  "| blur / truth | frames/s | status |",
+                  "|---" * 14 + "|"]
         b = blurred_rows.get(name)
         if b:
-            per_variant["blurred"].append({"psnr": b.get("psnr"), "ssim": b.get("ssim"), "lpips": b.get("lpips")})
+            b_shared = psnr_on(b, shared)
+            per_variant["blurred"].append({"psnr": b.get("psnr"), "psnr_shared": b_shared, "ssim": b.get("ssim"),
+                                           "lpips": b.get("lpips")})
             lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | – | "
+                         f"{fmt(b_shared, '.2f')} | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
-            ms = [m for m in (metrics_of(run_dir(args.out, name, v, k)) for k in seeds) if is_finished(m)]
+            ms = runs[v]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
-                lines.append(f"| {LABELS[v]} |" + " – |" * 11 + f" {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} |" + " – |" * 12 + f" {st or 'not run'} |")
                 continue
             m = mean_metrics(ms)
+            on_shared = [psnr_on(x, shared) for x in ms]
+            m["psnr_shared"] = (sum(on_shared) / len(on_shared)) if None not in on_shared else None
             if len(seeds) > 1:
                 st = "; ".join([f"{len(ms)} of {len(seeds)} seeds"] + [st] * bool(st))
             per_variant[v].append(m)
@@ -430,21 +458,24 @@ def report(names: list[str], args, status: dict) -> str:
                          f"{fmt(m.get('psnr'), '.2f')}{_pm(m, 'psnr')}{work(m)} | "
                          f"{mean_sd([over_blurred(x, b) for x in ms])} | "
                          f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
+                         f"{mean_sd(on_shared, '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
                          f"{fmt(m.get('n_tracking_failures'), '.3g')} | {blur(m)} | "
                          f"{fmt(m.get('fps'), '.2f')} | {st} |")
         lines.append("")
     lines += ["## Average over the sequences that completed", "",
-              "| variant | sequences | ATE [cm] | PSNR [dB] | SSIM | LPIPS | fail |", "|---|---|---|---|---|---|---|"]
+              "| variant | sequences | ATE [cm] | PSNR [dB] | PSNR, shared frames [dB] | SSIM | LPIPS | fail |",
+              "|---" * 8 + "|"]
     avg = {}
     for v, rows in per_variant.items():
         mean = lambda k, rows=rows: (sum(r[k] for r in rows if r.get(k) is not None) /
                                      max(1, sum(r.get(k) is not None for r in rows))) \
             if any(r.get(k) is not None for r in rows) else None
-        avg[v] = {k: mean(k) for k in ("ate_rmse_cm", "psnr", "ssim", "lpips", "n_tracking_failures")}
+        avg[v] = {k: mean(k) for k in ("ate_rmse_cm", "psnr", "psnr_shared", "ssim", "lpips", "n_tracking_failures")}
         a = avg[v]
         lines.append(f"| {LABELS[v]} | {len(rows)} | {fmt(a['ate_rmse_cm'], '.2f')} | {fmt(a['psnr'], '.2f')} | "
+                     f"{fmt(a['psnr_shared'], '.2f')} | "
                      f"{fmt(a['ssim'], '.3f')} | {fmt(a['lpips'], '.3f')} | {fmt(a['n_tracking_failures'], '.1f')} |")
     lines += ["", "Averages are over the sequences each variant completed; compare rows only where the sequence "
                   "counts agree."]
