@@ -138,6 +138,10 @@ def test_every_row_has_a_config_that_loads():
     both = load_config(*tool.VARIANTS["A5-bend-late"])
     assert both.tracking.bend_start_iter == both.tracking.event_start_iter == 50 and both.loss.event_in_tracking
     assert load_config(*tool.VARIANTS["A5-map-bend-late-motion"]).tracking.motion_prior == 3.0
+    assert load_config(*tool.VARIANTS["A2-map-bend-late-gap-retrack-evt025"]).loss.lambda_evt == 0.25
+    covered = load_config(*tool.VARIANTS["A2-map-bend-late-gap-retrack-evt05-cover"])
+    assert covered.keyframes.min_coverage == 0.9 and covered.keyframes.max_frame_gap == 3
+    assert covered.loss.lambda_evt == 0.5 and covered.tracking.retrack_event_loss
 
 
 def test_a_run_without_psnr_says_why(tmp_path):
