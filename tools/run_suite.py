@@ -144,7 +144,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A4-map-bend-late-gap-retrack-evt05": ("ablation/a4.yaml", _BEST),
     "A5-map-bend-late-gap-retrack-evt05": ("ablation/a5.yaml", _BEST),
     # next (section 6, fortieth session): the frames after a run's last keyframe see unmapped content and
-    # score 18-21 dB, so whether a run ends on a keyframe moves its PSNR by up to 1.5 dB on office_harsh
+    # score 18-21 dB, so whether a run ends on a keyframe moved A0-gap's PSNR by 1.8 dB between seeds on office_harsh
     # (a keyframe where the map covers under 90 % too); the best form's weight at 0.25 on office_harsh;
     # its exposures' overshoot on the mild suite against the motion prior
     "A0-gap-cover": ("ablation/a0.yaml", [_GAP, _COVER]),
