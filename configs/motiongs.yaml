@@ -42,6 +42,7 @@ keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and ou
   min_rotation_deg: 0.0   # > 0: this rotation also gives the overlap clause its baseline (panning)
   max_frame_gap: 0        # > 0: a keyframe at the latest this many frames after the last one
   min_coverage: 0.0       # > 0: a frame the map covers less than this share of is a keyframe
+  last_frame: false       # true: the run's last frame is a keyframe (an offline run maps its end)
   window: 10
 mapping:
   init_iters: 1050

@@ -142,6 +142,7 @@ def test_every_row_has_a_config_that_loads():
     covered = load_config(*tool.VARIANTS["A2-map-bend-late-gap-retrack-evt05-cover"])
     assert covered.keyframes.min_coverage == 0.9 and covered.keyframes.max_frame_gap == 3
     assert covered.loss.lambda_evt == 0.5 and covered.tracking.retrack_event_loss
+    assert load_config(*tool.VARIANTS["A2-map-bend-late-gap-retrack-evt05-last"]).keyframes.last_frame
 
 
 def test_a_run_without_psnr_says_why(tmp_path):

@@ -44,6 +44,11 @@ def test_keyframe_rules():
     cfg.min_coverage = 0.9
     assert is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, coverage=0.85)
     assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, coverage=0.95)
+    # last_frame: the run's last frame is a keyframe whatever the motion; off by default
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, is_last=True)
+    cfg.last_frame = True
+    assert is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, is_last=True)
+    assert not is_new_keyframe(same, same, translation=0.0, mean_depth=2.0, cfg=cfg, is_last=False)
 
 
 def test_rotation_between_viewmats():

@@ -89,6 +89,19 @@ def test_concurrent_mode_runs_to_the_end(tmp_path, device):
     assert all(torch.isfinite(r.viewmat_start).all() for r in state.records.values())
 
 
+def test_last_frame_makes_the_run_end_on_a_keyframe(tmp_path, device):
+    """keyframes.last_frame: the last frame the run tracks (system.max_frames) becomes a keyframe and is
+    mapped, where the other rules (here set so that none fires) would leave it a tracked frame."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=7, size=(32, 24), device=str(device)))
+    quiet = [*TINY, "system.checkpoint_every=0", "keyframes.translation=100", "keyframes.overlap=0"]
+    plain = SLAM(seq, load_config("a0", quiet), device)
+    plain.run()
+    ends = SLAM(seq, load_config("a0", [*quiet, "keyframes.last_frame=true"]), device)
+    ends.run()
+    assert plain.state.keyframes == [0] and ends.state.keyframes == [0, 5]  # max_frames 6 of the 7 frames
+    assert ends.state.records[5].keyframe and len(ends.mapper.keyframes) == 2
+
+
 def test_downscale_scales_images_intrinsics_and_events(tmp_path, device):
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     slam = SLAM(seq, load_config("a5", ["system.downscale=2"]), device)

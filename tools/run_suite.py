@@ -145,10 +145,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A5-map-bend-late-gap-retrack-evt05": ("ablation/a5.yaml", _BEST),
     # next (section 6, fortieth session): the frames after a run's last keyframe see unmapped content and
     # score 18-21 dB, so whether a run ends on a keyframe moved A0-gap's PSNR by 1.8 dB between seeds on office_harsh
-    # (a keyframe where the map covers under 90 % too); the best form's weight at 0.25 on office_harsh;
+    # (a keyframe where the map covers under 90 %, or at the last frame); the best form's weight at 0.25;
     # its exposures' overshoot on the mild suite against the motion prior
     "A0-gap-cover": ("ablation/a0.yaml", [_GAP, _COVER]),
     "A2-map-bend-late-gap-retrack-evt05-cover": ("ablation/a2.yaml", [*_BEST, _COVER]),
+    "A0-gap-last": ("ablation/a0.yaml", [_GAP, "keyframes.last_frame=true"]),
+    "A2-map-bend-late-gap-retrack-evt05-last": ("ablation/a2.yaml", [*_BEST, "keyframes.last_frame=true"]),
     "A2-map-bend-late-gap-retrack-evt025": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25"]),
     "A2-map-bend-late-gap-retrack-evt05-motion": ("ablation/a2.yaml", [*_BEST, "tracking.motion_prior=3"]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
@@ -205,6 +207,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A5-map-bend-late-gap-retrack-evt05": "A5-map-bend-late-gap-retrack-evt, lambda_evt 0.5",
           "A0-gap-cover": "A0-gap, and a keyframe where the map covers under 90 % of the view",
           "A2-map-bend-late-gap-retrack-evt05-cover": "the best form, and a keyframe where the map covers under 90 %",
+          "A0-gap-last": "A0-gap, and the last frame a keyframe",
+          "A2-map-bend-late-gap-retrack-evt05-last": "the best form, and the last frame a keyframe",
           "A2-map-bend-late-gap-retrack-evt025": "the best form at lambda_evt 0.25",
           "A2-map-bend-late-gap-retrack-evt05-motion": "the best form with the motion prior (3)",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",

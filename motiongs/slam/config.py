@@ -241,6 +241,11 @@ class KeyframeConfig:
     # informative pixels rendered above tracking.visible_alpha) is a keyframe (0: off, as the paper and
     # MonoGS). The tracker's own signal that the map is running out, where a fixed gap guesses
     min_coverage: float = 0.0
+    # The run's last frame is a keyframe (off, as the paper and MonoGS, which run online). Offline, the
+    # frames after the last keyframe see content no keyframe mapped and score 18-21 dB against 27-30 dB
+    # (docs/results.md section 1, fortieth session): whether a run happens to end on one moved its PSNR
+    # by up to 1.8 dB between seeds
+    last_frame: bool = False
     window: int = 10
     cutoff_overlap: float = 0.3  # drop keyframes whose overlap coefficient with the newest is below
     protect_newest: int = 2  # the newest keyframes are never evicted

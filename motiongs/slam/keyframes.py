@@ -36,7 +36,7 @@ def _same_length(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.
 
 def is_new_keyframe(visible: torch.Tensor, kf_visible: torch.Tensor, translation: float, mean_depth: float,
                     cfg: KeyframeConfig, rotation_deg: float = 0.0, frames_since: int = 0,
-                    coverage: float = 1.0) -> bool:
+                    coverage: float = 1.0, is_last: bool = False) -> bool:
     """Paper: insert when the IoU of visible Gaussians with the last keyframe drops below tau_overlap,
     or when the camera moved more than tau_trans x mean depth. As in MonoGS, the overlap clause also
     needs a minimal baseline (min_translation x mean depth, or with ``cfg.min_rotation_deg`` > 0 that
@@ -44,9 +44,10 @@ def is_new_keyframe(visible: torch.Tensor, kf_visible: torch.Tensor, translation
     being added) does not spawn keyframes. With ``cfg.max_frame_gap`` > 0, a frame that many frames
     (``frames_since``) after the last keyframe is one whatever the motion, and with
     ``cfg.min_coverage`` > 0 so is a frame whose view the map covers less (``coverage``, the tracker's
-    share of covered informative pixels)."""
+    share of covered informative pixels), and with ``cfg.last_frame`` the run's last frame (``is_last``)."""
     moved = translation / max(mean_depth, 1e-9)
-    if moved > cfg.translation or 0 < cfg.max_frame_gap <= frames_since or coverage < cfg.min_coverage:
+    if (moved > cfg.translation or 0 < cfg.max_frame_gap <= frames_since or coverage < cfg.min_coverage
+            or (cfg.last_frame and is_last)):
         return True
     baseline = moved > cfg.min_translation or 0 < cfg.min_rotation_deg < rotation_deg
     return baseline and iou(visible, kf_visible) < cfg.overlap

@@ -172,7 +172,8 @@ class SLAM:
         # a flagged frame may still become a keyframe: refusing it would freeze the map exactly where it
         # is too poor to track against (relocalisation is the robustness layer's job)
         if is_new_keyframe(res.visible, self._last_kf_visible, _distance(mid, kf_mid), res.mean_depth,
-                           self.cfg.keyframes, _angle_deg(mid, kf_mid), i - last, res.coverage):
+                           self.cfg.keyframes, _angle_deg(mid, kf_mid), i - last, res.coverage,
+                           is_last=i == self.n_frames - 1):
             self.state.records[i].keyframe = True
             self.state.keyframes.append(i)
             self._last_kf_visible = res.visible
