@@ -93,8 +93,9 @@ def test_bad_override_is_named(override, needle):
 
 
 def test_best_config_is_the_suite_row_it_names():
-    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05 of tools/run_suite.py: the form the
-    results name best, runnable by name, and the row that measured it, kept equal."""
+    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05 of tools/suite_rows.py (run by
+    tools/run_suite.py): the form the results name best, runnable by name, and the row that measured it,
+    kept equal."""
     from conftest import load_tool
 
     config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05"]
