@@ -83,6 +83,9 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     assert [r["frame"] for r in per_frame] == list(range(len(seq.frames)))
     assert {r["frame"] for r in per_frame if r["keyframe"]} == keyframes
     assert min(r["coverage"] for r in per_frame) == metrics["tracking_coverage_min"]
+    empty = metrics["render_empty_per_frame"]  # each saved render's share of pixels the map leaves empty
+    assert [r["frame"] for r in empty] == metrics["eval_frames"]
+    assert all(0.0 <= r["empty"] < 0.5 for r in empty)  # the map covers most of every scored view
     motion = metrics["exposure_motion"]  # the blur the run estimated, against the truth
     assert motion["n_frames"] == len(seq.frames) and motion["rot_gt_deg_median"] > 0
     if config == "a0":  # one sharp pose per frame: no motion inside the exposure

@@ -48,14 +48,18 @@ def exposure_trajectories(slam) -> tuple[Trajectory, Trajectory]:
             Trajectory(t=np.array([f.t_end for f in frames]), c2w=np.stack([c2w(r.viewmat_end) for r in recs])))
 
 
-def render_frame(slam, i: int) -> np.ndarray:
+def render_frame(slam, i: int) -> tuple[np.ndarray, float]:
     """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1], at the
-    sequence's full resolution (also when the run worked at a lower one)."""
+    sequence's full resolution (also when the run worked at a lower one), and the share of its pixels
+    the map leaves empty (opacity at most tracking.visible_alpha, the tracker's "not covered"): a few
+    per cent of empty border, where a view reaches past what the keyframes saw, already cost 2-4 dB of
+    PSNR (docs/results.md section 1, forty-first session)."""
     rec = slam.state.records[i]
     w, h = slam.full_size
     with torch.no_grad():
-        img, _, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg)
-    return img[..., :3].clamp(0, 1).cpu().numpy()
+        img, alpha, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg)
+    empty = float((alpha[..., 0] <= slam.cfg.tracking.visible_alpha).float().mean())
+    return img[..., :3].clamp(0, 1).cpu().numpy(), empty
 
 
 def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dict:
@@ -70,9 +74,11 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     (run_dir / "keyframes.txt").write_text("".join(f"{k}\n" for k in keyframes))
     slam.mapper.gmap.save_ply(run_dir / "map.ply")
     eval_frames = protocol.eval_frame_indices(slam.n_frames, keyframes, cfg.system.eval_every)
+    empty = {}  # eval frame -> share of its render's pixels the map leaves empty
     if cfg.system.save_renders:
         for i in eval_frames:
-            save_image(run_dir / protocol.RENDER_NAME.format(i), render_frame(slam, i))
+            image, empty[i] = render_frame(slam, i)
+            save_image(run_dir / protocol.RENDER_NAME.format(i), image)
     records = slam.state.records
     failures = [i for i, r in records.items() if r.failed]
     run_metrics = {
@@ -88,6 +94,8 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
                                 "iters": r.iters, "keyframe": r.keyframe, "failed": r.failed}
                                for i, r in sorted(records.items())],
     }
+    if empty:  # where a frame's PSNR is low, whether the map reaches its whole view
+        run_metrics["render_empty_per_frame"] = [{"frame": i, "empty": e} for i, e in sorted(empty.items())]
     if slam.state.retracked is not None:  # tracking.final_retrack
         run_metrics["retracked_frames"] = slam.state.retracked
     protocol.write_metrics(run_dir / "metrics.json", run_metrics)
@@ -108,7 +116,7 @@ def _display(img: np.ndarray) -> np.ndarray:
 
 def side_by_side(path: Path, slam, i: int) -> None:
     frame = slam.seq.frames[i]
-    panels = [("blurred input", load_frame_image(slam.seq, frame)), ("MotionGS render", render_frame(slam, i))]
+    panels = [("blurred input", load_frame_image(slam.seq, frame)), ("MotionGS render", render_frame(slam, i)[0])]
     sharp = load_sharp_image(slam.seq, frame)
     if sharp is not None:
         panels.append(("ground truth", sharp))
