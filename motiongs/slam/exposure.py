@@ -114,6 +114,13 @@ def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, widt
     return out[0], alpha[0], meta
 
 
+def covered(alpha: torch.Tensor, cfg: Config) -> torch.Tensor:
+    """The pixels the map covers: rendered opacity above tracking.visible_alpha. The one definition
+    behind the tracker's coverage and mean depth and a run's share of empty render pixels."""
+    # alpha [..., H, W, 1] -> [..., H, W] bool
+    return alpha[..., 0] > cfg.tracking.visible_alpha
+
+
 def event_camera(K: torch.Tensor, offset: float) -> torch.Tensor:
     """K [3, 3] of the view the event pixels have: a point at (u, v) of K's image lies at (u + o, v + o)
     in this one, so its pixel (x, y) shows what K's image has at (x + 1/2 - o, y + 1/2 - o), where the

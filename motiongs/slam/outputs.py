@@ -58,7 +58,7 @@ def render_frame(slam, i: int) -> tuple[np.ndarray, float]:
     w, h = slam.full_size
     with torch.no_grad():
         img, alpha, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg)
-    empty = float((alpha[..., 0] <= slam.cfg.tracking.visible_alpha).float().mean())
+    empty = float((~exposure.covered(alpha, slam.cfg)).float().mean())
     return img[..., :3].clamp(0, 1).cpu().numpy(), empty
 
 

@@ -158,13 +158,13 @@ class Tracker:
         with torch.no_grad():
             vs, ve, bend = pose = poses(deltas())
             total, result, residual = self._loss(gmap, pose, ab, image, mask, ctx)
-            seen = mask * (result.alpha[..., 0] > tc.visible_alpha).float()
+            seen = mask * exposure.covered(result.alpha, cfg).float()
             inliers = ((residual < tc.inlier_residual).float() * seen).sum() / seen.sum().clamp_min(1)
             coverage = float(seen.sum() / mask.sum().clamp_min(1))
             visible = (result.meta["n_touched"] > 0).any(0)
             depth, alpha, _ = exposure.render_sharp(gmap, exposure.mid_pose(vs, ve, bend), self.K, self.width,
                                                     self.height, cfg, render_mode="ED")
-            solid = alpha[..., 0] > tc.visible_alpha
+            solid = exposure.covered(alpha, cfg)
             mean_depth = float(depth[..., 0][solid].mean()) if bool(solid.any()) else 1.0
         ratio = float(inliers)
         failed = ratio < tc.min_inlier_ratio or coverage < tc.min_coverage
