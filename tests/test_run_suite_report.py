@@ -77,7 +77,7 @@ def test_the_psnr_over_the_blurred_input_is_taken_on_each_run_s_own_frames(tmp_p
         del tool.blurred_rows["s"]
     row = next(line for line in text.splitlines() if line.startswith("| A1 blur model only"))
     assert "| 24.00 ± 0.00 | +1.25 ± 1.77 |" in row
-    assert next(line for line in text.splitlines() if line.startswith("| blurred input")).count("|") == 15
+    assert next(line for line in text.splitlines() if line.startswith("| blurred input")).count("|") == 16
 
 
 def test_rows_compare_psnr_on_the_frames_every_row_scored(tmp_path):
@@ -113,6 +113,33 @@ def test_rows_compare_psnr_on_the_frames_every_row_scored(tmp_path):
     assert "| 24.00 | – | – | – |" in row["A5"]  # PSNR 24, no per-frame scores, nothing shared
     avg = next(line for line in lines if line.startswith(f"| {tool.LABELS['A1']} | 1 |"))
     assert "| 24.00 | 24.00 |" in avg  # the PSNR of both seeds and their shared-frames PSNR
+
+
+def test_the_empty_share_is_taken_on_the_shared_frames(tmp_path):
+    """The renders' empty share (metrics.json's render_empty_per_frame) compares rows on the frames
+    they all scored, as the PSNR does; a run that recorded none shows a dash."""
+    import json
+    from argparse import Namespace
+
+    tool = _tool()
+    runs = {"A0": ({1: 20.0, 2: 22.0, 4: 24.0}, {1: 0.5, 2: 0.01, 4: 0.03}),
+            "A1": ({2: 23.0, 4: 27.0, 5: 25.0}, {2: 0.002, 4: 0.004, 5: 0.9}), "A5": ({2: 21.0, 4: 22.0}, None)}
+    for v, (frames, empty) in runs.items():
+        run = tool.run_dir(tmp_path, "s", v, 0)
+        run.mkdir(parents=True)
+        rec = {"n_frames": 6, "ate_rmse_cm": 1.0, "psnr": 24.0,
+               "per_frame": [{"frame": f, "psnr": p} for f, p in frames.items()]}
+        if empty is not None:
+            rec["render_empty_per_frame"] = [{"frame": f, "empty": e} for f, e in empty.items()]
+        (run / "metrics.json").write_text(json.dumps(rec))
+    m = tool.metrics_of(tool.run_dir(tmp_path, "s", "A0", 0))
+    assert abs(tool.empty_on(m, [2, 4]) - 2.0) < 1e-12 and tool.empty_on(m, [2, 3]) is None
+    args = Namespace(out=tmp_path, variants=list(runs), set=[], max_frames=0, device="cpu", refine_poses=0, seeds=[0])
+    lines = tool.report(["s"], args, {}).splitlines()
+    row = {v: next(line for line in lines if line.startswith(f"| {tool.LABELS[v]} |")) for v in runs}
+    assert "| 23.00 | 2.00 |" in row["A0"]  # frames 2 and 4 only: (1 % + 3 %) / 2, not frame 1's 50 %
+    assert "| 25.00 | 0.30 |" in row["A1"]  # (0.2 % + 0.4 %) / 2
+    assert "| 21.50 | – |" in row["A5"]
 
 
 def test_every_row_has_a_config_that_loads():

@@ -215,6 +215,15 @@ def psnr_on(m: dict, frames: list[int]) -> float | None:
     return sum(scored[f] for f in frames) / len(frames)
 
 
+def empty_on(m: dict, frames: list[int]) -> float | None:
+    """The mean share, in %, of a run's scored renders on the given frames that its final map leaves
+    empty (metrics.json's render_empty_per_frame); None unless it has every frame."""
+    empty = {p["frame"]: p["empty"] for p in m.get("render_empty_per_frame", [])}
+    if not frames or any(f not in empty for f in frames):
+        return None
+    return 100.0 * sum(empty[f] for f in frames) / len(frames)
+
+
 def mean_sd(vals: list, spec: str = "+.2f") -> str:
     """"mean ± sd" of the values that exist ("–" for none, no ± for one)."""
     v = [x for x in vals if x is not None]
@@ -240,6 +249,8 @@ def report(names: list[str], args, status: dict) -> str:
              "input's own row scores every frame of the sequence). `PSNR, shared frames`: the mean PSNR on the "
              "frames that every row and seed of the sequence scored (listed under its heading; the blurred input "
              "on the same frames): rows whose keyframes differ score different frames, so compare PSNR there. "
+             "`empty`: the share of those frames' renders the final map leaves empty (opacity at most "
+             "`tracking.visible_alpha`), in %: black border a blur model should have filled costs PSNR. "
              "`fail` = frames flagged by the tracking-quality test. `blur / truth`: the estimated motion inside "
              "the exposures against the true one, rotation / translation (medians; 1 = right, 0 = no blur "
              "model). `steps / truth`: each frame-to-frame step's length against the truth's, rotation / "
@@ -263,22 +274,22 @@ def report(names: list[str], args, status: dict) -> str:
         if shared:
             lines += [f"Shared frames ({len(shared)}): {', '.join(map(str, shared))}.", ""]
         lines += ["| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
-                  "| over blurred [dB] | PSNR, poses refined [dB] | PSNR, shared frames [dB] | SSIM | LPIPS | fail "
-                  "| blur / truth | frames/s | status |",
-                  "|---" * 14 + "|"]
+                  "| over blurred [dB] | PSNR, poses refined [dB] | PSNR, shared frames [dB] | empty [%] "
+                  "| SSIM | LPIPS | fail | blur / truth | frames/s | status |",
+                  "|---" * 15 + "|"]
         b = blurred_rows.get(name)
         if b:
             b_shared = psnr_on(b, shared)
             per_variant["blurred"].append({"psnr": b.get("psnr"), "psnr_shared": b_shared, "ssim": b.get("ssim"),
                                            "lpips": b.get("lpips")})
             lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | – | "
-                         f"{fmt(b_shared, '.2f')} | "
+                         f"{fmt(b_shared, '.2f')} | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
             ms = runs[v]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
-                lines.append(f"| {LABELS[v]} |" + " – |" * 12 + f" {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} |" + " – |" * 13 + f" {st or 'not run'} |")
                 continue
             m = mean_metrics(ms)
             on_shared = [psnr_on(x, shared) for x in ms]
@@ -301,6 +312,7 @@ def report(names: list[str], args, status: dict) -> str:
                          f"{mean_sd([over_blurred(x, b) for x in ms])} | "
                          f"{fmt(m.get('psnr_pose_refined'), '.2f')} | "
                          f"{mean_sd(on_shared, '.2f')} | "
+                         f"{mean_sd([empty_on(x, shared) for x in ms], '.2f')} | "
                          f"{fmt(m.get('ssim'), '.3f')} | "
                          f"{fmt(m.get('lpips'), '.3f')} | "
                          f"{fmt(m.get('n_tracking_failures'), '.3g')} | {blur(m)} | "

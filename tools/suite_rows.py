@@ -6,6 +6,7 @@ new rows rather than change one."""
 # iteration 50), the keyframe gap, the final retrack
 _MAP_BEND_LATE = ["loss.event_in_tracking=false", "blur.motion_model=quadratic", "tracking.bend_start_iter=50"]
 _GAP, _RETRACK, _COVER = "keyframes.max_frame_gap=3", "tracking.final_retrack=true", "keyframes.min_coverage=0.9"
+_LAST = "keyframes.last_frame=true"  # the run's last frame a keyframe: no scored frame after the map stops
 _RETRACK_EVT = "tracking.retrack_event_loss=true"
 # the best form measured (configs/best.yaml): the above with L_LI in the retrack, at lambda_evt 0.5
 _BEST = [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]
@@ -119,10 +120,18 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # its exposures' overshoot on the mild suite against the motion prior
     "A0-gap-cover": ("ablation/a0.yaml", [_GAP, _COVER]),
     "A2-map-bend-late-gap-retrack-evt05-cover": ("ablation/a2.yaml", [*_BEST, _COVER]),
-    "A0-gap-last": ("ablation/a0.yaml", [_GAP, "keyframes.last_frame=true"]),
-    "A2-map-bend-late-gap-retrack-evt05-last": ("ablation/a2.yaml", [*_BEST, "keyframes.last_frame=true"]),
+    "A0-gap-last": ("ablation/a0.yaml", [_GAP, _LAST]),
+    "A2-map-bend-late-gap-retrack-evt05-last": ("ablation/a2.yaml", [*_BEST, _LAST]),
     "A2-map-bend-late-gap-retrack-evt025": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25"]),
     "A2-map-bend-late-gap-retrack-evt05-motion": ("ablation/a2.yaml", [*_BEST, "tracking.motion_prior=3"]),
+    # next (section 6, forty-third session): with every run ending on a keyframe the best form had -49 % ATE
+    # at 15 frames, none of it on office_harsh, where lambda_evt 0.25 took the ATE below A0's; the
+    # ladder's ends, the lower weight and the motion prior (the mild suite) in that form
+    "A1-bend-late-gap-retrack-last": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK, _LAST]),
+    "A5-map-bend-late-gap-retrack-evt05-last": ("ablation/a5.yaml", [*_BEST, _LAST]),
+    "A2-map-bend-late-gap-retrack-evt025-last": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25", _LAST]),
+    "A2-map-bend-late-gap-retrack-evt05-motion-last": ("ablation/a2.yaml", [*_BEST, "tracking.motion_prior=3",
+                                                                            _LAST]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -181,6 +190,11 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-retrack-evt05-last": "the best form, and the last frame a keyframe",
           "A2-map-bend-late-gap-retrack-evt025": "the best form at lambda_evt 0.25",
           "A2-map-bend-late-gap-retrack-evt05-motion": "the best form with the motion prior (3)",
+          "A1-bend-late-gap-retrack-last": "A1-bend-late-gap-retrack, and the last frame a keyframe",
+          "A5-map-bend-late-gap-retrack-evt05-last": "A5 in the best form, and the last frame a keyframe",
+          "A2-map-bend-late-gap-retrack-evt025-last": "the best form at lambda_evt 0.25, and the last frame a keyframe",
+          "A2-map-bend-late-gap-retrack-evt05-motion-last":
+              "the best form with the motion prior, and the last frame a keyframe",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}
