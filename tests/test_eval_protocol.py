@@ -120,6 +120,19 @@ def test_blurred_input_baseline_scores_the_input_frames(tiny):
     assert m["psnr"] == pytest.approx(float(psnr_per_image(b, s)[0]), rel=1e-9)
     assert m["ssim"] == pytest.approx(float(ssim_per_image(b, s)[0]), rel=1e-9) and m["ssim"] < 0.99
     assert blurred_input_baseline(seq, use_lpips=False)["eval_frames"] == [0, 5, 10]
+    assert "psnr_working" not in m  # full resolution unless asked
+
+
+def test_blurred_input_baseline_at_the_working_resolution(tiny):
+    """downscale s: input and ground truth both area-averaged to 1/s, as runs mapped at 1/s are scored."""
+    seq, _ = tiny
+    m = blurred_input_baseline(seq, KEYFRAMES, use_lpips=False, downscale=2)
+    b, s = (load_image(seq / d / "frame_00000005.png").astype(np.float64) for d in ("images", "sharp"))
+    small = [torch.from_numpy(cv2.resize(x, (W // 2, H // 2), interpolation=cv2.INTER_AREA)) for x in (b, s)]
+    assert m["working_downscale"] == 2
+    assert m["psnr_working"] == pytest.approx(float(psnr_per_image(*small)[0]), rel=1e-9)
+    # a one-pixel smear mostly averages out at half the resolution
+    assert m["psnr_working"] > m["psnr"]
 
 
 def test_a_run_with_another_eval_stride_is_scored_on_its_frames(tiny, rng):

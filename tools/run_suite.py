@@ -137,14 +137,25 @@ def eval_every(args) -> int:
     return load_config(None, args.set).system.eval_every
 
 
-def blurred_row(seq: Path, out: Path, device: str, every: int) -> dict:
-    """The blurred input scored on frames 0, every, 2 every, ... (cached per stride in the run folder)."""
+def downscale(args) -> int:
+    """The working-resolution divisor the runs use (``system.downscale``)."""
+    from motiongs.slam.config import load_config
+
+    return load_config(None, args.set).system.downscale
+
+
+def blurred_row(seq: Path, out: Path, device: str, every: int, s: int = 1, cached_only: bool = False) -> dict:
+    """The blurred input scored on frames 0, every, 2 every, ... (cached per stride in the run folder),
+    with the working-resolution metrics of runs mapped at 1/``s``. A cached row made without them is
+    scored again, unless ``cached_only`` (--report-only over copied runs, whose sequences may be absent)."""
     from motiongs.eval.protocol import EVAL_EVERY, blurred_input_baseline
 
     path = out / ("blurred_input.json" if every == EVAL_EVERY else f"blurred_input_every{every}.json")
     if path.is_file():
-        return json.loads(path.read_text())
-    row = blurred_input_baseline(seq, device="cpu" if device == "auto" else device, every=every)
+        row = json.loads(path.read_text())
+        if cached_only or s <= 1 or row.get("working_downscale") == s:
+            return row
+    row = blurred_input_baseline(seq, device="cpu" if device == "auto" else device, every=every, downscale=s)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(row, indent=2, default=str))
     return row
@@ -244,7 +255,8 @@ def report(names: list[str], args, status: dict) -> str:
              "RMSE (the estimate scaled as the ATE on all frames); PSNR/SSIM/LPIPS of the final map at the "
              f"estimated poses on frames 0, {every}, {2 * every}, ... less the keyframes, "
              "against the sharp ground truth; in square brackets, for runs mapped at 1/s of the resolution, "
-             "PSNR at that resolution and its ceiling (the ground truth taken there and back). `over blurred`: "
+             "PSNR at that resolution and its ceiling (the ground truth taken there and back; the blurred input's "
+             "row alike, its frames taken to that resolution: compare the maps with it there). `over blurred`: "
              "the run's PSNR minus the blurred input's on the same frames (the run's eval frames; the blurred "
              "input's own row scores every frame of the sequence). `PSNR, shared frames`: the mean PSNR on the "
              "frames that every row and seed of the sequence scored (listed under its heading; the blurred input "
@@ -282,7 +294,7 @@ def report(names: list[str], args, status: dict) -> str:
             b_shared = psnr_on(b, shared)
             per_variant["blurred"].append({"psnr": b.get("psnr"), "psnr_shared": b_shared, "ssim": b.get("ssim"),
                                            "lpips": b.get("lpips")})
-            lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')} | – | – | "
+            lines.append(f"| {LABELS['blurred']} | – | – | – | {fmt(b.get('psnr'), '.2f')}{work(b)} | – | – | "
                          f"{fmt(b_shared, '.2f')} | – | "
                          f"{fmt(b.get('ssim'), '.3f')} | {fmt(b.get('lpips'), '.3f')} | – | – | – | |")
         for v in args.variants:
@@ -409,14 +421,14 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant, seed, run folder), in sequence order
-    every = eval_every(args)
+    every, scale = eval_every(args), downscale(args)
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
             print(f"{name}: no sequence in {seq} (run with --generate or `motiongs simulate {args.suite_dir} --suite`)")
             continue
         try:
-            blurred_rows[name] = blurred_row(seq, args.out / name, args.device, every)
+            blurred_rows[name] = blurred_row(seq, args.out / name, args.device, every, scale, args.report_only)
         except MotionGSError as e:  # a broken sequence folder: say which, go on with the others
             print(f"{name}: skipped: {e}")
             continue

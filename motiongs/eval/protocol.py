@@ -248,15 +248,19 @@ def working_resolution_metrics(pairs: list[tuple[np.ndarray, np.ndarray]], s: in
 
 def blurred_input_baseline(sequence_dir: str | Path, keyframe_indices: Sequence[int] = (), *,
                            device: torch.device | str = "cpu", use_lpips: bool = True,
-                           every: int = EVAL_EVERY) -> dict:
+                           every: int = EVAL_EVERY, downscale: int = 1) -> dict:
     """The "do nothing" reference row: the sequence's (blurred) input frames scored against the sharp
-    ground truth on the eval frames (pass a run's keyframes to use exactly that run's eval frames)."""
+    ground truth on the eval frames (pass a run's keyframes to use exactly that run's eval frames).
+    ``downscale`` s > 1 adds the working-resolution metrics of runs mapped at 1/s (input and ground
+    truth both taken to 1/s), so that the row compares with theirs at the resolution they saw."""
     seq = read_sequence(sequence_dir, load_events=False)
     messages: list[str] = []
     frames = _frames_with_gt(seq, eval_frame_indices(len(seq.frames), keyframe_indices, every), messages)
-    pairs = ((i, seq.frames[i].image_path, load_frame_image(seq, seq.frames[i]),
-              load_sharp_image(seq, seq.frames[i])) for i in frames)
+    pairs = [(i, seq.frames[i].image_path, load_frame_image(seq, seq.frames[i]),
+              load_sharp_image(seq, seq.frames[i])) for i in frames]
     out = score_images(pairs, torch.device(device), use_lpips, messages) if frames else {}
+    if frames and downscale > 1:
+        out.update(working_resolution_metrics([(image, gt) for _, _, image, gt in pairs], downscale))
     return {**out, "eval_frames": frames, "messages": messages}
 
 
