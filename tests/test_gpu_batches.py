@@ -16,11 +16,12 @@ def _run(tmp_path: Path, batches: str | None, **extra: str) -> subprocess.Comple
     # gpu_quick.sh calls `python3`: make it this interpreter, whichever environment the tests run in
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir(exist_ok=True)
-    (bin_dir / "python3").write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')  # a link would lose a venv
-    (bin_dir / "python3").chmod(0o755)
+    if not (bin_dir / "python3").exists():  # a test may have put its own shim there
+        (bin_dir / "python3").write_text(f'#!/bin/sh\nexec "{sys.executable}" "$@"\n')  # a link would lose a venv
+        (bin_dir / "python3").chmod(0o755)
     env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{os.environ['PATH']}", OUT=str(tmp_path / "out"),
                SUITE=str(tmp_path / "suite"), RUNS_ROOT=str(tmp_path / "runs"), BUDGET_MIN="0", DEVICE="cpu", **extra)
-    for key in ("BATCHES", "REFINE"):  # none from the caller's environment
+    for key in ("BATCHES", "REFINE", "REFINE_POSES"):  # none from the caller's environment
         if key not in extra:
             env.pop(key, None)
     if batches is not None:
@@ -48,6 +49,23 @@ def test_batches_run_apart_and_come_back_packed(tmp_path):
     assert "## living_shaky" not in one and "A1, a keyframe" in two and "A1, a keyframe" not in one
     assert "living_shaky: skipped" in result.stdout and "--- two" in result.stdout
     assert (tmp_path / "runs" / "one").is_dir() and (tmp_path / "runs" / "two").is_dir()
+
+
+def test_refine_poses_reaches_every_batch_s_suite_run(tmp_path):
+    """REFINE_POSES=N asks run_suite.py for the pose-refined score of each run in the same call."""
+    (tmp_path / "suite" / "office_harsh").mkdir(parents=True)
+    (tmp_path / "suite" / "office_harsh" / "meta.yaml").write_text("{}\n")
+    calls = tmp_path / "calls.txt"
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "python3").write_text(f'#!/bin/sh\necho "$@" >> "{calls}"\nexec "{sys.executable}" "$@"\n')
+    (bin_dir / "python3").chmod(0o755)
+    suite_runs = lambda: [c for c in calls.read_text().splitlines() if "run_suite.py" in c]
+    assert _run(tmp_path, "one|office_harsh|A0|0|;two|office_harsh|A0|0|", REFINE_POSES="50").returncode == 0
+    assert len(suite_runs()) == 2 and all("--refine-poses 50" in c for c in suite_runs())
+    calls.unlink()
+    assert _run(tmp_path, "one|office_harsh|A0|0|").returncode == 0
+    assert len(suite_runs()) == 1 and "--refine-poses" not in suite_runs()[0]
 
 
 def test_no_batches_is_a_clear_error(tmp_path):

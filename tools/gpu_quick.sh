@@ -10,7 +10,9 @@
 # SEEDS (default 0,1,2), FINAL_REFINE (final refinement steps, default 20), JOBS (default 16), BUDGET_MIN
 # (minutes after which no run starts and running ones stop, resumable; default 6), DEVICE (default cuda),
 # SUITE (a folder that already holds the sequences: no simulation), EXTRA_SETS (space-separated KEY=VALUE
-# overrides after the settings above, e.g. "mapping.iters=30"). Writes $OUT/results.md, $OUT/runs.tgz
+# overrides after the settings above, e.g. "mapping.iters=30"), REFINE_POSES (N: each finished run also
+# scored with its eval poses refined N steps on the ground truth, the report's "PSNR, poses refined",
+# inside the same time budget; default none). Writes $OUT/results.md, $OUT/runs.tgz
 # (the runs' small files) and $OUT/common_<sequence>.txt (tools/common_frames.py over the finished runs).
 set -uo pipefail
 SEQUENCES=${SEQUENCES:-living_harsh office_harsh}
@@ -30,7 +32,8 @@ for kv in blur.n0=5 tracking.iters=100 keyframes.overlap=0.9 keyframes.translati
   system.downscale=2 system.max_frames=15 system.eval_every=1 ${EXTRA_SETS:-}; do sets+=(--set "$kv"); done
 python3 tools/run_suite.py --suite-dir "$suite" --suite-list "$list" --out "$runs" --device "$DEVICE" \
   --jobs "${JOBS:-16}" --budget-min "${BUDGET_MIN:-6}" --results "$OUT/results.md" \
-  --variants "${VARIANTS:-A0,A1,A2-map,A2,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" 2>&1 | grep -v Warp | tail -30
+  --variants "${VARIANTS:-A0,A1,A2-map,A2,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" \
+  ${REFINE_POSES:+--refine-poses "$REFINE_POSES"} 2>&1 | grep -v Warp | tail -30
 tar czf "$OUT/runs.tgz" -C "$runs" --exclude=renders --exclude='*.ply' --exclude='*.pt' --exclude='*.png' .
 for s in $SEQUENCES; do
   finished=()
