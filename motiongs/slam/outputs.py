@@ -51,9 +51,9 @@ def exposure_trajectories(slam) -> tuple[Trajectory, Trajectory]:
 def render_frame(slam, i: int) -> tuple[np.ndarray, float]:
     """The final map rendered at frame i's estimated mid-exposure pose, [H, W, 3] in [0, 1], at the
     sequence's full resolution (also when the run worked at a lower one), and the share of its pixels
-    the map leaves empty (opacity at most tracking.visible_alpha, the tracker's "not covered"): a few
-    per cent of empty border, where a view reaches past what the keyframes saw, already cost 2-4 dB of
-    PSNR (docs/results.md section 1, forty-first session)."""
+    the map leaves empty (opacity at most tracking.visible_alpha, the tracker's "not covered"): 4-9 %
+    of empty border, where a view reaches past what the keyframes saw, held a third to two thirds of a
+    frame's squared error (docs/results.md section 1, forty-first session)."""
     rec = slam.state.records[i]
     w, h = slam.full_size
     with torch.no_grad():
