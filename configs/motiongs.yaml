@@ -49,5 +49,6 @@ mapping:
   iters: 10
   final_refine_iters: 100
   final_refine_lr_ratio: 0.01   # the means' lr at the refinement's end, a fraction of lr_means (3DGS decay)
+  final_refine_event_loss: true # false: the refinement (poses fixed) on the photometric term alone
 system:
   sequential: false

@@ -219,6 +219,28 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
     assert tracking_loss() == pytest.approx(without, rel=1e-6)  # what remains is the photometric term
 
 
+def test_the_final_refinement_can_leave_l_li_out(tmp_path, device):
+    """mapping.final_refine_event_loss false: the refinement's loss has no L_LI, the window BA keeps it."""
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
+    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    mapper, kf = slam.mapper, slam.mapper.keyframes[0]
+    renders, _ = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
+                                           mapper.height, mapper.cfg)
+    event = lambda refine: float(mapper._keyframe_loss(kf, renders[0], refine)[1].detach())
+    assert event(False) > 0 and event(True) == event(False)  # the default: eq. 13 in the refinement too
+    slam.cfg.mapping.final_refine_event_loss = False
+    assert event(True) == 0.0 and event(False) > 0
+    photo = lambda refine: float(mapper._keyframe_loss(kf, renders[0], refine)[0].detach())
+    assert photo(True) == photo(False)
+
+
 @pytest.mark.parametrize("downscale", [1, 2])
 def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
     """events.pixel_alignment: at full resolution (offset 0) every mode reads the ordinary sub-frames;

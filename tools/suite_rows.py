@@ -132,6 +132,10 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-retrack-evt025-last": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25", _LAST]),
     "A2-map-bend-late-gap-retrack-evt05-motion-last": ("ablation/a2.yaml", [*_BEST, "tracking.motion_prior=3",
                                                                             _LAST]),
+    # the final refinement (poses fixed) without L_LI, which there can only move the map: office_harsh
+    # loses 0.7 dB to A0 with the same keyframes and ATE, and halves that at lambda_evt 0.25
+    "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST,
+                                                                              "mapping.final_refine_event_loss=false"]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -195,6 +199,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-retrack-evt025-last": "the best form at lambda_evt 0.25, and the last frame a keyframe",
           "A2-map-bend-late-gap-retrack-evt05-motion-last":
               "the best form with the motion prior, and the last frame a keyframe",
+          "A2-map-bend-late-gap-retrack-evt05-last-photoref":
+              "the best form, the last frame a keyframe, the final refinement without L_LI",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}

@@ -317,6 +317,11 @@ class MappingConfig:
     min_covisible: int = 0
     unconfirmed_keyframes: int = 3
     final_refine_iters: int = 100
+    # whether lambda_evt L_LI stays in the final refinement (eq. 13 throughout). Its poses are fixed, so
+    # there L_LI can only move the map, where it costs PSNR (docs/results.md section 1, eleventh and
+    # fourteenth sessions); False refines on the photometric term (and L_shape) alone, as MonoGS' colour
+    # refinement does. The paper describes no final refinement
+    final_refine_event_loss: bool = True
     # the means' lr over the final refinement: log-linear from lr_means x extent at its first iteration to
     # this fraction of it at its last (3DGS' position-lr decay, 1.6e-4 -> 1.6e-6, which MonoGS restarts
     # for its colour refinement). Single-view steps at a constant lr left the maps' PSNR swinging by

@@ -228,7 +228,7 @@ class Mapper:
                                                           self.K, self.width, self.height, cfg)
                 n = len(selection)
                 for kf, result in zip(selection, renders):
-                    p, e, r = self._keyframe_loss(kf, result)
+                    p, e, r = self._keyframe_loss(kf, result, refine)
                     photo, event, rest = photo + p / n, event + e / n, rest + r / n
                     if m.min_covisible > 0:  # only the covisibility pruning reads it
                         kf.seen = (result.meta["n_touched"] > 0).any(0)
@@ -357,16 +357,19 @@ class Mapper:
         (photo + rest).backward()
         return [_grad_or_zeros(m) for m in means2d]
 
-    def _keyframe_loss(self, kf: Keyframe, result) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _keyframe_loss(self, kf: Keyframe, result, refine: bool = False) -> tuple[torch.Tensor, torch.Tensor,
+                                                                                  torch.Tensor]:
         """Eq. 13's per-keyframe terms on its exposure render ``result`` (a blur.BlurredRender), as
-        (lambda_photo L_photo, lambda_evt L_LI, lambda_shape L_shape); absent terms are zeros."""
+        (lambda_photo L_photo, lambda_evt L_LI, lambda_shape L_shape); absent terms are zeros. In the final
+        refinement (``refine``) L_LI only where mapping.final_refine_event_loss."""
         cfg = self.cfg
         pred = losses.apply_brightness(result.image[..., :3], kf.brightness)
         if kf.weight is None:  # the image never changes
             kf.weight = (kf.image.sum(-1) > cfg.tracking.rgb_boundary).float()
         weight = kf.weight
         photo = cfg.loss.lambda_photo * losses.photometric_loss(pred, kf.image, weight, cfg.loss.charbonnier_eps)
-        terms = exposure.event_terms(result, kf.ctx, cfg, kf.image, event=cfg.loss.event_in_mapping)
+        with_events = cfg.loss.event_in_mapping and (not refine or cfg.mapping.final_refine_event_loss)
+        terms = exposure.event_terms(result, kf.ctx, cfg, kf.image, event=with_events)
         zero = photo.new_zeros(())
         event = cfg.loss.lambda_evt * terms["event"] if "event" in terms else zero
         shape = cfg.loss.lambda_shape * terms["shape"] if "shape" in terms else zero
