@@ -130,18 +130,21 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 
 
-def eval_every(args) -> int:
-    """The eval-frame stride the runs use (``system.eval_every``, the protocol's 5 unless overridden)."""
+def _system(args):
+    """The runs' system settings (the default config under --set)."""
     from motiongs.slam.config import load_config
 
-    return load_config(None, args.set).system.eval_every
+    return load_config(None, args.set).system
+
+
+def eval_every(args) -> int:
+    """The eval-frame stride the runs use (``system.eval_every``, the protocol's 5 unless overridden)."""
+    return _system(args).eval_every
 
 
 def downscale(args) -> int:
     """The working-resolution divisor the runs use (``system.downscale``)."""
-    from motiongs.slam.config import load_config
-
-    return load_config(None, args.set).system.downscale
+    return _system(args).downscale
 
 
 def blurred_row(seq: Path, out: Path, device: str, every: int, s: int = 1, cached_only: bool = False) -> dict:
