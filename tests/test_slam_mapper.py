@@ -180,16 +180,24 @@ def test_event_moves_gives_l_li_to_the_poses_and_what_else_it_names(tmp_path, de
     assert float(kf.omega.grad[1].abs().sum()) > 0
 
 
-def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_path, device):
+def _a2_with_one_keyframe(tmp_path, device):
+    """An A2 system whose map holds one keyframe made of a frame with motion in its exposure (events, so
+    L_LI is not zero): (slam, the frame)."""
     from motiongs.data.sequence import read_sequence
     from motiongs.sim.demo import demo_sequence
-    from motiongs.slam import exposure
     from motiongs.slam.system import SLAM
 
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
     slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
-    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
+    f = seq.frames[1]
     slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    return slam, f
+
+
+def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_path, device):
+    from motiongs.slam import exposure
+
+    slam, f = _a2_with_one_keyframe(tmp_path, device)
     mapper, kf = slam.mapper, slam.mapper.keyframes[0]
 
     def ba_rest():
@@ -221,15 +229,9 @@ def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_
 
 def test_the_final_refinement_can_leave_l_li_out(tmp_path, device):
     """mapping.final_refine_event_loss false: the refinement's loss has no L_LI, the window BA keeps it."""
-    from motiongs.data.sequence import read_sequence
-    from motiongs.sim.demo import demo_sequence
     from motiongs.slam import exposure
-    from motiongs.slam.system import SLAM
 
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
-    f = seq.frames[1]  # motion in its exposure: events, so L_LI is not zero
-    slam.mapper.initialise(1, slam.image(1), slam.events(1), f.t_start, f.t_end, torch.eye(4))
+    slam, _ = _a2_with_one_keyframe(tmp_path, device)
     mapper, kf = slam.mapper, slam.mapper.keyframes[0]
     renders, _ = exposure.render_exposures(mapper.gmap, [mapper._exposure(kf)], mapper.K, mapper.width,
                                            mapper.height, mapper.cfg)
