@@ -221,21 +221,23 @@ def shared_frames(runs: list[dict]) -> list[int]:
     return sorted(set.intersection(*sets)) if sets else []
 
 
+def _mean_on(by_frame: dict[int, float], frames: list[int]) -> float | None:
+    """The mean of a per-frame record over the given frames; None unless it has every one."""
+    if not frames or any(f not in by_frame for f in frames):
+        return None
+    return sum(by_frame[f] for f in frames) / len(frames)
+
+
 def psnr_on(m: dict, frames: list[int]) -> float | None:
     """The mean PSNR of a run (or of the blurred input) on the given frames; None unless it scored all."""
-    scored = scored_frames(m)
-    if not frames or any(f not in scored for f in frames):
-        return None
-    return sum(scored[f] for f in frames) / len(frames)
+    return _mean_on(scored_frames(m), frames)
 
 
 def empty_on(m: dict, frames: list[int]) -> float | None:
     """The mean share, in %, of a run's scored renders on the given frames that its final map leaves
     empty (metrics.json's render_empty_per_frame); None unless it has every frame."""
-    empty = {p["frame"]: p["empty"] for p in m.get("render_empty_per_frame", [])}
-    if not frames or any(f not in empty for f in frames):
-        return None
-    return 100.0 * sum(empty[f] for f in frames) / len(frames)
+    mean = _mean_on({p["frame"]: p["empty"] for p in m.get("render_empty_per_frame", [])}, frames)
+    return None if mean is None else 100.0 * mean
 
 
 def mean_sd(vals: list, spec: str = "+.2f") -> str:
@@ -244,6 +246,11 @@ def mean_sd(vals: list, spec: str = "+.2f") -> str:
     if not v:
         return "–"
     return format(sum(v) / len(v), spec) + (f" ± {statistics.stdev(v):.2f}" if len(v) > 1 else "")
+
+
+COLUMNS = ("variant", "ATE [cm]", "RPE [cm / °]", "steps / truth", "PSNR [dB]", "over blurred [dB]",
+           "PSNR, poses refined [dB]", "PSNR, shared frames [dB]", "empty [%]", "SSIM", "LPIPS", "fail",
+           "blur / truth", "frames/s", "status")  # a sequence's table
 
 
 def report(names: list[str], args, status: dict) -> str:
@@ -288,10 +295,7 @@ def report(names: list[str], args, status: dict) -> str:
         lines += [f"## {name}", ""]
         if shared:
             lines += [f"Shared frames ({len(shared)}): {', '.join(map(str, shared))}.", ""]
-        lines += ["| variant | ATE [cm] | RPE [cm / °] | steps / truth | PSNR [dB] "
-                  "| over blurred [dB] | PSNR, poses refined [dB] | PSNR, shared frames [dB] | empty [%] "
-                  "| SSIM | LPIPS | fail | blur / truth | frames/s | status |",
-                  "|---" * 15 + "|"]
+        lines += ["| " + " | ".join(COLUMNS) + " |", "|---" * len(COLUMNS) + "|"]
         b = blurred_rows.get(name)
         if b:
             b_shared = psnr_on(b, shared)
@@ -304,7 +308,7 @@ def report(names: list[str], args, status: dict) -> str:
             ms = runs[v]
             st = "; ".join(x for x in (status.get((name, v, k), "") for k in seeds) if x)
             if not ms:
-                lines.append(f"| {LABELS[v]} |" + " – |" * 13 + f" {st or 'not run'} |")
+                lines.append(f"| {LABELS[v]} |" + " – |" * (len(COLUMNS) - 2) + f" {st or 'not run'} |")
                 continue
             m = mean_metrics(ms)
             on_shared = [psnr_on(x, shared) for x in ms]
@@ -424,7 +428,8 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant, seed, run folder), in sequence order
-    every, scale = eval_every(args), downscale(args)
+    system = _system(args)  # one config load for both settings
+    every, scale = system.eval_every, system.downscale
     for name in names:
         seq = args.suite_dir / name
         if not (seq / "meta.yaml").is_file():
