@@ -80,6 +80,7 @@ def test_shipped_defaults_match_dataclasses():
     ("events.li_window=bins", "li_window must be one of interval, cumulative"),
     ("events.li_gain=auto", "li_gain must be one of fixed, fitted"),
     ("events.li_interp=spline", "li_interp must be one of linear, cubic"),
+    ("events.li_coverage=none", "li_coverage must be one of complete, detached"),
     ("blur.weights=simpson", "blur.weights must be one of equal, trapezoid"),
     ("events.li_gain_bounds=[2.0,4.0]", "li_gain_bounds"),
     ("tracking.motion_prior=-1", "motion_prior >= 0"),

@@ -461,3 +461,39 @@ def test_final_refinement_decays_the_means_lr_on_one_schedule_however_it_is_call
     mapper.final_refine(2)  # past K: held at the last value
     assert next(g["lr"] for g in mapper.opt.param_groups if g["name"] == "means") == pytest.approx(base * ratio)
     assert mapper.state_dict()["refine_iteration"] == 7
+
+
+def test_li_coverage_detached_keeps_l_li_and_stops_its_gradient_into_the_completion(tmp_path, device):
+    """events.li_coverage: "detached" scores the same L_LI as "complete" but passes none of its gradient
+    through the completion's weight (1 - alpha), which "complete" does; the render's own colour still
+    carries a gradient to the map."""
+    from motiongs import lie
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam import exposure
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
+    f, events = seq.frames[1], slam.events(1)
+    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
+    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
+    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+
+    def l_li(coverage):
+        cfg.events.li_coverage = coverage
+        ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
+        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+        alphas = res.event_alphas if res.event_alphas is not None else res.alphas
+        alphas.retain_grad()
+        loss = exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"]
+        gmap.params["opacity_logits"].grad = None
+        loss.backward()
+        return float(loss.detach()), alphas.grad, gmap.params["opacity_logits"].grad.clone()
+
+    complete, alpha_grad, opacity_grad = l_li("complete")
+    detached, alpha_grad_d, opacity_grad_d = l_li("detached")
+    assert detached == complete
+    assert alpha_grad is not None and float(alpha_grad.abs().sum()) > 0.0
+    assert alpha_grad_d is None or float(alpha_grad_d.abs().sum()) == 0.0
+    assert float(opacity_grad_d.abs().sum()) > 0.0 and not torch.allclose(opacity_grad_d, opacity_grad)

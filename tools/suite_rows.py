@@ -136,6 +136,10 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # loses 0.7 dB to A0 with the same keyframes and ATE, and halves that at lambda_evt 0.25
     "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST,
                                                                               "mapping.final_refine_event_loss=false"]),
+    # the completion of partly covered pixels in L_LI without gradient into the opacities
+    # (events.li_coverage): L_LI in the BA left 3.8x the blur model's empty border on office_harsh
+    "A2-map-bend-late-gap-retrack-evt05-last-detach": ("ablation/a2.yaml", [*_BEST, _LAST,
+                                                                            "events.li_coverage=detached"]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -201,6 +205,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
               "the best form with the motion prior, and the last frame a keyframe",
           "A2-map-bend-late-gap-retrack-evt05-last-photoref":
               "the best form, the last frame a keyframe, the final refinement without L_LI",
+          "A2-map-bend-late-gap-retrack-evt05-last-detach":
+              "the best form, the last frame a keyframe, L_LI's completion without gradient into opacity",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}

@@ -22,6 +22,7 @@ PIXEL_ALIGNMENTS = ("none", "sample", "render")  # EventConfig.pixel_alignment
 LI_RESOLUTIONS = ("working", "sensor")  # EventConfig.li_resolution
 LI_GAINS = ("fixed", "fitted")  # EventConfig.li_gain
 LI_INTERPS = ("linear", "cubic")  # EventConfig.li_interp
+LI_COVERAGES = ("complete", "detached")  # EventConfig.li_coverage
 ADD_ENERGIES = ("peak", "conserve")  # EventConfig.add_energy
 
 
@@ -140,6 +141,14 @@ class EventConfig:
     # fine texture moving ~1 px per sub-frame changes faster than a line between them follows; at the
     # true poses it moved A2's map by +0.04 dB, docs/results.md section 1, fifteenth session)
     li_interp: str = "linear"
+    # Where the map leaves a pixel partly uncovered, L_LI's sub-frames are completed with the observation
+    # (slam.exposure.event_terms). "complete": the completion's weight (1 - alpha) is differentiable, so
+    # lowering opacity where the render changes more than the events say moves the pixel towards the
+    # constant observation, which predicts no change: L_LI can buy its event-free hinge by emptying the
+    # map. "detached": that weight is a constant in the gradient (the render's own colour still carries
+    # the opacities), so the hinge cannot be met by emptying pixels. L_LI in the BA left 3.8x the empty
+    # border of the blur model alone on office_harsh (docs/results.md section 1, forty-third session)
+    li_coverage: str = "complete"
 
 
 @dataclass
@@ -516,6 +525,8 @@ def validate(cfg: Config) -> None:
          f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
         (cfg.events.li_gain in LI_GAINS, f"events.li_gain must be one of {', '.join(LI_GAINS)}"),
         (cfg.events.li_interp in LI_INTERPS, f"events.li_interp must be one of {', '.join(LI_INTERPS)}"),
+        (cfg.events.li_coverage in LI_COVERAGES,
+         f"events.li_coverage must be one of {', '.join(LI_COVERAGES)}"),
         (cfg.events.add_energy in ADD_ENERGIES, f"events.add_energy must be one of {', '.join(ADD_ENERGIES)}"),
         (0.0 < cfg.events.li_gain_bounds[0] <= 1.0 <= cfg.events.li_gain_bounds[1],
          "events.li_gain_bounds must be (low, high) with 0 < low <= 1 <= high"),

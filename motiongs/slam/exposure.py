@@ -395,7 +395,8 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
     image [H, W, 3]: the observation. Where the map does not cover a pixel the render is background
     (black), whose log intensity is -log(eps): an edge of the map sliding over it would predict dozens
     of events. So the sub-frames are completed with the (constant, detached) observation where their
-    opacity is missing; uncovered pixels then predict no change and pass no gradient."""
+    opacity is missing; uncovered pixels then predict no change and pass no gradient. Whether the
+    completion's weight passes gradient to the opacities: events.li_coverage."""
     terms: dict[str, torch.Tensor] = {}
     if ctx.events is None:
         return terms
@@ -410,6 +411,8 @@ def event_terms(result: blur.BlurredRender, ctx: ExposureContext, cfg: Config,
             subframes, alphas = result.event_subframes, result.event_alphas
             if result.event_scale > 1:  # at the sensor's resolution, against the sensor's events
                 image, events = _at_sensor(ctx, image, result.event_scale), ctx.events.source
+        if cfg.events.li_coverage == "detached":  # the hinge cannot be met by emptying pixels (config)
+            alphas = alphas.detach()
         completed = subframes[..., :3] + (1.0 - alphas) * image.detach()  # [n, H, W, 3]
         if cfg.events.pixel_alignment == "sample":  # where the compared stream's pixels were seen
             completed = event_loss_mod.at_event_pixels(completed, events.pixel_offset)
