@@ -302,15 +302,10 @@ def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
     context, reused by the next step), and L_LI differs from the per-bin form's; its gradient reaches
     the map."""
     from motiongs import lie
-    from motiongs.data.sequence import read_sequence
-    from motiongs.sim.demo import demo_sequence
     from motiongs.slam import exposure
-    from motiongs.slam.system import SLAM
 
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
-    f, events = seq.frames[1], slam.events(1)
-    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
+    slam, f = _a2_with_one_keyframe(tmp_path, device)
+    events = slam.mapper.keyframes[0].events
     vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
     gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
 
@@ -468,15 +463,10 @@ def test_li_coverage_detached_keeps_l_li_and_stops_its_gradient_into_the_complet
     through the completion's weight (1 - alpha), which "complete" does; the render's own colour still
     carries a gradient to the map."""
     from motiongs import lie
-    from motiongs.data.sequence import read_sequence
-    from motiongs.sim.demo import demo_sequence
     from motiongs.slam import exposure
-    from motiongs.slam.system import SLAM
 
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a2", ["mapping.init_iters=0"]), device)
-    f, events = seq.frames[1], slam.events(1)
-    slam.mapper.initialise(1, slam.image(1), events, f.t_start, f.t_end, torch.eye(4))
+    slam, f = _a2_with_one_keyframe(tmp_path, device)
+    events = slam.mapper.keyframes[0].events
     vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
     gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
 
