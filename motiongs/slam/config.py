@@ -146,8 +146,9 @@ class EventConfig:
     # lowering opacity where the render changes more than the events say moves the pixel towards the
     # constant observation, which predicts no change: L_LI can buy its event-free hinge by emptying the
     # map. "detached": that weight is a constant in the gradient (the render's own colour still carries
-    # the opacities), so the hinge cannot be met by emptying pixels. L_LI in the BA left 3.8x the empty
-    # border of the blur model alone on office_harsh (docs/results.md section 1, forty-third session)
+    # the opacities), so the hinge cannot be met by emptying pixels, but the gradient is no longer L_LI's
+    # (with the render near the observation the two paths nearly cancel): at the true poses on office_harsh
+    # "detached" built a 5.2 dB worse map (docs/results.md section 1, forty-fourth session)
     li_coverage: str = "complete"
 
 
