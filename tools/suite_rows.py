@@ -137,7 +137,8 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST,
                                                                               "mapping.final_refine_event_loss=false"]),
     # the completion of partly covered pixels in L_LI without gradient into the opacities
-    # (events.li_coverage): L_LI in the BA left 3.8x the blur model's empty border on office_harsh
+    # (events.li_coverage), the suspect for the empty border L_LI in the BA leaves on office_harsh; at the
+    # true poses it built a 5.2 dB worse map there (docs/results.md section 1, forty-fourth session)
     "A2-map-bend-late-gap-retrack-evt05-last-detach": ("ablation/a2.yaml", [*_BEST, _LAST,
                                                                             "events.li_coverage=detached"]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
