@@ -172,7 +172,8 @@ def test_the_blurred_row_is_scored_at_the_runs_working_resolution(tmp_path, monk
     finally:
         del tool.blurred_rows["s"]
     assert "| blurred input (do nothing) | – | – | – | 25.00 [26.50 / 30.00] |" in text
-    assert tool.downscale(Namespace(set=["system.downscale=2"])) == 2 and tool.downscale(Namespace(set=[])) == 1
+    downscale = lambda sets: tool.system_settings(Namespace(set=sets)).downscale
+    assert downscale(["system.downscale=2"]) == 2 and downscale([]) == 1
 
 
 def test_every_row_has_a_config_that_loads():

@@ -130,21 +130,13 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 
 
-def _system(args):
-    """The runs' system settings (the default config under --set)."""
+def system_settings(args):
+    """The runs' system settings (the default config under --set): among them ``eval_every``, the
+    eval-frame stride (the protocol's 5 unless overridden), and ``downscale``, the working-resolution
+    divisor."""
     from motiongs.slam.config import load_config
 
     return load_config(None, args.set).system
-
-
-def eval_every(args) -> int:
-    """The eval-frame stride the runs use (``system.eval_every``, the protocol's 5 unless overridden)."""
-    return _system(args).eval_every
-
-
-def downscale(args) -> int:
-    """The working-resolution divisor the runs use (``system.downscale``)."""
-    return _system(args).downscale
 
 
 def blurred_row(seq: Path, out: Path, device: str, every: int, s: int = 1, cached_only: bool = False) -> dict:
@@ -255,7 +247,7 @@ COLUMNS = ("variant", "ATE [cm]", "RPE [cm / °]", "steps / truth", "PSNR [dB]",
 
 def report(names: list[str], args, status: dict) -> str:
     seeds = getattr(args, "seeds", [0])  # a Namespace of an older caller has no seeds
-    every = eval_every(args)
+    every = system_settings(args).eval_every
     lines = ["# Results: ablations A0–A5 on the synthetic benchmark suite", "",
              f"Written by `tools/run_suite.py` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              f"device: **{getattr(args, 'card', None) or card_name(args.device)}**. "
@@ -428,7 +420,7 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         p.error("--jobs must be at least 1")
     todo = []  # (sequence name, folder, variant, seed, run folder), in sequence order
-    system = _system(args)  # one config load for both settings
+    system = system_settings(args)
     every, scale = system.eval_every, system.downscale
     for name in names:
         seq = args.suite_dir / name
