@@ -194,6 +194,19 @@ def _a2_with_one_keyframe(tmp_path, device):
     return slam, f
 
 
+def _frame1_l_li(slam, events, ctx=None):
+    """L_LI of frame 1's exposure rendered from the identity to a small motion inside it, under slam.cfg
+    as it is now, in a fresh exposure context unless ``ctx``: (loss, render, context)."""
+    from motiongs import lie
+    from motiongs.slam import exposure
+
+    f, gmap, cfg, size = slam.seq.frames[1], slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
+    ctx = ctx or exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
+    res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+    return exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"], res, ctx
+
+
 def test_event_loss_switches_leave_l_li_out_of_the_window_ba_or_the_tracker(tmp_path, device):
     from motiongs.slam import exposure
 
@@ -268,10 +281,8 @@ def test_pixel_alignment_decides_what_l_li_reads(tmp_path, device, downscale):
 
     def l_li(mode):
         cfg.events.pixel_alignment = mode
-        ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
-        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
-        loss = float(exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"].detach())
-        return loss, res, ctx
+        loss, res, ctx = _frame1_l_li(slam, events)
+        return float(loss.detach()), res, ctx
 
     plain, res, _ = l_li("none")
     assert res.event_subframes is None
@@ -301,19 +312,13 @@ def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
     """events.li_window = events: event_terms builds the exposure's event pairs once (kept in the
     context, reused by the next step), and L_LI differs from the per-bin form's; its gradient reaches
     the map."""
-    from motiongs import lie
-    from motiongs.slam import exposure
-
-    slam, f = _a2_with_one_keyframe(tmp_path, device)
-    events = slam.mapper.keyframes[0].events
-    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
-    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+    slam, _ = _a2_with_one_keyframe(tmp_path, device)
+    events, gmap, cfg = slam.mapper.keyframes[0].events, slam.mapper.gmap, slam.cfg
 
     def l_li(window, ctx=None):
         cfg.events.li_window = window
-        ctx = ctx or exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
-        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
-        return exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"], ctx
+        loss, _, ctx = _frame1_l_li(slam, events, ctx)
+        return loss, ctx
 
     loss, ctx = l_li("events")
     pairs = ctx.pairs
@@ -462,21 +467,14 @@ def test_li_coverage_detached_keeps_l_li_and_stops_its_gradient_into_the_complet
     """events.li_coverage: "detached" scores the same L_LI as "complete" but passes none of its gradient
     through the completion's weight (1 - alpha), which "complete" does; the render's own colour still
     carries a gradient to the map."""
-    from motiongs import lie
-    from motiongs.slam import exposure
-
-    slam, f = _a2_with_one_keyframe(tmp_path, device)
-    events = slam.mapper.keyframes[0].events
-    vs, ve = torch.eye(4), lie.se3_exp(torch.tensor([0.03, 0.01, 0.0, 0.0, 0.02, 0.0]))
-    gmap, cfg, size = slam.mapper.gmap, slam.cfg, (slam.width, slam.height)
+    slam, _ = _a2_with_one_keyframe(tmp_path, device)
+    events, gmap, cfg = slam.mapper.keyframes[0].events, slam.mapper.gmap, slam.cfg
 
     def l_li(coverage):
         cfg.events.li_coverage = coverage
-        ctx = exposure.prepare_exposure(gmap, vs, ve, slam.K, *size, events, f.t_start, f.t_end, cfg)
-        res = exposure.render_exposure(gmap, vs, ve, slam.K, *size, ctx, cfg)
+        loss, res, _ = _frame1_l_li(slam, events)
         alphas = res.event_alphas if res.event_alphas is not None else res.alphas
-        alphas.retain_grad()
-        loss = exposure.event_terms(res, ctx, cfg, slam.image(1), shape=False)["event"]
+        alphas.retain_grad()  # before the backward: its gradient is kept
         gmap.params["opacity_logits"].grad = None
         loss.backward()
         return float(loss.detach()), alphas.grad, gmap.params["opacity_logits"].grad.clone()
