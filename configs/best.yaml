@@ -1,8 +1,9 @@
-# The best form measured so far (docs/results.md section 1, thirty-ninth session: 40 % less keyframe ATE
-# and +1.0 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
-# on a GPU at 15 frames; not the paper's method: seven switches away from it, all at the paper's in
-# motiongs.yaml). `motiongs map SEQ --config best`; row `A2-map-bend-late-gap-retrack-evt05` of
-# tools/run_suite.py runs the same (tests/test_config.py keeps the two equal).
+# The best form measured so far (docs/results.md section 1, forty-fifth session: 49 % less keyframe ATE
+# and +1.3 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
+# on a GPU at 15 frames, every run ending on a keyframe; not the paper's method: eight switches away from
+# it, all at the paper's in motiongs.yaml). `motiongs map SEQ --config best`; row
+# `A2-map-bend-late-gap-retrack-evt05-photoref` of tools/run_suite.py runs the same (tests/test_config.py
+# keeps the two equal).
 inherit_from: ablation/a2.yaml   # A5's kernel modulations cost 0.5-0.7 dB here and moved no ATE
 loss:
   event_in_tracking: false   # L_LI in the window BA only: in the tracker it over-rotated the exposures
@@ -15,3 +16,5 @@ tracking:
   retrack_event_loss: true   # ... with lambda_evt L_LI in that tracker
 keyframes:
   max_frame_gap: 3           # a keyframe at least every third frame
+mapping:
+  final_refine_event_loss: false   # poses are fixed there, so L_LI only moves the map: +0.3 dB without it

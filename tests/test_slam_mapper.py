@@ -485,3 +485,64 @@ def test_li_coverage_detached_keeps_l_li_and_stops_its_gradient_into_the_complet
     assert alpha_grad is not None and float(alpha_grad.abs().sum()) > 0.0
     assert alpha_grad_d is None or float(alpha_grad_d.abs().sum()) == 0.0
     assert float(opacity_grad_d.abs().sum()) > 0.0 and not torch.allclose(opacity_grad_d, opacity_grad)
+
+
+def _seeded_mapper(device, margin: float) -> tuple[Mapper, torch.Tensor]:
+    """A mapper on a 16x12 image whose left column is red, right green, the rest blue, after
+    initialise at the identity pose with no BA: (mapper, K)."""
+    cfg = load_config("a0", [f"mapping.seed_margin={margin}", "mapping.init_depth_std=0"])
+    K = torch.tensor([[20.0, 0, 8], [0, 20, 6], [0, 0, 1]], device=device)
+    image = torch.zeros(12, 16, 3, device=device)
+    image[..., 2] = 1.0
+    image[:, 0] = torch.tensor([1.0, 0, 0], device=device)
+    image[:, -1] = torch.tensor([0, 1.0, 0], device=device)
+    mapper = Mapper(cfg, K, 16, 12, torch.Generator().manual_seed(0))
+    mapper.initialise(0, image, None, 0.0, 0.0, torch.eye(4, device=device), iters=0)
+    return mapper, K
+
+
+def _image_coords(mapper: Mapper, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    p = mapper.gmap.means.detach()  # camera = world at the identity pose
+    return K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
+
+
+def test_seed_margin_seeds_past_the_edges_coloured_by_the_nearest_edge_pixel(device):
+    plain, K = _seeded_mapper(device, 0.0)
+    u, v = _image_coords(plain, K)
+    assert bool(((u > 0) & (u < 16) & (v > 0) & (v < 12)).all())  # MonoGS: inside the image only
+
+    grown, K = _seeded_mapper(device, 0.25)  # 4 px left and right, 3 px above and below
+    u, v = _image_coords(grown, K)
+    assert bool(((u > -4) & (u < 20) & (v > -3) & (v < 15)).all())
+    # the same density of seeds per pixel over the grown canvas: 2 per sample_stride pixels
+    assert len(grown.gmap) == 24 * 18 * 2 // grown.cfg.mapping.sample_stride
+    colours = grown.gmap.colors.detach()
+    left, right = u < 1, u > 15
+    assert int((u < 0).sum()) > 0 and int((u > 16).sum()) > 0
+    for where, rgb in ((left, [1.0, 0, 0]), (right, [0, 1.0, 0]), (~left & ~right, [0, 0, 1.0])):
+        assert torch.allclose(colours[where], torch.tensor(rgb, device=device).expand_as(colours[where]), atol=1e-5)
+
+
+def test_seed_margin_keyframes_read_coverage_from_a_render_of_the_grown_canvas(device):
+    """A second keyframe at the same pose draws its seeds over the grown canvas too, and where the first
+    one's seeds already make the canvas opaque it keeps only covered_seed_fraction of them."""
+    mapper, K = _seeded_mapper(device, 0.25)
+    with torch.no_grad():
+        mapper.gmap.params["opacity_logits"].fill_(10.0)  # opaque and 3 px wide: every canvas pixel covered
+        mapper.gmap.params["log_scales"].fill_(float(torch.tensor(3 * 2.0 / 20).log()))
+    before = len(mapper.gmap)
+    eye = torch.eye(4, device=device)
+    mapper.add_keyframe(1, mapper.keyframes[0].image, None, 0.0, 0.0, eye, eye, torch.zeros(2, device=device),
+                        torch.ones(before, dtype=torch.bool, device=device))
+    new = len(mapper.gmap) - before
+    drawn = 24 * 18 // mapper.cfg.mapping.sample_stride
+    assert 0 < new < 2 * mapper.cfg.mapping.covered_seed_fraction * drawn  # about a quarter of them kept
+    p = mapper.gmap.means.detach()[before:]
+    u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
+    assert bool(((u > -4) & (u < 20)).all()) and int(((u < 0) | (u > 16)).sum()) > 0
+
+
+def test_seed_margin_out_of_range_is_a_clear_error():
+    from motiongs.errors import ConfigError
+    with pytest.raises(ConfigError, match="seed_margin"):
+        load_config("a0", ["mapping.seed_margin=0.7"])

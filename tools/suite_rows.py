@@ -10,6 +10,10 @@ _LAST = "keyframes.last_frame=true"  # the run's last frame a keyframe: no score
 _RETRACK_EVT = "tracking.retrack_event_loss=true"
 # the best form measured (configs/best.yaml): the above with L_LI in the retrack, at lambda_evt 0.5
 _BEST = [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]
+# the final refinement (poses fixed) without L_LI: +0.31 dB on the harsh sequences at the same ATE
+# (section 1, forty-fifth session); with it, configs/best.yaml since that session
+_PHOTOREF = "mapping.final_refine_event_loss=false"
+_MARGIN = "mapping.seed_margin=0.05"  # seeds 5 % past each image edge (not in the paper or MonoGS)
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
     "A1": ("ablation/a1.yaml", []),
@@ -108,7 +112,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
     # harsh sequences, with the retrack above A0-gap in ATE and PSNR (section 1, thirty-ninth session)
     "A2-map-bend-late-gap-evt05": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.5"]),
     "A2-map-bend-late-gap-evt025": ("ablation/a2.yaml", [*_MAP_BEND_LATE, _GAP, "loss.lambda_evt=0.25"]),
-    "A2-map-bend-late-gap-retrack-evt05": ("ablation/a2.yaml", _BEST),  # = configs/best.yaml
+    "A2-map-bend-late-gap-retrack-evt05": ("ablation/a2.yaml", _BEST),  # configs/best.yaml until the 45th session
     # the ladder in that form, for the paper's ordering (A1 has no L_LI for the BA or the retrack)
     "A1-bend-late-gap-retrack": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK]),
     "A3-map-bend-late-gap-retrack-evt05": ("ablation/a3.yaml", _BEST),
@@ -134,13 +138,22 @@ VARIANTS = {  # row name -> (config, extra overrides)
                                                                             _LAST]),
     # the final refinement (poses fixed) without L_LI, which there can only move the map: office_harsh
     # loses 0.7 dB to A0 with the same keyframes and ATE, and halves that at lambda_evt 0.25
-    "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST,
-                                                                              "mapping.final_refine_event_loss=false"]),
+    "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST, _PHOTOREF]),
     # the completion of partly covered pixels in L_LI without gradient into the opacities
     # (events.li_coverage), the suspect for the empty border L_LI in the BA leaves on office_harsh; at the
     # true poses it built a 5.2 dB worse map there (docs/results.md section 1, forty-fourth session)
     "A2-map-bend-late-gap-retrack-evt05-last-detach": ("ablation/a2.yaml", [*_BEST, _LAST,
                                                                             "events.li_coverage=detached"]),
+    # next (section 6, forty-fifth session): the final refinement without L_LI gained on all three harsh
+    # sequences, so it joins the best form (= configs/best.yaml); with lambda_evt 0.25, which also gained on
+    # office_harsh; the empty border (a third of a frame's squared error where 1 % of the render is empty)
+    # against seeds past the image's edges
+    "A2-map-bend-late-gap-retrack-evt05-photoref": ("ablation/a2.yaml", [*_BEST, _PHOTOREF]),  # = best.yaml
+    "A2-map-bend-late-gap-retrack-evt025-last-photoref": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25",
+                                                                               _LAST, _PHOTOREF]),
+    "A0-gap-last-margin": ("ablation/a0.yaml", [_GAP, _LAST, _MARGIN]),
+    "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin": ("ablation/a2.yaml", [*_BEST, _LAST, _PHOTOREF,
+                                                                                     _MARGIN]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -208,6 +221,12 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
               "the best form, the last frame a keyframe, the final refinement without L_LI",
           "A2-map-bend-late-gap-retrack-evt05-last-detach":
               "the best form, the last frame a keyframe, L_LI's completion without gradient into opacity",
+          "A2-map-bend-late-gap-retrack-evt05-photoref": "the best form, the final refinement without L_LI",
+          "A2-map-bend-late-gap-retrack-evt025-last-photoref":
+              "the best form at lambda_evt 0.25, the last frame a keyframe, the final refinement without L_LI",
+          "A0-gap-last-margin": "A0-gap-last, seeds 5 % past the image's edges",
+          "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin":
+              "the best form, the last frame a keyframe, the final refinement without L_LI, seeds past the edges",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}

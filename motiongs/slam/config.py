@@ -292,6 +292,13 @@ class MappingConfig:
     # fitting one 160x120 view for 100 iterations gave 26.6 dB from stride 4 against 17.4 dB from
     # stride 16 plus densification (docs/benchmarks.md, "Map quality")
     sample_stride: int = 4
+    # Seeds are also drawn this share of the image's width / height beyond each edge (at the rendered or
+    # fill depth, coloured by the nearest edge pixel). A blurred keyframe's edge pixels mix in what lay
+    # outside its mid-exposure view, which the blur model renders only where Gaussians are; and a later
+    # view reaching past the keyframes' finds that extension instead of an empty border, which held a third
+    # to two thirds of a frame's squared error (docs/results.md section 1, forty-first session). 0: seeds
+    # inside the image only (MonoGS, the paper)
+    seed_margin: float = 0.0
     densify_every: int = 100
     # 3DGS' 2e-4 assumes ~1000 px images: the screen-space gradient of a mean-over-pixels loss grows as
     # the image shrinks, and at 64x48 to 160x120 nearly every Gaussian crossed 2e-4 at each densify
@@ -514,6 +521,7 @@ def validate(cfg: Config) -> None:
         (0.0 <= cfg.keyframes.min_coverage <= 1.0, "keyframes.min_coverage must lie in [0, 1]"),
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
+        (0.0 <= cfg.mapping.seed_margin <= 0.5, "mapping.seed_margin must lie in [0, 0.5]"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
         (cfg.system.eval_every >= 1, "system.eval_every must be >= 1"),
         (cfg.mapping.min_covisible >= 0 and cfg.mapping.unconfirmed_keyframes >= 1,

@@ -117,13 +117,14 @@ class Mapper:
         measured depths instead, where they are valid."""
         m = self.cfg.mapping
         with self.lock:
-            n = max(1, self.width * self.height * 2 // m.sample_stride)
+            canvas = self._seed_canvas()
+            n = max(1, canvas.area * 2 // m.sample_stride)
             seeds = m.init_depth_mean + m.init_depth_std * torch.randn(n, generator=self.gen)
             seeds = seeds.clamp_min(m.min_depth_fraction * m.init_depth_mean).to(self.device)
-            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
+            idx = torch.randint(0, canvas.area, (n,), generator=self.gen).to(self.device)
             if depth is not None:
-                seeds = _measured_or(depth, pix, seeds)
-            self._insert(image, viewmat, seeds, n, pix, origin=0)
+                seeds = _measured_or(depth, canvas, idx, seeds)
+            self._insert(image, viewmat, seeds, n, canvas, idx, origin=0)
             self.opt = self.gmap.optimizer(self._lrs())
             kf = Keyframe(frame_index, image, events, t_start, t_end, torch.stack([viewmat, viewmat]).detach(),
                           torch.zeros(2, device=self.device), torch.ones(len(self.gmap), dtype=torch.bool,
@@ -144,20 +145,21 @@ class Mapper:
         with self.lock:
             bend = self._bend_or_none(bend, viewmat_start)
             mid = exposure.mid_pose(viewmat_start, viewmat_end, bend)
+            canvas = self._seed_canvas()
             with torch.no_grad():
-                depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, self.K, self.width, self.height,
-                                                            self.cfg, render_mode="ED")
+                depth_map, alpha, _ = exposure.render_sharp(self.gmap, mid, canvas.canvas_K, canvas.width,
+                                                            canvas.height, self.cfg, render_mode="ED")
             # MonoGS samples 1/sample_stride of all pixels; where the map is already opaque we keep only
             # covered_seed_fraction of them (densification refines covered regions; new content needs seeds)
-            n = max(1, self.width * self.height // m.sample_stride)
-            pix = torch.randint(0, self.width * self.height, (n,), generator=self.gen).to(self.device)
-            covered = alpha[..., 0].reshape(-1)[pix] > m.opaque_alpha
+            n = max(1, canvas.area // m.sample_stride)
+            idx = torch.randint(0, canvas.area, (n,), generator=self.gen).to(self.device)
+            covered = alpha[..., 0].reshape(-1)[idx] > m.opaque_alpha
             keep = ~covered | (torch.rand(n, generator=self.gen).to(self.device) < m.covered_seed_fraction)
-            pix = pix[keep]
-            seeds = self._depth_at(depth_map[..., 0], alpha[..., 0], pix)
+            idx = idx[keep]
+            seeds = self._depth_at(depth_map[..., 0], alpha[..., 0], idx)
             if depth is not None:
-                seeds = _measured_or(depth, pix, seeds)
-            self._insert(image, mid, seeds, n, pix, origin=len(self.keyframes))
+                seeds = _measured_or(depth, canvas, idx, seeds)
+            self._insert(image, mid, seeds, n, canvas, idx, origin=len(self.keyframes))
             kf = Keyframe(frame_index, image, events, t_start, t_end,
                           torch.stack([viewmat_start, viewmat_end]).detach(), brightness, visible, base_bend=bend)
             self.keyframes.append(kf)
@@ -186,19 +188,24 @@ class Mapper:
         fill = (med + m.fill_depth_noise * std * noise).clamp_min(m.min_depth_fraction * float(med))
         return torch.where(solid[pix], d[pix], fill)
 
+    def _seed_canvas(self) -> SeedCanvas:
+        """The pixel grid seeds are drawn on: the image, grown by mapping.seed_margin on every side."""
+        m = self.cfg.mapping.seed_margin
+        return SeedCanvas(self.K, self.width, self.height, round(m * self.width), round(m * self.height))
+
     def _insert(self, image: torch.Tensor, viewmat: torch.Tensor, depth: torch.Tensor, n: int,
-                pix: torch.Tensor, origin: int) -> None:
-        """Back-project pixels ``pix`` [n'] at ``depth`` [n'] from ``viewmat`` [4, 4]: isotropic Gaussians
-        as wide as a share 1/n of the image (sqrt(H W / n) pixels apart), made by keyframe ``origin``."""
-        u = (pix % self.width).float() + 0.5
-        v = torch.div(pix, self.width, rounding_mode="floor").float() + 0.5
+                canvas: SeedCanvas, idx: torch.Tensor, origin: int) -> None:
+        """Back-project the canvas pixels ``idx`` [n'] at ``depth`` [n'] from ``viewmat`` [4, 4]: isotropic
+        Gaussians as wide as a share 1/n of the canvas (sqrt(area / n) pixels apart), coloured by their
+        image pixel (a margin seed by the nearest edge pixel), made by keyframe ``origin``."""
+        u, v = canvas.uv(idx)
         K = self.K
         cam = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1) * depth[:, None]
         c2w = lie.se3_inverse(viewmat).to(self.device)  # poses may live on the host
         world = cam @ c2w[:3, :3].T + c2w[:3, 3]
-        spacing = (self.width * self.height / n) ** 0.5  # pixels between neighbouring samples
+        spacing = (canvas.area / n) ** 0.5  # pixels between neighbouring samples
         scales = self.cfg.mapping.init_scale_spacing * spacing * depth / K[0, 0]
-        rgb = image.reshape(-1, 3)[pix]
+        rgb = image.reshape(-1, 3)[canvas.image_index(idx)]
         new = GaussianMap.from_points(world, rgb, scales, self.cfg.mapping.init_opacity)
         new.origin.fill_(origin)
         self.gmap.append(new, self.opt)
@@ -469,10 +476,60 @@ def _keyframe_state(kf: Keyframe, cfg: Config) -> dict:
             "t_end": kf.t_end}
 
 
-def _measured_or(depth: torch.Tensor, pix: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
-    """The measured depth [H, W] at pixels ``pix`` [n] where it is valid (finite, > 0), else ``fallback`` [n]."""
-    d = depth.reshape(-1)[pix]
-    return torch.where(torch.isfinite(d) & (d > 0), d, fallback)
+def _measured_or(depth: torch.Tensor, canvas: SeedCanvas, idx: torch.Tensor, fallback: torch.Tensor) -> torch.Tensor:
+    """The measured depth [H, W] at canvas pixels ``idx`` [n] inside the image where it is valid (finite,
+    > 0), else ``fallback`` [n] (a margin seed has no measurement)."""
+    d = depth.reshape(-1)[canvas.image_index(idx)]
+    return torch.where(canvas.inside(idx) & torch.isfinite(d) & (d > 0), d, fallback)
+
+
+@dataclass(frozen=True)
+class SeedCanvas:
+    """The image grown by ``mx``, ``my`` pixels on each side (mapping.seed_margin); canvas pixel indices
+    run row-major over it. With no margin it is the image and its indices are the image's."""
+    K: torch.Tensor  # [3, 3] the image's intrinsics
+    image_width: int
+    image_height: int
+    mx: int
+    my: int
+
+    @property
+    def width(self) -> int:
+        return self.image_width + 2 * self.mx
+
+    @property
+    def height(self) -> int:
+        return self.image_height + 2 * self.my
+
+    @property
+    def area(self) -> int:
+        return self.width * self.height
+
+    @property
+    def canvas_K(self) -> torch.Tensor:
+        """[3, 3] intrinsics of a render onto the canvas: the principal point moved by the margin."""
+        K = self.K.clone()
+        K[0, 2] += self.mx
+        K[1, 2] += self.my
+        return K
+
+    def _cols_rows(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Image column and row of canvas pixels ``idx`` [n] (negative or past the edge in the margin)."""
+        return idx % self.width - self.mx, torch.div(idx, self.width, rounding_mode="floor") - self.my
+
+    def uv(self, idx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Image coordinates [n], [n] of the canvas pixels' centres."""
+        c, r = self._cols_rows(idx)
+        return c.float() + 0.5, r.float() + 0.5
+
+    def inside(self, idx: torch.Tensor) -> torch.Tensor:
+        c, r = self._cols_rows(idx)
+        return (c >= 0) & (c < self.image_width) & (r >= 0) & (r < self.image_height)
+
+    def image_index(self, idx: torch.Tensor) -> torch.Tensor:
+        """The image pixel [n] nearest each canvas pixel (itself inside the image)."""
+        c, r = self._cols_rows(idx)
+        return c.clamp(0, self.image_width - 1) + self.image_width * r.clamp(0, self.image_height - 1)
 
 
 def _padded(mask: torch.Tensor, n: int) -> torch.Tensor:
