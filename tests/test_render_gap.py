@@ -1,0 +1,42 @@
+"""tools/render_gap.py: the empty pixels' share of the squared error, and the per-frame report of a run."""
+
+import numpy as np
+from conftest import load_tool
+
+
+def test_empty_error_share_counts_the_empty_pixels_their_edge_band_and_their_error():
+    tool = load_tool("render_gap")
+    gt = np.full((6, 8, 3), 0.5)
+    img = gt.copy()
+    alpha = np.ones((6, 8))
+    alpha[0, 0] = alpha[3, 4] = 0.0  # one empty pixel on the edge, one inside
+    img[0, 0] = img[3, 4] = 0.0  # empty renders black: squared error 3 * 0.25 each
+    img[2, 2] += 0.1  # a covered pixel off by 0.1 in every channel: 3 * 0.01
+    r = tool.empty_error_share(img, alpha, gt, visible_alpha=0.5, band=1)
+    assert r["empty"] == 2 / 48 and r["in_band"] == 0.5
+    assert np.isclose(r["error_share"], 1.5 / 1.53)
+    none = tool.empty_error_share(img, np.ones((6, 8)), gt, visible_alpha=0.5, band=1)
+    assert none["empty"] == 0.0 and none["in_band"] == 0.0 and none["error_share"] == 0.0
+
+
+def test_render_gap_reports_every_eval_frame_of_a_run(tmp_path, device, capsys):
+    from motiongs.cli import main
+    from motiongs.sim.demo import demo_sequence
+
+    tool = load_tool("render_gap")
+    seq = demo_sequence(tmp_path / "seq", frames=11, size=(32, 24), device=str(device))
+    run = tmp_path / "run"
+    assert main(["map", str(seq), "--out", str(run), "--config", "a0", "--device", str(device),
+                 "--set", "tracking.iters=5", "--set", "mapping.init_iters=20", "--set", "mapping.iters=2",
+                 "--set", "mapping.final_refine_iters=2", "--set", "system.progress=false",
+                 "--set", "keyframes.translation=0.2", "--set", "keyframes.overlap=0.5"]) == 0
+    rows = tool.render_gap(run, seq, band_share=0.1, refine_iters=3)
+    assert [r["frame"] for r in rows] == [5, 10]  # the run's eval frames (no keyframes among them)
+    for r in rows:
+        assert 0.0 <= r["empty"] <= 1.0 and 0.0 <= r["error_share"] <= 1.0
+        assert 0.0 < r["psnr_working"] < 100.0 and r["correction_deg"] >= 0.0
+    capsys.readouterr()
+    assert tool.main([str(run), str(seq), "--refine-iters", "2"]) == 0
+    assert " mean" in capsys.readouterr().out
+    assert tool.main([str(tmp_path / "nowhere"), str(seq)]) == 1
+    assert "map.ply" in capsys.readouterr().err
