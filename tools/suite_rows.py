@@ -146,8 +146,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
                                                                             "events.li_coverage=detached"]),
     # next (section 6, forty-fifth session): the final refinement without L_LI gained on all three harsh
     # sequences, so it joins the best form (= configs/best.yaml); with lambda_evt 0.25, which also gained on
-    # office_harsh; the empty border, which the blur model raises (A1 1.2 % of the renders against A0's
-    # 0.3-0.6 % on the living sequences), against seeds past the image's edges
+    # office_harsh; seeds past the image's edges (on the CPU A0 +0.1 dB, the empty share unchanged: last)
     "A2-map-bend-late-gap-retrack-evt05-photoref": ("ablation/a2.yaml", [*_BEST, _PHOTOREF]),  # = best.yaml
     "A2-map-bend-late-gap-retrack-evt025-last-photoref": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25",
                                                                                _LAST, _PHOTOREF]),

@@ -295,9 +295,9 @@ class MappingConfig:
     # Seeds are also drawn this share of the image's width / height beyond each edge (at the rendered or
     # fill depth, coloured by the nearest edge pixel). A blurred keyframe's edge pixels mix in what lay
     # outside its mid-exposure view, which the blur model renders only where Gaussians are; and a later
-    # view reaching past the keyframes' finds that extension instead of an empty border, which held a third
-    # to two thirds of a frame's squared error (docs/results.md section 1, forty-first session). 0: seeds
-    # inside the image only (MonoGS, the paper)
+    # view reaching past the keyframes' finds that extension instead of an empty border. Measured at 0.05
+    # (docs/results.md section 1, forty-fifth session): A0 +0.1 dB, the empty share unchanged; A1 at the
+    # true poses -0.06 dB. 0: seeds inside the image only (MonoGS, the paper)
     seed_margin: float = 0.0
     densify_every: int = 100
     # 3DGS' 2e-4 assumes ~1000 px images: the screen-space gradient of a mean-over-pixels loss grows as
