@@ -44,7 +44,7 @@ def test_render_gap_reports_every_eval_frame_of_a_run(tmp_path, device, capsys):
     capsys.readouterr()
     assert tool.main([str(run), str(seq), "--refine-iters", "2"]) == 0
     assert " mean" in capsys.readouterr().out
-    assert tool.main([str(tmp_path / "nowhere"), str(seq)]) == 1
+    assert tool.main([str(tmp_path / "nowhere"), str(seq)]) == 2
     assert "map.ply" in capsys.readouterr().err
 
 
@@ -60,7 +60,7 @@ def test_track_gap_scores_the_tracked_the_refined_and_the_retracked_pose(tmp_pat
     assert same["r_from_a_deg"] < 1e-3 and abs(same["psnr_r"] - same["psnr_a"]) < 1e-3
     assert abs(same["loss_b"] - same["loss_a"]) <= 1e-4 * same["loss_a"]
     capsys.readouterr()
-    assert tool.main([str(run), str(seq), "--frames", "5,x"]) == 1
+    assert tool.main([str(run), str(seq), "--frames", "5,x"]) == 2
     assert "--frames" in capsys.readouterr().err
-    assert tool.main([str(tmp_path / "nowhere"), str(seq), "--frames", "5"]) == 1
+    assert tool.main([str(tmp_path / "nowhere"), str(seq), "--frames", "5"]) == 2
     assert "map.ply" in capsys.readouterr().err

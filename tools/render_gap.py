@@ -119,7 +119,7 @@ def main(argv=None) -> int:
         rows = render_gap(args.run_dir, args.sequence, args.band, args.refine_iters)
     except MotionGSError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1
+        return 2
     print("frame  empty [%]  in edge band [%]  its error share [%]  PSNR working -> refined  correction [deg / units]")
     for r in rows:
         print(_line(str(r["frame"]), r))

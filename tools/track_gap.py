@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         frames = [int(x) for x in args.frames.split(",")]
     except ValueError:
         print(f"error: --frames must be comma-separated integers, not {args.frames!r}", file=sys.stderr)
-        return 1
+        return 2
     print("frame  PSNR A / R / C [dB]     tracking loss A / B / C     R, C from A [deg]")
     try:
         for r in track_gap(args.run_dir, args.sequence, frames, args.events, args.refine_iters):
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
                   f"{r['r_from_a_deg']:.3f}, {r['c_from_a_deg']:.3f}", flush=True)
     except MotionGSError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 1
+        return 2
     return 0
 
 
