@@ -501,18 +501,18 @@ def _seeded_mapper(device, margin: float) -> tuple[Mapper, torch.Tensor]:
     return mapper, K
 
 
-def _image_coords(mapper: Mapper, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    p = mapper.gmap.means.detach()  # camera = world at the identity pose
+def _image_coords(means: torch.Tensor, K: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    p = means.detach()  # [N, 3]; camera = world at the identity pose
     return K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
 
 
 def test_seed_margin_seeds_past_the_edges_coloured_by_the_nearest_edge_pixel(device):
     plain, K = _seeded_mapper(device, 0.0)
-    u, v = _image_coords(plain, K)
+    u, v = _image_coords(plain.gmap.means, K)
     assert bool(((u > 0) & (u < 16) & (v > 0) & (v < 12)).all())  # MonoGS: inside the image only
 
     grown, K = _seeded_mapper(device, 0.25)  # 4 px left and right, 3 px above and below
-    u, v = _image_coords(grown, K)
+    u, v = _image_coords(grown.gmap.means, K)
     assert bool(((u > -4) & (u < 20) & (v > -3) & (v < 15)).all())
     # the same density of seeds per pixel over the grown canvas: 2 per sample_stride pixels
     assert len(grown.gmap) == 24 * 18 * 2 // grown.cfg.mapping.sample_stride
@@ -537,8 +537,7 @@ def test_seed_margin_keyframes_read_coverage_from_a_render_of_the_grown_canvas(d
     new = len(mapper.gmap) - before
     drawn = 24 * 18 // mapper.cfg.mapping.sample_stride
     assert 0 < new < 2 * mapper.cfg.mapping.covered_seed_fraction * drawn  # about a quarter of them kept
-    p = mapper.gmap.means.detach()[before:]
-    u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
+    u, _ = _image_coords(mapper.gmap.means[before:], K)
     assert bool(((u > -4) & (u < 20)).all()) and int(((u < 0) | (u > 16)).sum()) > 0
 
 

@@ -24,11 +24,9 @@ from motiongs import lie
 from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError, MotionGSError
-from motiongs.eval.image_metrics import psnr_per_image
-from motiongs.eval.pose_refine import PoseRefineConfig, refine_pose
+from motiongs.eval.pose_refine import MapRenderer, PoseRefineConfig, psnr_of, refine_pose, viewmat_at
 from motiongs.eval.protocol import frame_rows, to_working_resolution
 from motiongs.gaussians import GaussianMap
-from motiongs.render import rasterization
 from motiongs.slam.config import load_config
 
 
@@ -43,23 +41,6 @@ def empty_error_share(img: np.ndarray, alpha: np.ndarray, gt: np.ndarray, visibl
     n_empty = int(empty.sum())
     return {"empty": float(empty.mean()), "in_band": float((empty & edge).sum() / n_empty) if n_empty else 0.0,
             "error_share": float(se[empty].sum() / se.sum()) if se.sum() > 0 else 0.0}
-
-
-class MapRenderer:
-    """The run's final map rendered at a viewmat [4, 4] at 1/``downscale`` of the sequence's resolution."""
-
-    def __init__(self, gmap: GaussianMap, calib, downscale: int):
-        self.args = [a.detach() for a in gmap.render_args()]
-        self.width, self.height = max(1, calib.width // downscale), max(1, calib.height // downscale)
-        K = torch.from_numpy(calib.K).float().clone()
-        K[0] *= self.width / calib.width
-        K[1] *= self.height / calib.height
-        self.K = K.to(gmap.device)[None]
-
-    def __call__(self, viewmat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # [H, W, 3], [H, W]
-        v = viewmat.to(device=self.K.device, dtype=torch.float32)[None]
-        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height)
-        return img[0, ..., :3], alpha[0, ..., 0]
 
 
 def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: int) -> list[dict]:
@@ -82,7 +63,7 @@ def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: in
         if f.sharp_path is None or rows[i] < 0:
             continue
         gt = load_sharp_image(seq, f)
-        viewmat = torch.linalg.inv(torch.from_numpy(est.c2w[rows[i]]).double())
+        viewmat = viewmat_at(est, rows[i])
         with torch.no_grad():
             img, alpha = full(viewmat)
         row = {"frame": i, **empty_error_share(img.clamp(0, 1).cpu().numpy(), alpha.cpu().numpy(), gt,
@@ -90,16 +71,12 @@ def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: in
         gt_w = torch.from_numpy(np.ascontiguousarray(to_working_resolution(gt, s))).float().to(gmap.device)
         refined = refine_pose(lambda v: working(v)[0], viewmat, gt_w, PoseRefineConfig(iters=refine_iters))
         with torch.no_grad():
-            row["psnr_working"], row["psnr_refined"] = (_psnr(working(v)[0], gt_w) for v in (viewmat, refined))
+            row["psnr_working"], row["psnr_refined"] = (psnr_of(working(v)[0], gt_w) for v in (viewmat, refined))
         xi = lie.se3_log(refined @ torch.linalg.inv(viewmat))  # the correction, in the camera frame
         row["correction_deg"] = float(np.degrees(float(xi[3:].norm())))
         row["correction_trans"] = float(xi[:3].norm())  # map units
         out.append(row)
     return out
-
-
-def _psnr(img: torch.Tensor, gt: torch.Tensor) -> float:
-    return float(psnr_per_image(img.clamp(0, 1).double().cpu(), gt.double().cpu())[0])
 
 
 def _line(label: str, r: dict) -> str:

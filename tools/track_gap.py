@@ -27,16 +27,12 @@ from motiongs import lie
 from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError, MotionGSError
-from motiongs.eval.pose_refine import PoseRefineConfig, refine_pose
+from motiongs.eval.pose_refine import MapRenderer, PoseRefineConfig, psnr_of, refine_pose, viewmat_at
 from motiongs.eval.protocol import frame_rows, to_working_resolution
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 from motiongs.slam.system import SLAM
-from motiongs.slam.tracker import Tracker
-
-sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a sibling script imports so
-from render_gap import MapRenderer, _psnr  # noqa: E402
 
 
 def _rot_deg(T: torch.Tensor) -> float:
@@ -59,9 +55,8 @@ def track_gap(run_dir: Path, seq_dir: Path, frames: list[int], events: bool = Fa
     gmap = GaussianMap.load_ply(run_dir / "map.ply").detached()
     mids, starts, ends = (read_tum(run_dir / n) for n in ("trajectory.txt", "exposure_start.txt", "exposure_end.txt"))
     rows = frame_rows(mids, seq)  # the three files hold one row per frame, in the same order
-    tracker = Tracker(cfg, slam.K, slam.width, slam.height)
+    tracker = slam.tracker  # built from cfg, L_LI in it with --events
     render = MapRenderer(gmap, seq.calib, max(1, cfg.system.downscale))
-    viewmat = lambda traj, i: torch.linalg.inv(torch.from_numpy(traj.c2w[rows[i]]).double()).float()  # noqa: E731
     out = []
     for i in frames:
         f = seq.frames[i]
@@ -70,7 +65,8 @@ def track_gap(run_dir: Path, seq_dir: Path, frames: list[int], events: bool = Fa
         gt = torch.from_numpy(np.ascontiguousarray(to_working_resolution(load_sharp_image(seq, f),
                                                                          max(1, cfg.system.downscale)))).float()
         img, ev = slam.image(i), slam.events(i)
-        a = tracker.track(gmap, img, viewmat(starts, i), viewmat(ends, i), ev, f.t_start, f.t_end)
+        a = tracker.track(gmap, img, viewmat_at(starts, rows[i]).float(), viewmat_at(ends, rows[i]).float(), ev,
+                          f.t_start, f.t_end)
         mid_a = exposure.mid_pose(a.viewmat_start, a.viewmat_end, a.bend)
         refined = refine_pose(lambda v: render(v)[0], mid_a.double(), gt, PoseRefineConfig(iters=refine_iters))
         move = refined.float() @ torch.linalg.inv(mid_a)
@@ -79,7 +75,7 @@ def track_gap(run_dir: Path, seq_dir: Path, frames: list[int], events: bool = Fa
         c = tracker.track(*b_args, init_bend=a.bend)
         mid_c = exposure.mid_pose(c.viewmat_start, c.viewmat_end, c.bend)
         with torch.no_grad():
-            psnr = [_psnr(render(v)[0], gt) for v in (mid_a, refined.float(), mid_c)]
+            psnr = [psnr_of(render(v)[0], gt) for v in (mid_a, refined.float(), mid_c)]
         out.append({"frame": i, "psnr_a": psnr[0], "psnr_r": psnr[1], "psnr_c": psnr[2], "loss_a": a.loss,
                     "loss_b": b.loss, "loss_c": c.loss, "r_from_a_deg": _rot_deg(move),
                     "c_from_a_deg": _rot_deg(mid_c @ torch.linalg.inv(mid_a))})

@@ -48,12 +48,42 @@ def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: Pos
         return lie.apply_delta(viewmat, torch.cat([rho, omega]))
 
 
+class MapRenderer:
+    """A map rendered at a world-to-camera viewmat [4, 4] (host or device) at 1/``downscale`` of ``calib``'s
+    resolution: (image [H, W, 3], alpha [H, W]) on the map's device."""
+
+    def __init__(self, gmap, calib, downscale: int = 1):
+        s = max(1, int(downscale))
+        self.width, self.height = max(1, calib.width // s), max(1, calib.height // s)
+        K = torch.from_numpy(calib.K).float().clone()
+        K[0] *= self.width / calib.width
+        K[1] *= self.height / calib.height
+        self.K = K.to(gmap.device)[None]  # [1, 3, 3]
+        self.args = [a.detach() for a in gmap.render_args()]
+
+    def __call__(self, viewmat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        from motiongs.render import rasterization
+
+        v = viewmat.to(device=self.K.device, dtype=torch.float32)[None]
+        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height)
+        return img[0, ..., :3], alpha[0, ..., 0]
+
+
+def psnr_of(img: torch.Tensor, gt: torch.Tensor) -> float:
+    """PSNR of a render [H, W, 3] (clamped to [0, 1]) against ``gt`` [H, W, 3], in float64 on the host."""
+    return float(psnr_per_image(img.clamp(0, 1).double().cpu(), gt.double().cpu())[0])
+
+
+def viewmat_at(traj, row: int) -> torch.Tensor:
+    """World-to-camera [4, 4] float64 of a camera-to-world trajectory's row."""
+    return torch.linalg.inv(torch.from_numpy(traj.c2w[row]).double())
+
+
 def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale: int, device: torch.device,
                          cfg: PoseRefineConfig | None = None) -> dict:
     """{psnr_pose_refined, ssim_pose_refined, pose_refine_iters} over ``frames`` (those with a sharp ground
     truth and a pose in RUN/trajectory.txt), at 1/``downscale`` of the sequence's resolution."""
     from motiongs.gaussians import GaussianMap
-    from motiongs.render import rasterization
 
     cfg = cfg or PoseRefineConfig()
     run_dir = Path(run_dir)
@@ -61,18 +91,11 @@ def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale:
     if len(gmap) == 0:
         raise DataError(run_dir / "map.ply", "map has no Gaussians")
     est = read_tum(run_dir / "trajectory.txt")
-    c = seq.calib
     s = max(1, int(downscale))
-    width, height = max(1, c.width // s), max(1, c.height // s)
-    K = torch.from_numpy(c.K).float().clone()
-    K[0] *= width / c.width
-    K[1] *= height / c.height
-    K = K.to(device)[None]  # [1, 3, 3]
-    args = [a.detach() for a in gmap.render_args()]
+    renderer = MapRenderer(gmap, seq.calib, s)
 
     def render_fn(viewmat):  # [4, 4] host -> [H, W, 3] on device
-        out, _, _ = rasterization(*args, viewmat.to(device=device, dtype=torch.float32)[None], K, width, height)
-        return out[0, ..., :3]
+        return renderer(viewmat)[0]
 
     traj_rows = frame_rows(est, seq)
     rows = []
@@ -82,8 +105,7 @@ def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale:
             continue
         gt = to_working_resolution(load_sharp_image(seq, f), s)
         gt = torch.from_numpy(np.ascontiguousarray(gt)).float().to(device)
-        viewmat = torch.linalg.inv(torch.from_numpy(est.c2w[traj_rows[i]]).double())
-        refined = refine_pose(render_fn, viewmat, gt, cfg)
+        refined = refine_pose(render_fn, viewmat_at(est, traj_rows[i]), gt, cfg)
         with torch.no_grad():
             img = render_fn(refined).clamp(0, 1).double().cpu()
         gt64 = gt.double().cpu()
