@@ -110,3 +110,27 @@ def test_refine_scores_kept_maps_and_names_missing_ones(tmp_path, device):
     assert "refined b/tiny/A0: rc 0" in text["b_tiny_A0.txt"]
     assert json.loads(text["b_tiny_A0.metrics.json"])["pose_refine_iters"] == 2
     assert "no map to refine" in text["b_tiny_A1.txt"] and "b/tiny/A1/map.ply" in text["b_tiny_A1.txt"]
+
+
+def test_keep_maps_brings_the_named_runs_maps_back(tmp_path):
+    """KEEP_MAPS: the named runs' map.ply join runs.tgz (for track_gap elsewhere); every other map and
+    the renders stay out."""
+    import io
+
+    (tmp_path / "suite" / "office_harsh").mkdir(parents=True)
+    (tmp_path / "suite" / "office_harsh" / "meta.yaml").write_text("{}\n")
+    for row in ("A0", "A0.seed1"):  # finished-looking runs left in the batch's folder
+        run = tmp_path / "runs" / "one" / "office_harsh" / row
+        (run / "renders").mkdir(parents=True)
+        (run / "map.ply").write_text(f"ply of {row}\n")
+        (run / "renders" / "0000.png").write_text("png\n")
+        (run / "trajectory.txt").write_text("0 0 0 0 0 0 0 1\n")
+    assert _run(tmp_path, "one|office_harsh|A0|0|", KEEP_MAPS="A0 A9").returncode == 0
+    with tarfile.open(tmp_path / "out" / "batches.tgz") as outer:
+        inner = outer.extractfile(next(m for m in outer.getmembers() if m.name.endswith("one/runs.tgz")))
+        with tarfile.open(fileobj=io.BytesIO(inner.read())) as tar:
+            names = {m.name.lstrip("./") for m in tar.getmembers() if m.isfile()}
+            kept = tar.extractfile(next(m for m in tar.getmembers() if m.name.endswith("A0/map.ply"))).read()
+    assert "office_harsh/A0/map.ply" in names and kept == b"ply of A0\n"
+    assert "office_harsh/A0.seed1/map.ply" not in names and "office_harsh/A0.seed1/trajectory.txt" in names
+    assert not any("renders" in n for n in names) and not any(n.endswith(".small.tar") for n in names)

@@ -13,7 +13,7 @@
 # --refine-poses` in a later call). What gpu_quick.sh writes for each batch comes back packed, as the
 # lent machine returns at most 8 files: $OUT/batches.tgz (NAME/results.md, NAME/runs.tgz,
 # NAME/common_<sequence>.txt, NAME/batch.log) and each report again as $OUT/NAME.md. JOBS (default 16)
-# is shared out evenly; FINAL_REFINE, BUDGET_MIN, DEVICE and REFINE_POSES pass through to gpu_quick.sh
+# is shared out evenly; FINAL_REFINE, BUDGET_MIN, DEVICE, REFINE_POSES and KEEP_MAPS pass through to gpu_quick.sh
 # (REFINE_POSES=N scores every batch's finished runs with refined poses in the same call, while the maps
 # exist; REFINE below is for maps a batch of an earlier call on the same warm machine left).
 #

@@ -12,8 +12,11 @@
 # SUITE (a folder that already holds the sequences: no simulation), EXTRA_SETS (space-separated KEY=VALUE
 # overrides after the settings above, e.g. "mapping.iters=30"), REFINE_POSES (N: each finished run also
 # scored with its eval poses refined N steps on the ground truth, the report's "PSNR, poses refined",
-# inside the same time budget; default none). Writes $OUT/results.md, $OUT/runs.tgz
-# (the runs' small files) and $OUT/common_<sequence>.txt (tools/common_frames.py over the finished runs).
+# inside the same time budget; default none), KEEP_MAPS (space-separated run-folder names, e.g. "A0-gap-last
+# A0-gap-last.seed1": their map.ply on every sequence also come back, for tools/track_gap.py or
+# tools/render_gap.py on another machine; default none). Writes $OUT/results.md, $OUT/runs.tgz (the runs'
+# small files; with KEEP_MAPS, those maps too) and $OUT/common_<sequence>.txt (tools/common_frames.py over
+# the finished runs).
 set -uo pipefail
 SEQUENCES=${SEQUENCES:-living_harsh office_harsh}
 DEVICE=${DEVICE:-cuda}
@@ -34,7 +37,15 @@ python3 tools/run_suite.py --suite-dir "$suite" --suite-list "$list" --out "$run
   --jobs "${JOBS:-16}" --budget-min "${BUDGET_MIN:-6}" --results "$OUT/results.md" \
   --variants "${VARIANTS:-A0,A1,A2-map,A2,A5-map}" --seeds "${SEEDS:-0,1,2}" "${sets[@]}" \
   ${REFINE_POSES:+--refine-poses "$REFINE_POSES"} 2>&1 | grep -v Warp | tail -30
-tar czf "$OUT/runs.tgz" -C "$runs" --exclude=renders --exclude='*.ply' --exclude='*.pt' --exclude='*.png' .
+kept=()
+for row in ${KEEP_MAPS:-}; do
+  for s in $SEQUENCES; do [[ -f $runs/$s/$row/map.ply ]] && kept+=("./$s/$row/map.ply"); done
+done
+# the maps named are added after the small files: tar's first matching --exclude would drop them
+tar cf "$runs/.small.tar" -C "$runs" --exclude=renders --exclude='*.ply' --exclude='*.pt' --exclude='*.png' \
+  --exclude=.small.tar .
+(( ${#kept[@]} )) && tar rf "$runs/.small.tar" -C "$runs" "${kept[@]}"
+gzip -c "$runs/.small.tar" > "$OUT/runs.tgz" && rm -f "$runs/.small.tar"
 for s in $SEQUENCES; do
   finished=()
   for m in "$runs/$s"/*/metrics.json; do [[ -f $m ]] && finished+=("$(dirname "$m")"); done
