@@ -46,6 +46,14 @@ def test_render_gap_reports_every_eval_frame_of_a_run(tmp_path, device, capsys):
     assert " mean" in capsys.readouterr().out
     assert tool.main([str(tmp_path / "nowhere"), str(seq)]) == 2
     assert "map.ply" in capsys.readouterr().err
+    # the keyframes instead (their poses fitted with the map), or frames named
+    keyframes = [int(x) for x in (run / "keyframes.txt").read_text().split()]
+    assert [r["frame"] for r in tool.render_gap(run, seq, 0.1, 2, "keyframes")] == keyframes
+    assert [r["frame"] for r in tool.render_gap(run, seq, 0.1, 2, [3])] == [3]
+    assert tool.main([str(run), str(seq), "--frames", "3,x"]) == 2
+    assert "--frames" in capsys.readouterr().err
+    assert tool.main([str(run), str(seq), "--frames", "99"]) == 2
+    assert "out of range" in capsys.readouterr().err
 
 
 def test_track_gap_scores_the_tracked_the_refined_and_the_retracked_pose(tmp_path, device, capsys):

@@ -13,12 +13,13 @@ from motiongs.slam.outputs import render_frame
 W, H = 20, 12  # not multiples of the 16-pixel tile
 
 
-def fake_run(gmap: GaussianMap, device: torch.device) -> SimpleNamespace:
-    """What render_frame reads of a finished run: frame 0 at the identity pose, looking down +z."""
+def fake_run(gmap: GaussianMap, device: torch.device, cfg: Config | None = None, width: int = W) -> SimpleNamespace:
+    """What render_frame reads of a finished run: frame 0 at the identity pose, looking down +z, mapped at
+    ``width`` px across (W: full size)."""
     K = torch.tensor([[20.0, 0.0, W / 2], [0.0, 20.0, H / 2], [0.0, 0.0, 1.0]], device=device)
     record = SimpleNamespace(mid=torch.eye(4, device=device))
-    return SimpleNamespace(state=SimpleNamespace(records={0: record}), full_size=(W, H), K_full=K,
-                           mapper=SimpleNamespace(gmap=gmap), cfg=Config())
+    return SimpleNamespace(state=SimpleNamespace(records={0: record}), full_size=(W, H), K_full=K, width=width,
+                           mapper=SimpleNamespace(gmap=gmap), cfg=cfg or Config())
 
 
 def test_empty_map_renders_all_empty(device):
@@ -42,3 +43,32 @@ def test_empty_share_is_the_uncovered_half(device, side):
     assert covered.mean() > 0.9 and bare.mean() == 0.0
     assert 0.4 < empty < 0.6
     assert abs(empty - (1.0 - filled.mean())) <= 1.0 / W + 1e-6  # alpha and colour agree to a column
+
+
+def test_a_downscaled_run_s_map_renders_at_full_size_as_it_was_fitted(device):
+    """render.scale_eps2d: a map fitted at half size, rendered at full size and area-averaged back, matches
+    its half-size render (the footprints it was fitted with); with eps2d 0.3 px^2 at full size its
+    sub-pixel Gaussians shrink and fade. Random small Gaussians, drawn fresh."""
+    from motiongs.eval.protocol import to_working_resolution
+    from motiongs.slam import exposure
+
+    g = torch.Generator().manual_seed(int(torch.randint(0, 2**31 - 1, (1,))))
+    n = 40
+    points = torch.cat([torch.rand(n, 2, generator=g) * 0.8 - 0.4, 1.0 + torch.rand(n, 1, generator=g)], -1)
+    gmap = GaussianMap.from_points(points.to(device), torch.rand(n, 3, generator=g).to(device),
+                                   (0.004 + 0.01 * torch.rand(n, generator=g)).to(device), opacity=0.9)
+    cfg = Config()
+    half = torch.tensor([[10.0, 0.0, W / 4], [0.0, 10.0, H / 4], [0.0, 0.0, 1.0]], device=device)
+    with torch.no_grad():
+        working = exposure.render_sharp(gmap, torch.eye(4, device=device), half, W // 2, H // 2, cfg)[0]
+    working = working[..., :3].clamp(0, 1).cpu().numpy()
+    errors = {}
+    for scaled in (True, False):
+        cfg.render.scale_eps2d = scaled
+        full, _ = render_frame(fake_run(gmap, device, cfg, width=W // 2), 0)
+        errors[scaled] = float(abs(to_working_resolution(full, 2) - working).mean())
+    assert exposure.eps2d_at(cfg, 2.0) == cfg.render.eps2d  # off: the same at every size
+    cfg.render.scale_eps2d = True
+    assert exposure.eps2d_at(cfg, 2.0) == 4 * cfg.render.eps2d
+    assert exposure.raster_kwargs(cfg, 2.0)["eps2d"] == 4 * cfg.render.eps2d
+    assert errors[True] < 0.5 * errors[False], errors

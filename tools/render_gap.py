@@ -2,7 +2,11 @@
 how much of it lies in a band along the image's edge, how much of the frame's squared error the empty
 pixels hold, and how much PSNR a pose refined on the sharp ground truth gains (the correction's size).
 
-    python tools/render_gap.py RUN_DIR SEQUENCE_DIR [--band 0.05] [--refine-iters 100]
+    python tools/render_gap.py RUN_DIR SEQUENCE_DIR [--band 0.05] [--refine-iters 100] [--frames 1,2|keyframes]
+
+``--frames keyframes`` scores the run's keyframes instead of its eval frames: their poses were fitted with
+the map, so what a refinement on the ground truth gains there is the map's own misregistration, not a
+tracker's error.
 
 The empty share and the error are taken at full resolution (as the protocol's PSNR); the pose refinement
 at the run's working resolution (as `motiongs eval --refine-poses`). docs/results.md section 1
@@ -25,8 +29,9 @@ from motiongs.data.sequence import load_sharp_image, read_sequence
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.pose_refine import MapRenderer, PoseRefineConfig, psnr_of, refine_pose, viewmat_at
-from motiongs.eval.protocol import frame_rows, to_working_resolution
+from motiongs.eval.protocol import frame_rows, read_keyframes, to_working_resolution
 from motiongs.gaussians import GaussianMap
+from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 
 
@@ -43,19 +48,29 @@ def empty_error_share(img: np.ndarray, alpha: np.ndarray, gt: np.ndarray, visibl
             "error_share": float(se[empty].sum() / se.sum()) if se.sum() > 0 else 0.0}
 
 
-def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: int) -> list[dict]:
-    """One row per eval frame of the run's metrics.json (see the module docstring)."""
+def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: int,
+               frames: list[int] | str | None = None) -> list[dict]:
+    """One row per frame: ``frames`` (indices), "keyframes" (the run's keyframes.txt) or None (the eval
+    frames of the run's metrics.json); see the module docstring."""
     for name in ("map.ply", "trajectory.txt", "metrics.json", "config.yaml"):
         if not (run_dir / name).is_file():
             raise DataError(run_dir / name, "missing: not a finished run folder")
     seq = read_sequence(seq_dir, load_events=False)
     cfg = load_config(str(run_dir / "config.yaml"))
-    frames = json.loads((run_dir / "metrics.json").read_text()).get("eval_frames", [])
+    if frames is None:
+        frames = json.loads((run_dir / "metrics.json").read_text()).get("eval_frames", [])
+    elif frames == "keyframes":
+        frames = read_keyframes(run_dir / "keyframes.txt")
+    bad = [i for i in frames if not 0 <= i < len(seq.frames)]
+    if bad:
+        raise MotionGSError(f"{seq_dir}: frames {bad} out of range (the sequence has {len(seq.frames)})")
     gmap = GaussianMap.load_ply(run_dir / "map.ply")
     est = read_tum(run_dir / "trajectory.txt")
     rows = frame_rows(est, seq)
     s = max(1, cfg.system.downscale)
-    full, working = MapRenderer(gmap, seq.calib, 1), MapRenderer(gmap, seq.calib, s)
+    # full size as the protocol renders it (its low-pass scaled: render.scale_eps2d), the working size as the run
+    full = MapRenderer(gmap, seq.calib, 1, exposure.eps2d_at(cfg, seq.calib.width / max(1, seq.calib.width // s)))
+    working = MapRenderer(gmap, seq.calib, s, exposure.eps2d_at(cfg))
     band = max(1, round(band_share * seq.calib.width))
     out = []
     for i in frames:
@@ -91,9 +106,19 @@ def main(argv=None) -> int:
     ap.add_argument("sequence", type=Path)
     ap.add_argument("--band", type=float, default=0.05, help="edge band, share of the image width")
     ap.add_argument("--refine-iters", type=int, default=100)
+    ap.add_argument("--frames", default=None,
+                    help="comma-separated frame indices, or 'keyframes' (default: the run's eval frames)")
     args = ap.parse_args(argv)
+    frames = args.frames
+    if frames not in (None, "keyframes"):
+        try:
+            frames = [int(x) for x in frames.split(",")]
+        except ValueError:
+            print(f"error: --frames wants comma-separated frame indices or 'keyframes', got {frames!r}",
+                  file=sys.stderr)
+            return 2
     try:
-        rows = render_gap(args.run_dir, args.sequence, args.band, args.refine_iters)
+        rows = render_gap(args.run_dir, args.sequence, args.band, args.refine_iters, frames)
     except MotionGSError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -108,6 +108,11 @@ def run(args: argparse.Namespace) -> int:
         raise DataError(run_dir / "config.yaml", "records no sequence (system.sequence); pass --gt SEQ")
     with contextlib.redirect_stdout(sys.stderr):  # Warp's start-up banner must not mix into --json output
         device = resolve_device(args.device)
+        if args.rerender:
+            from motiongs.eval.rerender import rerender_run
+
+            frames = rerender_run(run_dir, read_sequence(seq_dir, load_events=False), device)
+            print(f"re-rendered {len(frames)} eval frames into {run_dir / 'renders'}")
         metrics = evaluate_run(run_dir, seq_dir, alignment=args.align, association=args.association,
                                device=device, use_lpips=not args.no_lpips)
         if args.fps:
@@ -148,6 +153,9 @@ def register(subparsers) -> None:
     p.add_argument("--device", default="auto", help="auto|cpu|cuda for the image metrics (default auto)")
     p.add_argument("--no-lpips", action="store_true", help="skip LPIPS")
     p.add_argument("--fps", action="store_true", help="also time rendering of RUN/map.ply (use a GPU)")
+    p.add_argument("--rerender", action="store_true",
+                   help="first render the eval frames again from RUN/map.ply and trajectory.txt (replaces "
+                        "RUN/renders): runs written before a rendering change, or without renders")
     p.add_argument("--refine-poses", type=int, default=0, metavar="N",
                    help="also PSNR/SSIM at the working resolution with each eval pose refined for N steps on "
                         "its ground truth, the map fixed: the map's error without the pose's (a diagnostic)")

@@ -5,9 +5,12 @@ mixes two errors: the map's and the pose's. At our working resolutions a pose er
 shifts the image by about a pixel, which on a textured scene costs several dB by itself. Refining
 each eval pose on the sharp ground truth (test-time pose optimisation, as deblurring NeRF/GS papers
 evaluate when poses are not exact) leaves the map's own error: `psnr_pose_refined` and
-`ssim_pose_refined`, at the working resolution (render and ground truth area-averaged to 1/s as the
-SLAM input was), beside `psnr_working`. It is a diagnostic, not the headline number: the optimiser
-picks the best-fitting view, so it is an upper bound on what the map shows.
+`ssim_pose_refined`, at the working resolution (the map rendered there, the ground truth area-averaged
+to 1/s as the SLAM input was), beside `psnr_working` (the protocol's full-size render area-averaged).
+Compare the two only with render.scale_eps2d on: without it the full-size render shrank the footprints
+and scored 0.3-2 dB under the working-resolution one, which earlier sessions read as a pose error
+(docs/results.md section 1, forty-sixth session). It is a diagnostic, not the headline number: the
+optimiser picks the best-fitting view, so it is an upper bound on what the map shows.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from motiongs.data.tum import read_tum
 from motiongs.errors import DataError
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
 from motiongs.eval.protocol import frame_rows, to_working_resolution
+from motiongs.slam.config import RenderConfig
 
 
 @dataclass
@@ -50,9 +54,10 @@ def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: Pos
 
 class MapRenderer:
     """A map rendered at a world-to-camera viewmat [4, 4] (host or device) at 1/``downscale`` of ``calib``'s
-    resolution: (image [H, W, 3], alpha [H, W]) on the map's device."""
+    resolution, with the rasterizer's low-pass ``eps2d`` px^2 (`exposure.eps2d_at` for a run's map at a
+    resolution other than its working one): (image [H, W, 3], alpha [H, W]) on the map's device."""
 
-    def __init__(self, gmap, calib, downscale: int = 1):
+    def __init__(self, gmap, calib, downscale: int = 1, eps2d: float = RenderConfig.eps2d):
         s = max(1, int(downscale))
         self.width, self.height = max(1, calib.width // s), max(1, calib.height // s)
         K = torch.from_numpy(calib.K).float().clone()
@@ -60,12 +65,13 @@ class MapRenderer:
         K[1] *= self.height / calib.height
         self.K = K.to(gmap.device)[None]  # [1, 3, 3]
         self.args = [a.detach() for a in gmap.render_args()]
+        self.eps2d = eps2d
 
     def __call__(self, viewmat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         from motiongs.render import rasterization
 
         v = viewmat.to(device=self.K.device, dtype=torch.float32)[None]
-        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height)
+        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height, eps2d=self.eps2d)
         return img[0, ..., :3], alpha[0, ..., 0]
 
 

@@ -44,7 +44,12 @@ class MethodConfig:
 @dataclass
 class RenderConfig:
     tile_size: int = 16
-    eps2d: float = 0.3
+    eps2d: float = 0.3  # the screen-space low-pass added to each footprint (3DGS), px^2 of the working resolution
+    # true: a render at k x the working resolution (the evaluation's at full size, L_LI's at the sensor's)
+    # adds k^2 eps2d, the same low-pass on the scene the map was fitted under; false: eps2d px^2 at every
+    # resolution (3DGS, and this code before the forty-sixth session), which at full size shrinks the
+    # footprints a downscaled run fitted and cost its maps 0.3-2 dB of PSNR (docs/results.md section 1)
+    scale_eps2d: bool = True
     near_plane: float = 0.01
     far_plane: float = 1e10
     background: tuple[float, float, float] = (0.0, 0.0, 0.0)

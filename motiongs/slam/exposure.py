@@ -99,18 +99,25 @@ class CachedArgs:
         return self._n
 
 
-def raster_kwargs(cfg: Config) -> dict:
+def eps2d_at(cfg: Config, scale: float = 1.0) -> float:
+    """The rasterizer's eps2d for a render at ``scale`` x the working resolution (render.scale_eps2d)."""
+    return cfg.render.eps2d * (scale * scale if cfg.render.scale_eps2d else 1.0)
+
+
+def raster_kwargs(cfg: Config, scale: float = 1.0) -> dict:
+    """The rasterizer's settings from the config, for a render at ``scale`` x the working resolution."""
     r = cfg.render
-    return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": r.eps2d, "tile_size": r.tile_size,
-            "conserve_add_energy": cfg.events.add_energy == "conserve"}
+    return {"near_plane": r.near_plane, "far_plane": r.far_plane, "eps2d": eps2d_at(cfg, scale),
+            "tile_size": r.tile_size, "conserve_add_energy": cfg.events.add_energy == "conserve"}
 
 
 def render_sharp(gmap: GaussianMap, viewmat: torch.Tensor, K: torch.Tensor, width: int, height: int, cfg: Config,
-                 render_mode: str = "RGB") -> tuple[torch.Tensor, torch.Tensor, dict]:
-    """One pinhole render. viewmat [4, 4], K [3, 3] -> (render [H, W, X], alpha [H, W, 1], meta for C = 1)."""
+                 render_mode: str = "RGB", scale: float = 1.0) -> tuple[torch.Tensor, torch.Tensor, dict]:
+    """One pinhole render, at ``scale`` x the working resolution (K, width and height already at it).
+    viewmat [4, 4], K [3, 3] -> (render [H, W, X], alpha [H, W, 1], meta for C = 1)."""
     args = gmap.render_args()
     out, alpha, meta = render.rasterization(*args, viewmat[None].to(args[0].device, non_blocking=True), K[None],
-                                            width, height, render_mode=render_mode, **raster_kwargs(cfg))
+                                            width, height, render_mode=render_mode, **raster_kwargs(cfg, scale))
     return out[0], alpha[0], meta
 
 
@@ -266,7 +273,7 @@ def prepare_exposure(gmap: GaussianMap, viewmat_start: torch.Tensor, viewmat_end
         _, _, meta = render_sharp(gmap, viewmat_start, K, width, height, cfg)
         means2d = meta["means2d"][0] + event_pixel_offset(ctx, cfg)  # [N, 2], in the event pixels' view
         eye = torch.eye(2, dtype=meta["covars2d"].dtype, device=meta["covars2d"].device)
-        covars2d = meta["covars2d"][0] + cfg.render.eps2d * eye  # [N, 2, 2], the footprint as rendered
+        covars2d = meta["covars2d"][0] + eps2d_at(cfg) * eye  # [N, 2, 2], the footprint as rendered
         visible = meta["n_touched"][0] > 0
         stats = associate(events, means2d, covars2d, t_start, t_end, cfg.events.tau, cfg=cfg.events, valid=visible)
     ctx.stats, ctx.visible = stats, visible
@@ -327,7 +334,7 @@ def render_exposures(gmap: GaussianMap, exposures: list[tuple], K: torch.Tensor,
         # the blur addend (spatial modulation) is a covariance in working px^2: s^2 of them at the sensor's
         at_s = [(v, t, None if add is None else add * (s * s)) for v, t, add in (parts[i] for i in at_sensor)]
         views, meta_s = blur.render_exposures(*gmap.render_args(), at_s, Ks_sensor, s * width, s * height,
-                                              **raster_kwargs(cfg))
+                                              **raster_kwargs(cfg, s))
         for i, view in zip(at_sensor, views):
             renders[i].event_subframes, renders[i].event_alphas = view.subframes, view.alphas
         meta = {**meta, "sensor_view": (meta_s, s)}

@@ -56,8 +56,9 @@ def render_frame(slam, i: int) -> tuple[np.ndarray, float]:
     frame's squared error (docs/results.md section 1, forty-first session)."""
     rec = slam.state.records[i]
     w, h = slam.full_size
-    with torch.no_grad():
-        img, alpha, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg)
+    with torch.no_grad():  # at w / slam.width x the working resolution: the low-pass scales with it
+        img, alpha, _ = exposure.render_sharp(slam.mapper.gmap, rec.mid, slam.K_full, w, h, slam.cfg,
+                                              scale=w / slam.width)
     empty = float((~exposure.covered(alpha, slam.cfg)).float().mean())
     return img[..., :3].clamp(0, 1).cpu().numpy(), empty
 
