@@ -52,3 +52,6 @@ mapping:
   final_refine_event_loss: true # false: the refinement (poses fixed) on the photometric term alone
 system:
   sequential: false
+render:
+  eps2d: 0.3          # 3DGS's screen-space low-pass, px^2 of the working resolution
+  scale_eps2d: true   # a render at k x the working size adds k^2 eps2d (false: 0.3 px^2 at every size, 3DGS)
