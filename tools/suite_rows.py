@@ -151,6 +151,9 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-retrack-evt025-last-photoref": ("ablation/a2.yaml", [*_BEST, "loss.lambda_evt=0.25",
                                                                                _LAST, _PHOTOREF]),
     "A0-gap-last-margin": ("ablation/a0.yaml", [_GAP, _LAST, _MARGIN]),
+    # next (section 6, forty-sixth session): A5 in the best form as it now is, for the ladder's end under
+    # the corrected full-size renders (render.scale_eps2d)
+    "A5-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a5.yaml", [*_BEST, _LAST, _PHOTOREF]),
     "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin": ("ablation/a2.yaml", [*_BEST, _LAST, _PHOTOREF,
                                                                                      _MARGIN]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
@@ -224,6 +227,8 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-retrack-evt025-last-photoref":
               "the best form at lambda_evt 0.25, the last frame a keyframe, the final refinement without L_LI",
           "A0-gap-last-margin": "A0-gap-last, seeds 5 % past the image's edges",
+          "A5-map-bend-late-gap-retrack-evt05-last-photoref":
+              "A5 in the best form, the last frame a keyframe, the final refinement without L_LI",
           "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin":
               "the best form, the last frame a keyframe, the final refinement without L_LI, seeds past the edges",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
