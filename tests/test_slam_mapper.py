@@ -334,7 +334,8 @@ def test_li_window_events_pairs_the_exposures_events_once(tmp_path, device):
 @pytest.mark.parametrize("variant", ["a2", "a5"])
 def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device, variant):
     """events.li_resolution = sensor, downscaled by 2: L_LI reads a render at the sensor's 32x24 through
-    K scaled by 2 (the same as an ordinary render at that size, A5's blur addend in px^2 x 4) against
+    K scaled by 2 (the same as an ordinary render at that size, A5's blur addend and, render.scale_eps2d,
+    the low-pass in px^2 x 4) against
     the sensor's own events; its screen-space gradient reaches the densification in working pixels (x 2)."""
     from motiongs import blur, lie
     from motiongs.data.sequence import read_sequence
@@ -362,7 +363,7 @@ def test_li_resolution_sensor_compares_at_the_sensors_pixels(tmp_path, device, v
     assert (add is not None) == (variant == "a5")
     sub = (blur.subframe_viewmats(vs, ve, res.times), res.times, None if add is None else 4 * add)
     full = blur.render_exposures(*gmap.render_args(), [sub], K_sensor, 32, 24,
-                                 **exposure.raster_kwargs(cfg))[0][0]
+                                 **exposure.raster_kwargs(cfg, 2))[0][0]
     torch.testing.assert_close(res.event_subframes, full.subframes)
     # L_LI: the sensor-size render, completed by the observation repeated to that size, against all events
     image = slam.image(1)
