@@ -69,7 +69,7 @@ def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: in
     rows = frame_rows(est, seq)
     s = max(1, cfg.system.downscale)
     # full size as the protocol renders it (its low-pass scaled: render.scale_eps2d), the working size as the run
-    full = MapRenderer(gmap, seq.calib, 1, exposure.eps2d_at(cfg, seq.calib.width / max(1, seq.calib.width // s)))
+    full = MapRenderer(gmap, seq.calib, 1, exposure.eps2d_at(cfg, exposure.full_size_scale(cfg, seq.calib.width)))
     working = MapRenderer(gmap, seq.calib, s, exposure.eps2d_at(cfg))
     band = max(1, round(band_share * seq.calib.width))
     out = []

@@ -60,6 +60,12 @@ def eval_frame_indices(n_frames: int, keyframe_indices: Sequence[int], every: in
     return [i for i in range(0, n_frames, every) if i not in kf]
 
 
+def run_eval_frames(rows: np.ndarray, keyframes: Sequence[int], every: int) -> list[int]:
+    """The protocol's eval frames of a run whose trajectory rows per frame are ``rows`` [n] (-1: no pose):
+    up to its last tracked frame (a run may stop early, system.max_frames), keyframes left out."""
+    return eval_frame_indices(int(np.nonzero(rows >= 0)[0].max()) + 1, keyframes, every)
+
+
 def read_keyframes(path: Path) -> list[int]:
     if not path.is_file():
         raise DataError(path, "keyframe list not found")
@@ -292,7 +298,6 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
     if not (rows >= 0).any():
         raise DataError(run_dir / "trajectory.txt", f"no timestamp matches a frame of {sequence_dir} "
                                                     "(a run of another sequence?)")
-    n_run = int(np.nonzero(rows >= 0)[0].max()) + 1  # a run may stop early (system.max_frames)
     metrics["n_tracked_frames"] = int((rows >= 0).sum())
     if seq.groundtruth is None:
         messages.append(f"ATE skipped: {sequence_dir / 'groundtruth.txt'} not found")
@@ -312,7 +317,7 @@ def evaluate_run(run_dir: str | Path, sequence_dir: str | Path, *, alignment: st
         metrics["rpe"] = _rpe_entry(est, seq.groundtruth, metrics["ate_all_frames"], messages)
 
     every = run_eval_every(run_dir)
-    frames = eval_frame_indices(n_run, keyframes, every)
+    frames = run_eval_frames(rows, keyframes, every)
     metrics["eval_every"], metrics["eval_frames"] = every, frames
     img = image_metrics(run_dir, seq, frames, torch.device(device), use_lpips, messages, run_downscale(run_dir),
                         every)

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from motiongs.data.images import save_image
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError
 from motiongs.eval.pose_refine import viewmat_at
-from motiongs.eval.protocol import RENDER_NAME, eval_frame_indices, frame_rows, read_keyframes, run_eval_every
+from motiongs.eval.protocol import RENDER_NAME, frame_rows, read_keyframes, run_eval_every, run_eval_frames
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import load_config
@@ -32,11 +31,10 @@ def rerender_run(run_dir: str | Path, seq, device: torch.device | str = "cpu") -
     rows = frame_rows(est, seq)
     if not (rows >= 0).any():
         raise DataError(run_dir / "trajectory.txt", f"no timestamp matches a frame of {seq.root}")
-    n_run = int(np.nonzero(rows >= 0)[0].max()) + 1
-    frames = eval_frame_indices(n_run, read_keyframes(run_dir / "keyframes.txt"), run_eval_every(run_dir))
+    frames = run_eval_frames(rows, read_keyframes(run_dir / "keyframes.txt"), run_eval_every(run_dir))
     c = seq.calib
     K = torch.tensor(c.K, dtype=torch.float32, device=gmap.device)  # [3, 3] at full size
-    scale = c.width / max(1, c.width // max(1, cfg.system.downscale))  # full size over the working one
+    scale = exposure.full_size_scale(cfg, c.width)
     for i in frames:
         viewmat = viewmat_at(est, rows[i]).float().to(gmap.device)
         with torch.no_grad():

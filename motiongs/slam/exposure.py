@@ -104,6 +104,12 @@ def eps2d_at(cfg: Config, scale: float = 1.0) -> float:
     return cfg.render.eps2d * (scale * scale if cfg.render.scale_eps2d else 1.0)
 
 
+def full_size_scale(cfg: Config, full_width: int) -> float:
+    """How many times the working resolution (1/system.downscale, as `SLAM` sets it) a render at the
+    sequence's ``full_width`` is: the ``scale`` of `eps2d_at` for the full-size eval renders."""
+    return full_width / max(1, full_width // max(1, cfg.system.downscale))
+
+
 def raster_kwargs(cfg: Config, scale: float = 1.0) -> dict:
     """The rasterizer's settings from the config, for a render at ``scale`` x the working resolution."""
     r = cfg.render
