@@ -281,6 +281,53 @@ def test_final_map_fps_renders_the_saved_map(tiny, rng, device):
         final_map_fps(run, read_sequence(seq, load_events=False), device, warmup=0, iters=1)
 
 
+def _map_in_view(run, rng, frame: int, n: int = 30, scale: float = 0.01) -> None:
+    """RUN/map.ply: n small Gaussians 2-4 units before the run's camera at ``frame`` (sub-pixel at f = 30)."""
+    from motiongs.data.tum import read_tum
+    from motiongs.gaussians import GaussianMap
+
+    c2w = torch.from_numpy(read_tum(run / "trajectory.txt").c2w[frame]).float()
+    cam = torch.cat([torch.rand((n, 2), generator=rng) * 1.6 - 0.8, 2.0 + 2.0 * torch.rand((n, 1), generator=rng)], 1)
+    pts = cam @ c2w[:3, :3].T + c2w[:3, 3]
+    GaussianMap.from_points(pts, torch.rand((n, 3), generator=rng), torch.full((n,), scale), 0.8).save_ply(
+        run / "map.ply")
+
+
+def test_final_map_fps_times_the_scored_renders_low_pass(tiny, rng, device, monkeypatch):
+    import motiongs.render as render_mod
+    from motiongs.data.sequence import read_sequence
+    from motiongs.eval.protocol import final_map_fps
+
+    seq, run = tiny
+    _map_in_view(run, rng, 5)
+    # a half-resolution run with its own low-pass: its full-size renders use 2^2 x 0.5 px^2 (render.scale_eps2d)
+    yaml.safe_dump({"system": {"sequence": str(seq), "downscale": 2}, "render": {"eps2d": 0.5}},
+                   (run / "config.yaml").open("w"))
+    seen, real = [], render_mod.rasterization
+    monkeypatch.setattr(render_mod, "rasterization", lambda *a, **kw: (seen.append(kw), real(*a, **kw))[1])
+    assert final_map_fps(run, read_sequence(seq, load_events=False), device, warmup=1, iters=2) > 0
+    assert len(seen) == 3 and all(kw["eps2d"] == pytest.approx(2.0) for kw in seen)
+
+
+def test_pose_refined_scores_keep_the_runs_low_pass(tiny, rng, device):
+    from motiongs.data.sequence import load_sharp_image, read_sequence
+    from motiongs.data.tum import read_tum
+    from motiongs.eval.pose_refine import MapRenderer, PoseRefineConfig, pose_refined_metrics, psnr_of, viewmat_at
+    from motiongs.gaussians import GaussianMap
+
+    seq, run = tiny
+    _map_in_view(run, rng, 5)
+    yaml.safe_dump({"system": {"sequence": str(seq)}, "render": {"eps2d": 3.0}}, (run / "config.yaml").open("w"))
+    sequence = read_sequence(seq, load_events=False)
+    got = pose_refined_metrics(run, sequence, [5], 1, device, PoseRefineConfig(iters=0))["psnr_pose_refined"]
+    gmap = GaussianMap.load_ply(run / "map.ply", device=device)
+    view = viewmat_at(read_tum(run / "trajectory.txt"), 5)
+    gt = torch.from_numpy(load_sharp_image(sequence, sequence.frames[5])).float()
+    psnr = {e: psnr_of(MapRenderer(gmap, sequence.calib, 1, eps2d=e)(view)[0], gt) for e in (3.0, 0.3)}
+    assert got == pytest.approx(psnr[3.0], abs=1e-6)
+    assert abs(psnr[3.0] - psnr[0.3]) > 0.05  # the low-pass matters for these sub-pixel Gaussians
+
+
 def test_small_images_skip_lpips_with_a_message(rng):
     from motiongs.eval.protocol import score_images
 

@@ -26,7 +26,7 @@ from motiongs.data.sequence import load_sharp_image
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
-from motiongs.eval.protocol import frame_rows, to_working_resolution
+from motiongs.eval.protocol import frame_rows, run_config, to_working_resolution
 from motiongs.slam.config import RenderConfig
 
 
@@ -98,7 +98,9 @@ def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale:
         raise DataError(run_dir / "map.ply", "map has no Gaussians")
     est = read_tum(run_dir / "trajectory.txt")
     s = max(1, int(downscale))
-    renderer = MapRenderer(gmap, seq.calib, s)
+    from motiongs.slam.exposure import eps2d_at
+
+    renderer = MapRenderer(gmap, seq.calib, s, eps2d=eps2d_at(run_config(run_dir)))  # the run's own low-pass
 
     def render_fn(viewmat):  # [4, 4] host -> [H, W, 3] on device
         return renderer(viewmat)[0]

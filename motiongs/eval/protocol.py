@@ -44,7 +44,7 @@ from motiongs.eval import exposure_motion, rpe
 from motiongs.eval import lpips as lpips_mod
 from motiongs.eval.ate import ALIGNMENTS, AlignmentError, associate, ate
 from motiongs.eval.image_metrics import psnr_per_image, ssim_per_image
-from motiongs.slam.config import SystemConfig
+from motiongs.slam.config import Config, SystemConfig, load_config
 
 EVAL_EVERY = SystemConfig.eval_every  # MonoGS: every 5th frame, keyframes excluded
 MAX_DT = 0.01  # s, pose association tolerance (evo's default)
@@ -225,6 +225,12 @@ def run_downscale(run_dir: Path) -> int:
     return _run_system_int(run_dir, "downscale", 1)
 
 
+def run_config(run_dir: str | Path) -> Config:
+    """The config RUN/config.yaml resolves to (the defaults for a run folder that saved none)."""
+    path = Path(run_dir) / "config.yaml"
+    return load_config(str(path)) if path.is_file() else Config()
+
+
 def run_eval_every(run_dir: Path) -> int:
     """The run's eval-frame stride, ``system.eval_every`` of RUN/config.yaml (the protocol's 5 when unstated)."""
     return _run_system_int(run_dir, "eval_every", EVAL_EVERY)
@@ -392,9 +398,11 @@ def measure_fps(render_fn: Callable[[], object], warmup: int = 5, iters: int = 5
 
 def final_map_fps(run_dir: str | Path, seq, device: torch.device | str = "cpu", warmup: int = 5,
                   iters: int = 50) -> float:
-    """Rendering FPS of RUN/map.ply (RGB, one camera, no gradients), cycling through the run's poses."""
+    """Rendering FPS of RUN/map.ply (RGB, one camera, no gradients), cycling through the run's poses, at
+    the sequence's full resolution with the rasterizer settings of the scored renders (RUN/config.yaml)."""
     from motiongs.gaussians import GaussianMap
     from motiongs.render import rasterization
+    from motiongs.slam import exposure
 
     run_dir, device = Path(run_dir), torch.device(device)
     gmap = GaussianMap.load_ply(run_dir / "map.ply", device=device)
@@ -404,11 +412,13 @@ def final_map_fps(run_dir: str | Path, seq, device: torch.device | str = "cpu", 
     viewmats = torch.linalg.inv(torch.from_numpy(est.c2w)).float().to(device)  # [T, 4, 4] world-to-camera
     K = torch.from_numpy(seq.calib.K).float().to(device)[None]  # [1, 3, 3]
     args = [a.detach() for a in gmap.render_args()]
+    cfg = run_config(run_dir)
+    raster = exposure.raster_kwargs(cfg, exposure.full_size_scale(cfg, seq.calib.width))
     step = itertools.count()
 
     def render_one():
         i = next(step) % len(viewmats)
-        return rasterization(*args, viewmats[i:i + 1], K, seq.calib.width, seq.calib.height)
+        return rasterization(*args, viewmats[i:i + 1], K, seq.calib.width, seq.calib.height, **raster)
 
     with torch.no_grad():
         return measure_fps(render_one, warmup, iters, device)
