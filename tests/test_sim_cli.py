@@ -122,6 +122,32 @@ def test_demo_sequence_is_cached(tmp_path, monkeypatch, device):
     assert not list((tmp_path / "cache").glob("*.tmp-*"))
 
 
+def test_demo_cache_key_follows_the_generators_source(tmp_path, monkeypatch):
+    import sys
+
+    from motiongs.sim import demo
+
+    pkg = tmp_path / "src" / "fakegen"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "path.py").write_text("SPEED = 1.0\n")
+    monkeypatch.syspath_prepend(str(tmp_path / "src"))
+    monkeypatch.setattr(demo, "GENERATOR_MODULES", ("fakegen",))
+    fingerprint = demo.generator_fingerprint.__wrapped__  # uncached
+    before = fingerprint()
+    (pkg / "path.py").write_text("SPEED = 2.0\n")  # a change of the generator's code: another key
+    assert fingerprint() != before
+    sys.modules.pop("fakegen", None)
+    # and the folder name carries it: the same parameters under another fingerprint name another folder
+    monkeypatch.setenv("MOTIONGS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(demo, "generate", lambda params, out, **kw: (out.mkdir(parents=True),
+                                                                     (out / "meta.yaml").write_text("{}")))
+    monkeypatch.setattr(demo, "generator_fingerprint", lambda: "a")
+    first = demo.demo_sequence(frames=3, size=(32, 24))
+    monkeypatch.setattr(demo, "generator_fingerprint", lambda: "b")
+    assert demo.demo_sequence(frames=3, size=(32, 24)) != first
+
+
 def test_suite_writes_every_sequence(tmp_path, capsys, device):
     names = [n for n, _ in suite_sequences("suite")]
     assert main(["simulate", str(tmp_path), "--suite", "--frames", "1", "--size", "24x16", "--device", str(device),

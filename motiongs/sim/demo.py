@@ -1,12 +1,16 @@
 """The tiny built-in sequence of the demo and the tests, generated on first use and then cached.
 
-Cache folder: $MOTIONGS_CACHE, else ~/.cache/motiongs. The folder name encodes every parameter
-(and a version that changes with the generator), so a cached sequence is never stale.
+Cache folder: $MOTIONGS_CACHE, else ~/.cache/motiongs. The folder name encodes every parameter and a
+fingerprint of the generator's source, so a cached sequence is never stale (an earlier hand-bumped
+version number was once forgotten: a changed simulator kept the old key and a stale cache was read).
+Each change of the generator therefore leaves the earlier folder behind; delete old ones freely.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
@@ -16,7 +20,23 @@ from motiongs.errors import DataError
 from motiongs.sim.generate import generate
 from motiongs.sim.params import SimParams, params_to_dict, validate
 
-DEMO_VERSION = 2  # bump when the generator's output changes
+# the modules whose code decides what a generated sequence holds: the simulator package and what it
+# calls to write it (the sequence writer, the event stream, the sub-frame rule, the ray caster)
+GENERATOR_MODULES = ("motiongs.sim", "motiongs.blur", "motiongs.data.sequence", "motiongs.data.tum",
+                     "motiongs.data.types", "motiongs.events.stream", "motiongs.kernels.raycast")
+
+
+@functools.cache
+def generator_fingerprint() -> str:
+    """sha1 over the source of GENERATOR_MODULES (a package: each of its .py files)."""
+    h = hashlib.sha1()
+    for name in GENERATOR_MODULES:
+        origin = Path(importlib.util.find_spec(name).origin)
+        files = sorted(origin.parent.glob("*.py")) if origin.name == "__init__.py" else [origin]
+        for f in files:
+            h.update(f"{name}/{f.name}\n".encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def cache_dir() -> Path:
@@ -45,7 +65,8 @@ def demo_sequence(root: str | Path | None = None, *, frames: int = 40, size: tup
     """Path of the demo sequence, generating it first if ``root`` (default: in the cache) has none."""
     params = demo_params(frames=frames, size=size, seed=seed, scene=scene)
     if root is None:
-        key = hashlib.sha1(json.dumps([DEMO_VERSION, params_to_dict(params)], sort_keys=True).encode()).hexdigest()
+        key = hashlib.sha1(json.dumps([generator_fingerprint(), params_to_dict(params)],
+                                     sort_keys=True).encode()).hexdigest()
         root = cache_dir() / f"demo-{scene}-{size[0]}x{size[1]}-{frames}f-s{seed}-{key[:10]}"
     root = Path(root)
     if (root / "meta.yaml").is_file():
