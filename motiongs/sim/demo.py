@@ -20,10 +20,11 @@ from motiongs.errors import DataError
 from motiongs.sim.generate import generate
 from motiongs.sim.params import SimParams, params_to_dict, validate
 
-# the modules whose code decides what a generated sequence holds: the simulator package and what it
-# calls to write it (the sequence writer, the event stream, the sub-frame rule, the ray caster)
-GENERATOR_MODULES = ("motiongs.sim", "motiongs.blur", "motiongs.data.sequence", "motiongs.data.tum",
-                     "motiongs.data.types", "motiongs.events.stream", "motiongs.kernels.raycast")
+# the code that decides what a generated sequence holds: the simulator package and what it calls to
+# write it (the data package: sequence writer, images, trajectories; the event stream, the sub-frame
+# rule, the ray caster). A change anywhere here names a new cache folder, harmless where it was inert.
+GENERATOR_MODULES = ("motiongs.sim", "motiongs.data", "motiongs.blur", "motiongs.events.stream",
+                     "motiongs.kernels.raycast")
 
 
 @functools.cache
