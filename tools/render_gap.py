@@ -31,7 +31,6 @@ from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.pose_refine import MapRenderer, PoseRefineConfig, psnr_of, refine_pose, viewmat_at
 from motiongs.eval.protocol import frame_rows, read_keyframes, to_working_resolution
 from motiongs.gaussians import GaussianMap
-from motiongs.slam import exposure
 from motiongs.slam.config import load_config
 
 
@@ -69,8 +68,7 @@ def render_gap(run_dir: Path, seq_dir: Path, band_share: float, refine_iters: in
     rows = frame_rows(est, seq)
     s = max(1, cfg.system.downscale)
     # full size as the protocol renders it (its low-pass scaled: render.scale_eps2d), the working size as the run
-    full = MapRenderer(gmap, seq.calib, 1, exposure.eps2d_at(cfg, exposure.full_size_scale(cfg, seq.calib.width)))
-    working = MapRenderer(gmap, seq.calib, s, exposure.eps2d_at(cfg))
+    full, working = MapRenderer.of_run(gmap, seq.calib, 1, cfg), MapRenderer.of_run(gmap, seq.calib, s, cfg)
     band = max(1, round(band_share * seq.calib.width))
     out = []
     for i in frames:

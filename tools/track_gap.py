@@ -56,7 +56,7 @@ def track_gap(run_dir: Path, seq_dir: Path, frames: list[int], events: bool = Fa
     mids, starts, ends = (read_tum(run_dir / n) for n in ("trajectory.txt", "exposure_start.txt", "exposure_end.txt"))
     rows = frame_rows(mids, seq)  # the three files hold one row per frame, in the same order
     tracker = slam.tracker  # built from cfg, L_LI in it with --events
-    render = MapRenderer(gmap, seq.calib, max(1, cfg.system.downscale), exposure.eps2d_at(cfg))
+    render = MapRenderer.of_run(gmap, seq.calib, max(1, cfg.system.downscale), cfg)
     out = []
     for i in frames:
         f = seq.frames[i]

@@ -54,8 +54,8 @@ def refine_pose(render_fn, viewmat: torch.Tensor, target: torch.Tensor, cfg: Pos
 
 class MapRenderer:
     """A map rendered at a world-to-camera viewmat [4, 4] (host or device) at 1/``downscale`` of ``calib``'s
-    resolution, with the rasterizer's low-pass ``eps2d`` px^2 (`exposure.eps2d_at` for a run's map at a
-    resolution other than its working one): (image [H, W, 3], alpha [H, W]) on the map's device."""
+    resolution, with the rasterizer's low-pass ``eps2d`` px^2: (image [H, W, 3], alpha [H, W]) on the map's
+    device. `of_run` takes a run's rasterizer settings instead, its low-pass scaled to this resolution."""
 
     def __init__(self, gmap, calib, downscale: int = 1, eps2d: float = RenderConfig.eps2d):
         s = max(1, int(downscale))
@@ -65,13 +65,24 @@ class MapRenderer:
         K[1] *= self.height / calib.height
         self.K = K.to(gmap.device)[None]  # [1, 3, 3]
         self.args = [a.detach() for a in gmap.render_args()]
-        self.eps2d = eps2d
+        self.raster = {"eps2d": eps2d}  # keyword arguments of the rasterizer
+
+    @classmethod
+    def of_run(cls, gmap, calib, downscale: int, cfg) -> MapRenderer:
+        """The map of a run made under ``cfg``, rendered at 1/``downscale`` of ``calib``'s resolution with the
+        run's rasterizer settings (`exposure.raster_kwargs`) at this size's scale over the run's working
+        resolution (1/cfg.system.downscale): the one home of that scale for the eval-side renders."""
+        from motiongs.slam.exposure import raster_kwargs
+
+        r = cls(gmap, calib, downscale)
+        r.raster = raster_kwargs(cfg, r.width / max(1, calib.width // max(1, cfg.system.downscale)))
+        return r
 
     def __call__(self, viewmat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         from motiongs.render import rasterization
 
         v = viewmat.to(device=self.K.device, dtype=torch.float32)[None]
-        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height, eps2d=self.eps2d)
+        img, alpha, _ = rasterization(*self.args, v, self.K, self.width, self.height, **self.raster)
         return img[0, ..., :3], alpha[0, ..., 0]
 
 
@@ -98,9 +109,7 @@ def pose_refined_metrics(run_dir: str | Path, seq, frames: list[int], downscale:
         raise DataError(run_dir / "map.ply", "map has no Gaussians")
     est = read_tum(run_dir / "trajectory.txt")
     s = max(1, int(downscale))
-    from motiongs.slam.exposure import eps2d_at
-
-    renderer = MapRenderer(gmap, seq.calib, s, eps2d=eps2d_at(run_config(run_dir)))  # the run's own low-pass
+    renderer = MapRenderer.of_run(gmap, seq.calib, s, run_config(run_dir))
 
     def render_fn(viewmat):  # [4, 4] host -> [H, W, 3] on device
         return renderer(viewmat)[0]

@@ -400,9 +400,8 @@ def final_map_fps(run_dir: str | Path, seq, device: torch.device | str = "cpu", 
                   iters: int = 50) -> float:
     """Rendering FPS of RUN/map.ply (RGB, one camera, no gradients), cycling through the run's poses, at
     the sequence's full resolution with the rasterizer settings of the scored renders (RUN/config.yaml)."""
+    from motiongs.eval.pose_refine import MapRenderer
     from motiongs.gaussians import GaussianMap
-    from motiongs.render import rasterization
-    from motiongs.slam import exposure
 
     run_dir, device = Path(run_dir), torch.device(device)
     gmap = GaussianMap.load_ply(run_dir / "map.ply", device=device)
@@ -410,15 +409,11 @@ def final_map_fps(run_dir: str | Path, seq, device: torch.device | str = "cpu", 
         raise DataError(run_dir / "map.ply", "map has no Gaussians")
     est = read_tum(run_dir / "trajectory.txt")
     viewmats = torch.linalg.inv(torch.from_numpy(est.c2w)).float().to(device)  # [T, 4, 4] world-to-camera
-    K = torch.from_numpy(seq.calib.K).float().to(device)[None]  # [1, 3, 3]
-    args = [a.detach() for a in gmap.render_args()]
-    cfg = run_config(run_dir)
-    raster = exposure.raster_kwargs(cfg, exposure.full_size_scale(cfg, seq.calib.width))
+    render = MapRenderer.of_run(gmap, seq.calib, 1, run_config(run_dir))  # full size, as the scored renders
     step = itertools.count()
 
     def render_one():
-        i = next(step) % len(viewmats)
-        return rasterization(*args, viewmats[i:i + 1], K, seq.calib.width, seq.calib.height, **raster)
+        return render(viewmats[next(step) % len(viewmats)])
 
     with torch.no_grad():
         return measure_fps(render_one, warmup, iters, device)

@@ -12,10 +12,9 @@ from motiongs.data.images import save_image
 from motiongs.data.tum import read_tum
 from motiongs.errors import DataError
 from motiongs.eval.pose_refine import viewmat_at
-from motiongs.eval.protocol import RENDER_NAME, frame_rows, read_keyframes, run_eval_every, run_eval_frames
+from motiongs.eval.protocol import RENDER_NAME, frame_rows, read_keyframes, run_config, run_eval_every, run_eval_frames
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
-from motiongs.slam.config import load_config
 
 
 def rerender_run(run_dir: str | Path, seq, device: torch.device | str = "cpu") -> list[int]:
@@ -25,7 +24,7 @@ def rerender_run(run_dir: str | Path, seq, device: torch.device | str = "cpu") -
     for name in ("map.ply", "config.yaml"):
         if not (run_dir / name).is_file():
             raise DataError(run_dir / name, "missing: --rerender needs the run's map and config")
-    cfg = load_config(str(run_dir / "config.yaml"))
+    cfg = run_config(run_dir)
     gmap = GaussianMap.load_ply(run_dir / "map.ply", device=device)
     est = read_tum(run_dir / "trajectory.txt")
     rows = frame_rows(est, seq)
