@@ -1,4 +1,4 @@
-# The best form measured so far (docs/results.md section 1, forty-fifth session: 49 % less keyframe ATE
+# The best form measured so far (docs/results-log.md section 1, forty-fifth session: 49 % less keyframe ATE
 # and +1.3 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
 # on a GPU at 15 frames, every run ending on a keyframe; not the paper's method: eight switches away from
 # it, all at the paper's in motiongs.yaml). `motiongs map SEQ --config best`; row

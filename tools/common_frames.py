@@ -5,7 +5,7 @@ short run every row has one or two frames, and each row its own. Here every run'
 rendered at its estimated poses (RUN/trajectory.txt) on the frames that all runs tracked and none made a
 keyframe, at the working resolution (`eval.pose_refine.pose_refined_metrics` with 0 refinement steps: the
 map and pose as the run left them), and the blurred input is scored on the same frames at that resolution:
-the "dense" PSNR/SSIM columns of docs/results.md section 1 (twenty-fourth session). With `--refine-poses N`
+the "dense" PSNR/SSIM columns of docs/results-log.md section 1 (twenty-fourth session). With `--refine-poses N`
 each run is also scored with every pose refined N steps on the sharp ground truth (the map's own error,
 without the pose's: `motiongs eval --refine-poses`, on the shared frames).
 

@@ -2,7 +2,7 @@
 # One lent-GPU call (< 10 min): how high can the map's PSNR go at the TRUE poses, against the length of the
 # final colour refinement? A sequence of the harsh suite is simulated there, then tools/map_at_truth.py maps it
 # at its true exposure poses for A0, A0 fed the sharp frames, A1 and A5, the refinement scored every EVERY
-# iterations (its curve in the log), at each working resolution of DOWNSCALES. docs/results.md section 1
+# iterations (its curve in the log), at each working resolution of DOWNSCALES. docs/results-log.md section 1
 # (twenty-ninth session) reads the curves. Run through tools/gpu_session.sh; DEVICE=cpu for a dry run.
 set -uo pipefail
 DEVICE=${DEVICE:-cuda:0}

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One lent-GPU call (under 10 minutes): the CPU tables' setting of docs/results.md section 1 (the paper's
+# One lent-GPU call (under 10 minutes): the CPU tables' setting of docs/results-log.md section 1 (the paper's
 # 100 tracking iterations, section 3's reduced mapping schedule at 160x120, the first 15 frames) on the
 # harsh sequences, over several seeds, then the rows scored on their shared frames. Run through
 # tools/gpu_session.sh, which installs Warp and the project:

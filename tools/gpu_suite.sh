@@ -12,7 +12,7 @@
 #
 # Settings come from the environment: FRAMES (frames simulated per sequence, default 50), JOBS (runs at
 # once, default 14), SUITE_SET (overrides for every run; default: mapped at half resolution, the first
-# 30 frames, the settings of docs/results.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
+# 30 frames, the settings of docs/results-log.md section 1), SEED_RUNS (a suite_runs.tgz of an earlier
 # session, carried along: `prepare` unpacks it into the run folder, whose finished runs are skipped;
 # only valid while the code paths of those variants are unchanged), SUITE_ARGS (more tools/run_suite.py
 # arguments, e.g. '--variants A0,A2-map,A5-map --refine-poses 100'), RUNS (the run folder), SUITE_LIST

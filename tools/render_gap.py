@@ -9,7 +9,7 @@ the map, so what a refinement on the ground truth gains there is the map's own m
 tracker's error.
 
 The empty share and the error are taken at full resolution (as the protocol's PSNR); the pose refinement
-at the run's working resolution (as `motiongs eval --refine-poses`). docs/results.md section 1
+at the run's working resolution (as `motiongs eval --refine-poses`). docs/results-log.md section 1
 (forty-fifth session) reports it: with every run ending on a keyframe the empty pixels held 1-3 % of the
 squared error, and sub-degree pose corrections gained up to 7 dB on single frames.
 """

@@ -394,8 +394,10 @@ def main(argv=None) -> int:
     p.add_argument("--jobs", type=int, default=1, help="runs at once (default 1)")
     p.add_argument("--generate", action="store_true", help="simulate missing sequences first")
     p.add_argument("--report-only", action="store_true", help="only rewrite the report from existing runs")
-    p.add_argument("--results", type=Path, default=REPO / "docs" / "results.md")
+    p.add_argument("--results", type=Path, default=None,
+                   help="the report to write (default: OUT/results.md; docs/results.md is composed by hand)")
     args = p.parse_args(argv)
+    args.results = args.results or args.out / "results.md"
     args.variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     try:
         args.seeds = sorted({int(k) for k in args.seeds.split(",") if k.strip()}) or [0]

@@ -12,7 +12,7 @@ along unchanged: the terms of the right path model rather than eq. 2's geodesic.
     python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
     python tools/scan_at_truth.py data/harsh/living_shaky --frames 1,2 --map true_map.ply ...  # a saved map
 
-docs/results.md section 1 (twenty-third session) reports it.
+docs/results-log.md section 1 (twenty-third session) reports it.
 """
 
 from __future__ import annotations

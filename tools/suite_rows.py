@@ -31,7 +31,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A4-map": ("ablation/a4.yaml", ["loss.event_in_tracking=false"]),
     "A5-map": ("ablation/a5.yaml", ["loss.event_in_tracking=false"]),
     # L_LI in the tracker only: events for the motion inside the exposures, the map from the photometric
-    # loss (docs/results.md section 1, eleventh session: the event term costs the map at the true poses)
+    # loss (docs/results-log.md section 1, eleventh session: the event term costs the map at the true poses)
     "A2-track": ("ablation/a2.yaml", ["loss.event_in_mapping=false"]),
     "A5-track": ("ablation/a5.yaml", ["loss.event_in_mapping=false"]),
     # L_LI in the window BA moves the keyframes' exposure poses only, not the Gaussians (mapping.event_moves)
@@ -53,7 +53,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-gain": ("ablation/a2.yaml", ["events.li_gain=fitted"]),
     "A5-gain": ("ablation/a5.yaml", ["events.li_gain=fitted"]),
     # L_photo alone for the first half of the paper's 100 tracking iterations, then eq. 10 (the tracker
-    # reaches the photometric basin before L_LI's pull; docs/results.md section 1, twenty-third session)
+    # reaches the photometric basin before L_LI's pull; docs/results-log.md section 1, twenty-third session)
     "A2-late": ("ablation/a2.yaml", ["tracking.event_start_iter=50"]),
     "A5-late": ("ablation/a5.yaml", ["tracking.event_start_iter=50"]),
     # a third pose per exposure, the path bent through it (blur.motion_model, not in the paper; section 1,
@@ -141,7 +141,7 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a2.yaml", [*_BEST, _LAST, _PHOTOREF]),
     # the completion of partly covered pixels in L_LI without gradient into the opacities
     # (events.li_coverage), the suspect for the empty border L_LI in the BA leaves on office_harsh; at the
-    # true poses it built a 5.2 dB worse map there (docs/results.md section 1, forty-fourth session)
+    # true poses it built a 5.2 dB worse map there (docs/results-log.md section 1, forty-fourth session)
     "A2-map-bend-late-gap-retrack-evt05-last-detach": ("ablation/a2.yaml", [*_BEST, _LAST,
                                                                             "events.li_coverage=detached"]),
     # next (section 6, forty-fifth session): the final refinement without L_LI gained on all three harsh

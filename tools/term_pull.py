@@ -10,7 +10,7 @@ translation gradients.
 
 Adam scales each parameter's step by its gradient's running size, so a term whose gradient is tens of
 times the other's decides the direction alone: a large event gradient at a cosine near -1 means L_LI
-holds the exposure where L_photo would move it (docs/results.md section 1, twenty-third session).
+holds the exposure where L_photo would move it (docs/results-log.md section 1, twenty-third session).
 
     python tools/term_pull.py RUN --frames 8,14,20 [--set loss.event_tracking_scale=0.1]
 """

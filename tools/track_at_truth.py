@@ -14,7 +14,7 @@ mapping, so a difference between variants is their trackers' alone.
 ``--save-map PLY`` keeps the map built; a later run's ``--map PLY`` tracks against it without building
 it again (on a 2-core CPU the map of 15 frames at 160x120 takes about ten minutes).
 
-docs/results.md section 1 (twentieth session) reports it; the eighteenth and nineteenth sessions'
+docs/results-log.md section 1 (twentieth session) reports it; the eighteenth and nineteenth sessions'
 tables were made before map_at_truth built an A0 map at the true mid poses (it used the exposure starts).
 """
 

@@ -9,7 +9,7 @@ bias no retrack can close); a lower one says the tracker stopped short.
 
 ``--events`` puts lambda_evt L_LI into the tracker (as tracking.retrack_event_loss does) where the run's
 config keeps it out. The bend of a bent path starts at zero (the run does not save it). About ten
-minutes a frame at 160x120 on a 2-core CPU with the blur model. docs/results.md section 1 (forty-fifth
+minutes a frame at 160x120 on a 2-core CPU with the blur model. docs/results-log.md section 1 (forty-fifth
 session) reports it.
 """
 

@@ -12,7 +12,7 @@ contrast of detail, < 1 blurred, > 1 over-sharpened) and mean colour offset say 
     python tools/map_at_truth.py SEQ --config ablation/a1.yaml --out /tmp/a1 ...   # and a2 -> /tmp/a2
     python tools/where_map_cost.py /tmp/a1 /tmp/a2 --sequence SEQ --png /tmp/where
 
-docs/results.md section 1 (fourteenth session) reports it.
+docs/results-log.md section 1 (fourteenth session) reports it.
 """
 
 from __future__ import annotations

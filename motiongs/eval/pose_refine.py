@@ -9,7 +9,7 @@ evaluate when poses are not exact) leaves the map's own error: `psnr_pose_refine
 to 1/s as the SLAM input was), beside `psnr_working` (the protocol's full-size render area-averaged).
 Compare the two only with render.scale_eps2d on: without it the full-size render shrank the footprints
 and scored 0.3-2 dB under the working-resolution one, which earlier sessions read as a pose error
-(docs/results.md section 1, forty-sixth session). It is a diagnostic, not the headline number: the
+(docs/results-log.md section 1, forty-sixth session). It is a diagnostic, not the headline number: the
 optimiser picks the best-fitting view, so it is an upper bound on what the map shows.
 """
 

@@ -44,7 +44,7 @@ class TrajectoryParams:
     # a smooth change of speed from the first frame on, as a fraction of the speed: a sine of random phase
     # and a frequency within 30 % of speed_change_hz, so speed in [1 - a, 1 + a] x. 0: none, the speed only
     # changes in the bursts (none in the severe and harsh configs), and a constant speed is what a
-    # constant-velocity prediction holds exactly (docs/results.md section 1, twenty-third session)
+    # constant-velocity prediction holds exactly (docs/results-log.md section 1, twenty-third session)
     speed_change: float = 0.0
     speed_change_hz: float = 0.8
 

@@ -48,7 +48,7 @@ class RenderConfig:
     # true: a render at k x the working resolution (the evaluation's at full size, L_LI's at the sensor's)
     # adds k^2 eps2d, the same low-pass on the scene the map was fitted under; false: eps2d px^2 at every
     # resolution (3DGS, and this code before the forty-sixth session), which at full size shrinks the
-    # footprints a downscaled run fitted and cost its maps 0.3-2 dB of PSNR (docs/results.md section 1)
+    # footprints a downscaled run fitted and cost its maps 0.3-2 dB of PSNR (docs/results-log.md section 1)
     scale_eps2d: bool = True
     near_plane: float = 0.01
     far_plane: float = 1e10
@@ -70,7 +70,7 @@ class BlurConfig:
     # Not in the paper: a floor on the sub-frame count set by the exposure's image motion (the
     # estimated poses' projected path of the map), so that the scene moves at most this many working
     # px between two sub-frames; 0 = off (the paper: n0, or eq. 8 under temporal modulation). At the
-    # true poses twice the sub-frames moved A1's and A2's maps by 0.05-0.2 dB (docs/results.md
+    # true poses twice the sub-frames moved A1's and A2's maps by 0.05-0.2 dB (docs/results-log.md
     # section 1, fifteenth session)
     max_subframe_px: float = 0.0
     motion_quantile: float = 0.95  # of the Gaussians' path lengths (not the max: one floater sets none)
@@ -81,7 +81,7 @@ class BlurConfig:
     # "quadratic" (not in the paper: a third, mid-exposure pose as a "bend" of the geodesic's midpoint,
     # optimised by the tracker and the window BA; lie.quadratic_path). Under a shake the true path
     # curves: at the true poses on living_shaky the sub-frames on it beat the geodesic by 5.5 dB
-    # (docs/results.md section 1, thirty-first session)
+    # (docs/results-log.md section 1, thirty-first session)
     motion_model: str = "geodesic"
 
 
@@ -102,7 +102,7 @@ class EventConfig:
     # its integral, the opacity scaled by sqrt(det S / det(S + Delta-Sigma)) as a convolution with the
     # streak scales the peak (reference.add_compensation), so the map is not made dimmer to pay for
     # light blur does not add: A5 at the true poses +0.25 / +0.38 dB on office / living_severe at
-    # 320x240, its darkening about halved (docs/results.md section 1, eighteenth session)
+    # 320x240, its darkening about halved (docs/results-log.md section 1, eighteenth session)
     add_energy: str = "conserve"
     eps: float = 1e-6  # eq. 4 denominator guard
     contrast_threshold: float = 0.2  # theta, used when the sequence does not state one (paper)
@@ -115,7 +115,7 @@ class EventConfig:
     # L_LI between consecutive events of a pixel ("events", eq. 12 as written), per sub-frame bin
     # ("interval", the default before the tenth session) or per window from the exposure start
     # ("cumulative"): events/loss.py. "events" ranks the true renders first at full resolution and
-    # beat "interval" on every suite sequence (docs/results.md sections 1 and 5)
+    # beat "interval" on every suite sequence (docs/results-log.md sections 1 and 5)
     li_window: str = "events"
     # A downscaled stream keeps one source pixel per block, EventStream.pixel_offset px up-left of the
     # block's centre where the images and renders are. How L_LI and the association meet that:
@@ -138,13 +138,13 @@ class EventConfig:
     # predicted changes to the events, within li_gain_bounds (events/loss.py): L_LI then reads where
     # and when the intensity changes, not how much, and cannot pull the map's contrast. For sensors
     # whose threshold is not known; on office_severe's true-depth probe it built a 0.6 dB worse map than
-    # "fixed" with the true threshold (docs/results.md section 1, thirteenth session)
+    # "fixed" with the true threshold (docs/results-log.md section 1, thirteenth session)
     li_gain: str = "fixed"
     li_gain_bounds: tuple[float, float] = (0.25, 4.0)
     # How li_window "events" reads the renders at the event times between two sub-frames: "linear"
     # (the sessions before the fifteenth) or "cubic" (Catmull-Rom through the neighbouring sub-frames;
     # fine texture moving ~1 px per sub-frame changes faster than a line between them follows; at the
-    # true poses it moved A2's map by +0.04 dB, docs/results.md section 1, fifteenth session)
+    # true poses it moved A2's map by +0.04 dB, docs/results-log.md section 1, fifteenth session)
     li_interp: str = "linear"
     # Where the map leaves a pixel partly uncovered, L_LI's sub-frames are completed with the observation
     # (slam.exposure.event_terms). "complete": the completion's weight (1 - alpha) is differentiable, so
@@ -153,7 +153,7 @@ class EventConfig:
     # map. "detached": that weight is a constant in the gradient (the render's own colour still carries
     # the opacities), so the hinge cannot be met by emptying pixels, but the gradient is no longer L_LI's
     # (with the render near the observation the two paths nearly cancel): at the true poses on office_harsh
-    # "detached" built a 5.2 dB worse map (docs/results.md section 1, forty-fourth session)
+    # "detached" built a 5.2 dB worse map (docs/results-log.md section 1, forty-fourth session)
     li_coverage: str = "complete"
 
 
@@ -198,11 +198,11 @@ class TrackingConfig:
     event_moves: str = "exposure"
     # lambda_evt L_LI joins eq. 10 from this iteration on (0: from the first, as the paper). L_photo on a
     # blurred image has the wide basin, L_LI the sharp one (it rises 2-70x more near the truth):
-    # the photometric term moves the prediction first (docs/results.md section 1, twenty-third session)
+    # the photometric term moves the prediction first (docs/results-log.md section 1, twenty-third session)
     event_start_iter: int = 0
     # blur.motion_model "quadratic" only (not in the paper). The bend joins from this iteration on (0: from
     # the first): the exposure poses settle first, so that the bend, a fine correction to the motion inside
-    # the exposure, does not take up what a wrong start and end get wrong (docs/results.md section 1,
+    # the exposure, does not take up what a wrong start and end get wrong (docs/results-log.md section 1,
     # thirty-fourth session)
     bend_start_iter: int = 0
     # and this x |bend|^2 (rotation in rad, translation in m; the bend starts at zero each frame) joins the
@@ -212,16 +212,16 @@ class TrackingConfig:
     # exposure poses from the tracker's start, the constant-velocity prediction; rad and m) joins the loss:
     # the motion inside the exposure held near the prediction's, one continuous motion through the blur
     # and the steps between frames, where the image cannot tell a turn from a shift (0: none;
-    # docs/results.md section 1, thirty-sixth session, office_harsh)
+    # docs/results-log.md section 1, thirty-sixth session, office_harsh)
     motion_prior: float = 0.0
     # not in the paper: after the final refinement every non-keyframe is tracked again against the final
     # map, from its own tracked poses, and keeps the new poses where they lower its tracking loss. A
     # frame's poses are fixed once tracked while the window BA and the final refinement go on moving the
     # map: refining the scored poses on the ground truth gains the event rows 1.7-3.1 dB, A0 0.7-1.6
-    # (docs/results.md section 1, thirty-seventh session). Uses the frames' own images and events only
+    # (docs/results-log.md section 1, thirty-seventh session). Uses the frames' own images and events only
     final_retrack: bool = False
     # the retrack with lambda_evt L_LI in the tracker (eq. 10) where loss.event_in_tracking keeps it out of
-    # the first tracking: L_LI is unbiased on the right path at a sharp map (docs/results.md section 1,
+    # the first tracking: L_LI is unbiased on the right path at a sharp map (docs/results-log.md section 1,
     # thirty-fifth session), and the final map is the sharpest the run has; the retrack starts from
     # poses the photometric term already placed
     retrack_event_loss: bool = False
@@ -246,11 +246,11 @@ class KeyframeConfig:
     min_translation: float = 0.02
     # A rotation of this many degrees since the last keyframe also gives the overlap clause its baseline
     # (0: off, as MonoGS). Under panning the map's views run out while the camera barely translates, and
-    # a monocular run's translation scale can shrink below min_translation (docs/results.md section 1)
+    # a monocular run's translation scale can shrink below min_translation (docs/results-log.md section 1)
     min_rotation_deg: float = 0.0
     # A keyframe at the latest this many frames after the last one (0: off, as the paper and MonoGS; ORB-SLAM
     # has such a bound). Keeps the map growing when a monocular run's translation scale, which both other
-    # clauses read, shrinks (the event rows of docs/results.md section 1, twenty-second session)
+    # clauses read, shrinks (the event rows of docs/results-log.md section 1, twenty-second session)
     max_frame_gap: int = 0
     # A frame whose tracked view the map covers less than this share of (TrackResult.coverage: the
     # informative pixels rendered above tracking.visible_alpha) is a keyframe (0: off, as the paper and
@@ -258,7 +258,7 @@ class KeyframeConfig:
     min_coverage: float = 0.0
     # The run's last frame is a keyframe (off, as the paper and MonoGS, which run online). Offline, the
     # frames after the last keyframe see content no keyframe mapped and score 18-21 dB against 27-30 dB
-    # (docs/results.md section 1, fortieth session): whether a run happens to end on one moved its PSNR
+    # (docs/results-log.md section 1, fortieth session): whether a run happens to end on one moved its PSNR
     # by up to 1.8 dB between seeds
     last_frame: bool = False
     window: int = 10
@@ -282,7 +282,7 @@ class MappingConfig:
     # every keyframe's (a, b), so without a fixed one the map's level is free: it drifted darker (A1 and
     # A5 alike, -0.02 at the true poses), L_LI (raw render, blind to a gain, not to an offset) pulls on
     # it, and the evaluation, which renders the map without a frame's brightness, scores the drift
-    # (docs/results.md section 1, seventeenth session). False: every window keyframe's brightness moves
+    # (docs/results-log.md section 1, seventeenth session). False: every window keyframe's brightness moves
     brightness_gauge: bool = True
     init_depth_mean: float = 2.0
     init_depth_std: float = 0.3
@@ -301,7 +301,7 @@ class MappingConfig:
     # fill depth, coloured by the nearest edge pixel). A blurred keyframe's edge pixels mix in what lay
     # outside its mid-exposure view, which the blur model renders only where Gaussians are; and a later
     # view reaching past the keyframes' finds that extension instead of an empty border. Measured at 0.05
-    # (docs/results.md section 1, forty-fifth session): A0 +0.1 dB, the empty share unchanged; A1 at the
+    # (docs/results-log.md section 1, forty-fifth session): A0 +0.1 dB, the empty share unchanged; A1 at the
     # true poses -0.06 dB. 0: seeds inside the image only (MonoGS, the paper)
     seed_margin: float = 0.0
     densify_every: int = 100
@@ -317,10 +317,10 @@ class MappingConfig:
     # poses (eq. 13 as written); "poses" = only the poses (and the learnt blur streak), the Gaussians
     # fitting the photometric term alone (and densification reading its gradient alone). At the true
     # poses L_LI costs the map 2.2 dB on office_severe, yet it holds the keyframes' motion inside the
-    # exposure, which the photometric term leaves loose (docs/results.md section 1, eleventh session);
+    # exposure, which the photometric term leaves loose (docs/results-log.md section 1, eleventh session);
     # "geometry" = the poses and every Gaussian parameter but the colour: the events say where and when
     # the log intensity changes, the frames what colour it has. The cost sits on bright fine texture,
-    # which L_LI blurs, and "geometry" does not remove it (docs/results.md section 1, fourteenth session)
+    # which L_LI blurs, and "geometry" does not remove it (docs/results-log.md section 1, fourteenth session)
     event_moves: str = "all"
     prune_opacity: float = 0.05
     extra_keyframes: int = 2  # random older keyframes rendered with the window each BA iteration
@@ -340,14 +340,14 @@ class MappingConfig:
     unconfirmed_keyframes: int = 3
     final_refine_iters: int = 100
     # whether lambda_evt L_LI stays in the final refinement (eq. 13 throughout). Its poses are fixed, so
-    # there L_LI can only move the map, where it costs PSNR (docs/results.md section 1, eleventh and
+    # there L_LI can only move the map, where it costs PSNR (docs/results-log.md section 1, eleventh and
     # fourteenth sessions); False refines on the photometric term (and L_shape) alone, as MonoGS' colour
     # refinement does. The paper describes no final refinement
     final_refine_event_loss: bool = True
     # the means' lr over the final refinement: log-linear from lr_means x extent at its first iteration to
     # this fraction of it at its last (3DGS' position-lr decay, 1.6e-4 -> 1.6e-6, which MonoGS restarts
     # for its colour refinement). Single-view steps at a constant lr left the maps' PSNR swinging by
-    # +-0.6 dB from one 250-step mark to the next (docs/results.md section 1, twenty-ninth session).
+    # +-0.6 dB from one 250-step mark to the next (docs/results-log.md section 1, twenty-ninth session).
     # 1 = constant, as before that session
     final_refine_lr_ratio: float = 0.01
 

@@ -53,7 +53,7 @@ def render_frame(slam, i: int) -> tuple[np.ndarray, float]:
     sequence's full resolution (also when the run worked at a lower one), and the share of its pixels
     the map leaves empty (opacity at most tracking.visible_alpha, the tracker's "not covered"): 4-9 %
     of empty border, where a view reaches past what the keyframes saw, held a third to two thirds of a
-    frame's squared error (docs/results.md section 1, forty-first session)."""
+    frame's squared error (docs/results-log.md section 1, forty-first session)."""
     rec = slam.state.records[i]
     w, h = slam.full_size
     with torch.no_grad():  # at w / slam.width x the working resolution: the low-pass scales with it
