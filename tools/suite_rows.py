@@ -156,6 +156,10 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A5-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a5.yaml", [*_BEST, _LAST, _PHOTOREF]),
     "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin": ("ablation/a2.yaml", [*_BEST, _LAST, _PHOTOREF,
                                                                                      _MARGIN]),
+    # next (section 6, forty-eighth session): the ladder's middle in that form, so that one batch holds
+    # A0-A5 as the issue's table asks (A1 has no L_LI, so its row needs no photometric refinement)
+    "A3-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a3.yaml", [*_BEST, _LAST, _PHOTOREF]),
+    "A4-map-bend-late-gap-retrack-evt05-last-photoref": ("ablation/a4.yaml", [*_BEST, _LAST, _PHOTOREF]),
     # a keyframe when the tracked view is less than 90 % covered by the map (keyframes.min_coverage, not in
     # the paper), the tracker's signal in place of the fixed gap
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
@@ -231,6 +235,10 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
               "A5 in the best form, the last frame a keyframe, the final refinement without L_LI",
           "A2-map-bend-late-gap-retrack-evt05-last-photoref-margin":
               "the best form, the last frame a keyframe, the final refinement without L_LI, seeds past the edges",
+          "A3-map-bend-late-gap-retrack-evt05-last-photoref":
+              "A3 in the best form, the last frame a keyframe, the final refinement without L_LI",
+          "A4-map-bend-late-gap-retrack-evt05-last-photoref":
+              "A4 in the best form, the last frame a keyframe, the final refinement without L_LI",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
           "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}
