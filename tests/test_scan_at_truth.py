@@ -30,6 +30,10 @@ def test_scan_at_truth_evaluates_both_terms_around_the_truth(tmp_path, device, c
     printed = capsys.readouterr().out
     assert "frame 1:" in printed and all(f"  {a}: L_photo lowest at" in printed for a in tool.AXES), printed
     assert "deg" in printed.split("  rx:")[1].splitlines()[0] and "L_LI at" in printed
+    ratio = tool.rise_ratio(row["axes"]["ry"])  # L_LI's rise over L_photo's, from the cells themselves
+    photo, event = [c[1] for c in row["axes"]["ry"]], [c[2] for c in row["axes"]["ry"]]
+    assert math.isclose(ratio, (max(event) - min(event)) / (max(photo) - min(photo)), rel_tol=1e-9) and ratio > 0
+    assert "x L_photo's)" in printed and "L_LI's rise over L_photo's on the pose axes: mean" in printed
     assert tool.main([str(seq_dir), "--frames", "1", "--map", str(tmp_path / "map.ply"), "--true-bend"]) == 1
     assert "--true-bend needs the bent path" in capsys.readouterr().err
     quad = load_config("ablation/a2.yaml", ["blur.n0=3", "blur.motion_model=quadratic"])

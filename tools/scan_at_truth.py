@@ -5,14 +5,16 @@ the variant's config) are evaluated with the true exposure shifted as a whole al
 x, y and z axes, and turned about them (rx, ry, rz): a common left delta of both exposure poses,
 metres and radians; and with the motion inside the exposure scaled about its geodesic midpoint
 (span: 0 is no motion, 1 the truth's). A term whose minimum lies at 0 (span: 1) is unbiased there;
-how much it rises over the scan is how sharply it localises. With ``--true-bend`` (and
+how much it rises over the scan is how sharply it localises, and L_LI's rise over L_photo's (printed
+per axis and as a mean over the pose axes) how much more sharply the event term does at the weights
+scanned. With ``--true-bend`` (and
 blur.motion_model quadratic) the path is bent through the true mid-exposure pose, the bend carried
 along unchanged: the terms of the right path model rather than eq. 2's geodesic.
 
     python tools/scan_at_truth.py data/suite/office_harsh --frames 8,14 --set system.downscale=2
     python tools/scan_at_truth.py data/harsh/living_shaky --frames 1,2 --map true_map.ply ...  # a saved map
 
-docs/results-log.md section 1 (twenty-third session) reports it.
+docs/results-log.md section 1 (twenty-third and forty-eighth sessions) reports it.
 """
 
 from __future__ import annotations
@@ -91,6 +93,17 @@ def lowest_at(axis: str, cells: list[tuple], values: list[float]) -> str:
     return f"{step * 1000:+.0f} mm" if axis in ("x", "y", "z") else f"{np.degrees(step):+.1f} deg"
 
 
+def rise(values: list[float]) -> float:
+    """How much a term rises over a scan: its largest value less its least."""
+    return max(values) - min(values)
+
+
+def rise_ratio(cells: list[tuple]) -> float:
+    """lambda_evt L_LI's rise over L_photo's on one axis: how much more sharply the event term localises
+    the exposure there than the photometric term, at the weights scanned (cells of `scan`; needs L_LI)."""
+    return rise([c[2] for c in cells]) / max(rise([c[1] for c in cells]), 1e-12)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("sequence", type=Path, help="a sequence written by `motiongs simulate` (sharp frames, depth)")
@@ -129,11 +142,16 @@ def main(argv=None) -> int:
         print(f"frame {r['frame']}:")
         for name, cells in r["axes"].items():
             line = f"  {name}: L_photo lowest at {lowest_at(name, cells, [c[1] for c in cells])}"
-            line += f" (rise {max(c[1] for c in cells) - min(c[1] for c in cells):.4f})"
+            line += f" (rise {rise([c[1] for c in cells]):.4f})"
             if cells[0][2] is not None:
                 ev = [c[2] for c in cells]
-                line += f", lambda L_LI at {lowest_at(name, cells, ev)} (rise {max(ev) - min(ev):.4f})"
+                line += (f", lambda L_LI at {lowest_at(name, cells, ev)} (rise {rise(ev):.4f}, "
+                         f"{rise_ratio(cells):.2f}x L_photo's)")
             print(line)
+        if r["axes"]["x"][0][2] is not None:
+            ratios = [rise_ratio(r["axes"][a]) for a in AXES[:6]]
+            print(f"  L_LI's rise over L_photo's on the pose axes: mean {np.mean(ratios):.2f} "
+                  f"({min(ratios):.2f}-{max(ratios):.2f})")
     return 0
 
 
