@@ -280,3 +280,12 @@ def test_the_best_form_ladder_differs_only_in_the_ablation_switches():
     assert all(rows[k] == rows[2] for k in rows)
     assert [(s["spatial_modulation"], s["temporal_modulation"]) for s in switches.values()] == [
         (False, False), (True, False), (False, True), (True, True)]
+
+
+def test_the_report_goes_under_the_runs_folder_by_default(tmp_path):
+    """Without --results the report is OUT/results.md: docs/results.md is composed by hand and a suite
+    run must not overwrite it."""
+    out = tmp_path / "runs"
+    assert _tool().main(["--suite-dir", str(tmp_path), "--out", str(out), "--report-only",
+                         "--sequences", "office_harsh", "--variants", "A0"]) == 0
+    assert "office_harsh" in (out / "results.md").read_text()
