@@ -140,16 +140,17 @@ def main(argv=None) -> int:
         return 1
     for r in rows:
         print(f"frame {r['frame']}:")
+        ratios = {}  # axis -> L_LI's rise over L_photo's
         for name, cells in r["axes"].items():
             line = f"  {name}: L_photo lowest at {lowest_at(name, cells, [c[1] for c in cells])}"
             line += f" (rise {rise([c[1] for c in cells]):.4f})"
             if cells[0][2] is not None:
-                ev = [c[2] for c in cells]
+                ev, ratios[name] = [c[2] for c in cells], rise_ratio(cells)
                 line += (f", lambda L_LI at {lowest_at(name, cells, ev)} (rise {rise(ev):.4f}, "
-                         f"{rise_ratio(cells):.2f}x L_photo's)")
+                         f"{ratios[name]:.2f}x L_photo's)")
             print(line)
-        if r["axes"]["x"][0][2] is not None:
-            ratios = [rise_ratio(r["axes"][a]) for a in AXES[:6]]
+        if ratios:
+            ratios = [ratios[a] for a in AXES[:6]]  # the pose axes, not the span
             print(f"  L_LI's rise over L_photo's on the pose axes: mean {np.mean(ratios):.2f} "
                   f"({min(ratios):.2f}-{max(ratios):.2f})")
     return 0

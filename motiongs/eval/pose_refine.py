@@ -72,10 +72,10 @@ class MapRenderer:
         """The map of a run made under ``cfg``, rendered at 1/``downscale`` of ``calib``'s resolution with the
         run's rasterizer settings (`exposure.raster_kwargs`) at this size's scale over the run's working
         resolution (1/cfg.system.downscale): the one home of that scale for the eval-side renders."""
-        from motiongs.slam.exposure import raster_kwargs
+        from motiongs.slam.exposure import full_size_scale, raster_kwargs
 
         r = cls(gmap, calib, downscale)
-        r.raster = raster_kwargs(cfg, r.width / max(1, calib.width // max(1, cfg.system.downscale)))
+        r.raster = raster_kwargs(cfg, full_size_scale(cfg, calib.width, r.width))
         return r
 
     def __call__(self, viewmat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

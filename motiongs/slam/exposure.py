@@ -104,10 +104,11 @@ def eps2d_at(cfg: Config, scale: float = 1.0) -> float:
     return cfg.render.eps2d * (scale * scale if cfg.render.scale_eps2d else 1.0)
 
 
-def full_size_scale(cfg: Config, full_width: int) -> float:
-    """How many times the working resolution (1/system.downscale, as `SLAM` sets it) a render at the
-    sequence's ``full_width`` is: the ``scale`` of `eps2d_at` for the full-size eval renders."""
-    return full_width / max(1, full_width // max(1, cfg.system.downscale))
+def full_size_scale(cfg: Config, full_width: int, width: int | None = None) -> float:
+    """How many times the working resolution (1/system.downscale of the sequence's ``full_width``, as
+    `SLAM` sets it) a render ``width`` px wide (default: the full width) is: the ``scale`` of `eps2d_at`
+    for the eval renders."""
+    return (full_width if width is None else width) / max(1, full_width // max(1, cfg.system.downscale))
 
 
 def raster_kwargs(cfg: Config, scale: float = 1.0) -> dict:
