@@ -4,7 +4,7 @@
 # it, all at the paper's in motiongs.yaml). `motiongs map SEQ --config best`; row
 # `A2-map-bend-late-gap-retrack-evt05-photoref` of tools/run_suite.py runs the same (tests/test_config.py
 # keeps the two equal).
-inherit_from: ablation/a2.yaml   # A5's modulations on top: 0.1 dB less PSNR, the same ATE (one seed, 48th session)
+inherit_from: ablation/a2.yaml   # A5's modulations on top: 0.2 dB less PSNR, 0.1 cm less ATE (two seeds, 48th-49th sessions)
 loss:
   event_in_tracking: false   # L_LI in the window BA only: in the tracker it over-rotated the exposures
   lambda_evt: 0.5            # of 0.25, 0.5, 1 and the paper's 2, the best PSNR and ATE here
