@@ -1,0 +1,158 @@
+"""Where a finished run's trajectory error lies, frame by frame.
+
+Per frame, after the run's Sim(3) alignment on all frames (the one the ATE on all frames uses): the
+mid-exposure position's error, the exposure start's and end's errors under the same alignment (from
+RUN/exposure_start.txt and exposure_end.txt, where the run wrote them), and the length of the camera's
+path inside the exposure against the truth's (the estimate scaled by the alignment). Then the keyframes,
+aligned alone as the keyframe ATE is: each keyframe's error and its share of the squared error, and the
+keyframe RMSE with the first keyframe left out and the rest aligned again. The first keyframe holds the
+monocular gauge (its exposure start never moves) and is not retracked; docs/results-log.md section 1
+(forty-ninth session) found it holding 46-55 % of the event rows' squared keyframe error.
+
+    python tools/frame_errors.py RUN [RUN ...] [--gt SEQUENCE] [--json OUT]
+
+The ground truth is the sequence the run recorded (RUN/config.yaml) unless ``--gt`` names it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from motiongs.data.sequence import read_sequence
+from motiongs.data.tum import Trajectory, read_tum
+from motiongs.errors import DataError, MotionGSError
+from motiongs.eval.ate import AlignmentError, apply_alignment, ate
+from motiongs.eval.command import recorded_sequence
+from motiongs.eval.exposure_motion import END_NAME, START_NAME, true_c2w
+from motiongs.eval.protocol import frame_rows, read_keyframes
+
+
+def _positions_error_cm(aligned: Trajectory, rows: np.ndarray, seq, times: np.ndarray) -> np.ndarray:
+    """[F] cm between ``aligned``'s rows and the true positions at ``times`` [F] (NaN where a row is -1)."""
+    out = np.full(len(rows), np.nan)
+    for k, (row, t) in enumerate(zip(rows, times)):
+        if row >= 0:
+            out[k] = 100.0 * np.linalg.norm(aligned.positions[row] - true_c2w(seq, k, [t])[0, :3, 3])
+    return out
+
+
+def _rows_by_time(traj: Trajectory, times: np.ndarray, tol: float = 1e-4) -> np.ndarray:
+    """[F] row of ``traj`` stamped at each time (within ``tol`` s), -1 where none is."""
+    idx = np.clip(np.searchsorted(traj.t, times), 0, len(traj.t) - 1)
+    prev = np.clip(idx - 1, 0, len(traj.t) - 1)
+    best = np.where(np.abs(traj.t[prev] - times) < np.abs(traj.t[idx] - times), prev, idx)
+    return np.where(np.abs(traj.t[best] - times) <= tol, best, -1)
+
+
+def frame_errors(run_dir: Path, seq) -> dict:
+    """{frames: [{frame, keyframe, mid_cm, start_cm, end_cm, motion_cm, true_motion_cm}], scale,
+    keyframes: [{frame, error_cm, share}], keyframe_rmse_cm, keyframe_rmse_without_first_cm} (module
+    docstring); start/end/motion entries are None without the run's exposure files."""
+    traj_path = run_dir / "trajectory.txt"
+    if not traj_path.is_file():
+        raise DataError(traj_path, "missing: not a finished run folder")
+    if seq.groundtruth is None:
+        raise DataError(seq.root / "groundtruth.txt", "missing: the frame errors need the ground truth")
+    est = read_tum(traj_path)
+    rows = frame_rows(est, seq)
+    if not (rows >= 0).any():
+        raise DataError(traj_path, f"no timestamp matches a frame of {seq.root} (a run of another sequence?)")
+    keyframes = read_keyframes(run_dir / "keyframes.txt")
+    n = len(seq.frames)
+    bad = [k for k in keyframes if not 0 <= k < n or rows[k] < 0]
+    if bad:
+        raise DataError(run_dir / "keyframes.txt", f"keyframe {bad[0]} is not a tracked frame of the sequence")
+    alignment = ate(est, seq.groundtruth)
+    aligned = apply_alignment(est, alignment)
+    mid = _positions_error_cm(aligned, rows, seq, est.t[np.maximum(rows, 0)])
+
+    t_start = np.array([f.t_start for f in seq.frames])
+    t_end = np.array([f.t_end for f in seq.frames])
+    ends = {}
+    if (run_dir / START_NAME).is_file() and (run_dir / END_NAME).is_file():
+        for name, times in ((START_NAME, t_start), (END_NAME, t_end)):
+            traj = read_tum(run_dir / name)
+            ends[name] = (apply_alignment(traj, alignment), _rows_by_time(traj, times))
+    frames = []
+    for i in range(n):
+        if rows[i] < 0:
+            continue
+        row = {"frame": i, "keyframe": i in keyframes, "mid_cm": float(mid[i]), "start_cm": None,
+               "end_cm": None, "motion_cm": None, "true_motion_cm": None}
+        if ends:
+            (s_traj, s_rows), (e_traj, e_rows) = ends[START_NAME], ends[END_NAME]
+            if s_rows[i] >= 0 and e_rows[i] >= 0:
+                true = true_c2w(seq, i, [t_start[i], t_end[i]])[:, :3, 3]
+                p0, p1 = s_traj.positions[s_rows[i]], e_traj.positions[e_rows[i]]
+                row.update(start_cm=float(100 * np.linalg.norm(p0 - true[0])),
+                           end_cm=float(100 * np.linalg.norm(p1 - true[1])),
+                           motion_cm=float(100 * np.linalg.norm(p1 - p0)),
+                           true_motion_cm=float(100 * np.linalg.norm(true[1] - true[0])))
+        frames.append(row)
+
+    out = {"run": str(run_dir), "sequence": str(seq.root), "scale": alignment.scale, "frames": frames,
+           "keyframes": [], "keyframe_rmse_cm": None, "keyframe_rmse_without_first_cm": None}
+    if len(keyframes) >= 3:
+        kf = sorted(keyframes)
+        sub = lambda ks: Trajectory(t=est.t[rows[ks]], c2w=est.c2w[rows[ks]])  # noqa: E731
+        res = ate(sub(kf), seq.groundtruth)
+        sq = res.errors_cm ** 2
+        out["keyframes"] = [{"frame": k, "error_cm": float(e), "share": float(s / sq.sum()) if sq.sum() else 0.0}
+                            for k, e, s in zip(kf, res.errors_cm, sq)]
+        out["keyframe_rmse_cm"] = res.rmse_cm
+        try:
+            out["keyframe_rmse_without_first_cm"] = ate(sub(kf[1:]), seq.groundtruth).rmse_cm
+        except AlignmentError:  # the rest too few or degenerate to align
+            pass
+    return out
+
+
+def _cm(v) -> str:
+    return "–" if v is None or not np.isfinite(v) else f"{v:.2f}"
+
+
+def report(r: dict) -> str:
+    lines = [f"{r['run']} (ground truth {r['sequence']}; Sim(3) scale {r['scale']:.3f})",
+             "frame  key  mid [cm]  start [cm]  end [cm]  motion / true [cm]"]
+    for f in r["frames"]:
+        motion = "–" if f["motion_cm"] is None else f"{f['motion_cm']:.2f} / {f['true_motion_cm']:.2f}"
+        lines.append(f"{f['frame']:5d}  {'K' if f['keyframe'] else ' ':>3}  {_cm(f['mid_cm']):>8}  "
+                     f"{_cm(f['start_cm']):>10}  {_cm(f['end_cm']):>8}  {motion:>18}")
+    if r["keyframes"]:
+        lines.append("keyframes aligned alone: " + "  ".join(
+            f"{k['frame']}: {k['error_cm']:.2f} cm ({100 * k['share']:.0f} %)" for k in r["keyframes"]))
+        lines.append(f"keyframe RMSE {_cm(r['keyframe_rmse_cm'])} cm; without the first keyframe (aligned again) "
+                     f"{_cm(r['keyframe_rmse_without_first_cm'])} cm")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", type=Path, help="finished `motiongs map` run folders")
+    p.add_argument("--gt", type=Path, default=None, help="the sequence folder (default: the one each run recorded)")
+    p.add_argument("--json", type=Path, default=None, help="also write the numbers of every run here")
+    args = p.parse_args(argv)
+    results = []
+    try:
+        for run in args.runs:
+            seq_dir = args.gt or recorded_sequence(run)
+            if seq_dir is None:
+                raise DataError(run / "config.yaml", "records no sequence: pass --gt SEQUENCE")
+            r = frame_errors(run, read_sequence(seq_dir, load_events=False))
+            print(report(r), flush=True)
+            results.append(r)
+    except MotionGSError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    if args.json is not None:
+        args.json.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
