@@ -21,7 +21,7 @@ def _truth(rng) -> Trajectory:
     """A smooth random camera path sampled every 5 ms over the frames' 1.2 s."""
     g = np.random.default_rng(int(rng.initial_seed()) % 2**32)
     t = np.arange(0.0, 0.1 * N + 1e-9, 0.005)
-    a, w = g.normal(0.0, 0.5, 3), g.normal(0.0, 0.5, 3)  # velocity m/s, angular velocity rad/s
+    a, w = g.normal(0.0, 0.5, 3) + [1.0, 0.0, 0.0], g.normal(0.0, 0.5, 3)  # velocity m/s, angular velocity rad/s
     c2w = np.stack([np.block([[_rot(w * s), (a * s + 0.1 * np.sin(3 * s))[:, None]],
                               [np.zeros((1, 3)), np.ones((1, 1))]]) for s in t])
     return Trajectory(t=t, c2w=c2w)
@@ -70,7 +70,8 @@ def test_an_exact_similar_trajectory_has_no_error(tmp_path, rng):
     assert len(r["frames"]) == N and [f["frame"] for f in r["frames"] if f["keyframe"]] == KEYFRAMES
     for f in r["frames"]:
         assert max(f["mid_cm"], f["start_cm"], f["end_cm"]) < 1e-6
-        assert f["motion_cm"] == pytest.approx(f["true_motion_cm"], rel=1e-6) and f["true_motion_cm"] > 0.5
+        assert f["motion_cm"] == pytest.approx(f["true_motion_cm"], rel=1e-6) and f["true_motion_cm"] > 0.1
+        assert f["direction_deg"] < 1e-3
     assert r["keyframe_rmse_cm"] < 1e-6
 
 
@@ -85,6 +86,22 @@ def test_a_displaced_first_keyframe_carries_the_error(tmp_path, rng):
     assert sum(shares) == pytest.approx(1.0) and min(shares) >= 0.0
     assert r["keyframe_rmse_cm"] > 0.1  # what the alignment cannot absorb (exact poses give < 1e-6)
     assert r["keyframe_rmse_without_first_cm"] < 1e-6  # the other keyframes are exact
+
+
+def test_a_reversed_exposure_points_the_other_way(tmp_path, rng):
+    tool = load_tool("frame_errors")
+    gt = _truth(rng)
+    seq = _sequence(tmp_path / "seq", gt)
+    run = _run(tmp_path / "run", seq, gt)
+    start, end = (run / "exposure_start.txt").read_text(), (run / "exposure_end.txt").read_text()
+    swap = lambda a, b: "".join(  # noqa: E731  a's stamps with b's poses
+        la.split()[0] + " " + " ".join(lb.split()[1:]) + "\n" if not la.startswith("#") else la + "\n"
+        for la, lb in zip(a.splitlines(), b.splitlines()))
+    (run / "exposure_start.txt").write_text(swap(start, end))
+    (run / "exposure_end.txt").write_text(swap(end, start))
+    r = tool.frame_errors(run, seq)
+    assert all(f["direction_deg"] > 179.0 for f in r["frames"])
+    assert all(f["mid_cm"] < 1e-6 for f in r["frames"])  # the mid poses were not touched
 
 
 def test_missing_ground_truth_names_the_file(tmp_path, rng, capsys):

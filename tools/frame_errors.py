@@ -3,7 +3,8 @@
 Per frame, after the run's Sim(3) alignment on all frames (the one the ATE on all frames uses): the
 mid-exposure position's error, the exposure start's and end's errors under the same alignment (from
 RUN/exposure_start.txt and exposure_end.txt, where the run wrote them), and the length of the camera's
-path inside the exposure against the truth's (the estimate scaled by the alignment). Then the keyframes,
+path inside the exposure against the truth's (the estimate scaled by the alignment) and the angle between
+the two displacements (in the world frame, after the alignment). Then the keyframes,
 aligned alone as the keyframe ATE is: each keyframe's error and its share of the squared error, and the
 keyframe RMSE with the first keyframe left out and the rest aligned again. The first keyframe holds the
 monocular gauge (its exposure start never moves) and is not retracked; docs/results-log.md section 1
@@ -50,9 +51,10 @@ def _rows_by_time(traj: Trajectory, times: np.ndarray, tol: float = 1e-4) -> np.
 
 
 def frame_errors(run_dir: Path, seq) -> dict:
-    """{frames: [{frame, keyframe, mid_cm, start_cm, end_cm, motion_cm, true_motion_cm}], scale,
+    """{frames: [{frame, keyframe, mid_cm, start_cm, end_cm, motion_cm, true_motion_cm, direction_deg}], scale,
     keyframes: [{frame, error_cm, share}], keyframe_rmse_cm, keyframe_rmse_without_first_cm} (module
-    docstring); start/end/motion entries are None without the run's exposure files."""
+    docstring); start/end/motion/direction entries are None without the run's exposure files (direction
+    also where either displacement is zero)."""
     traj_path = run_dir / "trajectory.txt"
     if not traj_path.is_file():
         raise DataError(traj_path, "missing: not a finished run folder")
@@ -83,12 +85,16 @@ def frame_errors(run_dir: Path, seq) -> dict:
         if rows[i] < 0:
             continue
         row = {"frame": i, "keyframe": i in keyframes, "mid_cm": float(mid[i]), "start_cm": None,
-               "end_cm": None, "motion_cm": None, "true_motion_cm": None}
+               "end_cm": None, "motion_cm": None, "true_motion_cm": None, "direction_deg": None}
         if ends:
             (s_traj, s_rows), (e_traj, e_rows) = ends[START_NAME], ends[END_NAME]
             if s_rows[i] >= 0 and e_rows[i] >= 0:
                 true = true_c2w(seq, i, [t_start[i], t_end[i]])[:, :3, 3]
                 p0, p1 = s_traj.positions[s_rows[i]], e_traj.positions[e_rows[i]]
+                d_est, d_true = p1 - p0, true[1] - true[0]
+                norms = np.linalg.norm(d_est) * np.linalg.norm(d_true)
+                if norms > 0:
+                    row["direction_deg"] = float(np.degrees(np.arccos(np.clip(d_est @ d_true / norms, -1.0, 1.0))))
                 row.update(start_cm=float(100 * np.linalg.norm(p0 - true[0])),
                            end_cm=float(100 * np.linalg.norm(p1 - true[1])),
                            motion_cm=float(100 * np.linalg.norm(p1 - p0)),
@@ -118,11 +124,12 @@ def _cm(v) -> str:
 
 def report(r: dict) -> str:
     lines = [f"{r['run']} (ground truth {r['sequence']}; Sim(3) scale {r['scale']:.3f})",
-             "frame  key  mid [cm]  start [cm]  end [cm]  motion / true [cm]"]
+             "frame  key  mid [cm]  start [cm]  end [cm]  motion / true [cm]  direction [deg]"]
     for f in r["frames"]:
         motion = "–" if f["motion_cm"] is None else f"{f['motion_cm']:.2f} / {f['true_motion_cm']:.2f}"
         lines.append(f"{f['frame']:5d}  {'K' if f['keyframe'] else ' ':>3}  {_cm(f['mid_cm']):>8}  "
-                     f"{_cm(f['start_cm']):>10}  {_cm(f['end_cm']):>8}  {motion:>18}")
+                     f"{_cm(f['start_cm']):>10}  {_cm(f['end_cm']):>8}  {motion:>18}  "
+                     f"{'–' if f['direction_deg'] is None else format(f['direction_deg'], '.0f'):>15}")
     if r["keyframes"]:
         lines.append("keyframes aligned alone: " + "  ".join(
             f"{k['frame']}: {k['error_cm']:.2f} cm ({100 * k['share']:.0f} %)" for k in r["keyframes"]))
