@@ -35,6 +35,7 @@ tracking:
   motion_prior: 0.0       # this x |d_end - d_start|^2: the exposure's motion near the prediction's (idem)
   final_retrack: false    # true: every non-keyframe tracked again against the final map (idem)
   retrack_event_loss: false  # true: that retrack with lambda_evt L_LI even where event_in_tracking is off
+  final_retrack_keyframes: false  # true: that retrack takes the keyframes too, from their BA poses (idem)
 keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and our suite)
   overlap: 0.95
   translation: 0.04

@@ -193,6 +193,38 @@ def test_final_retrack_tracks_non_keyframes_again_and_keeps_only_gains(tmp_path,
     assert len(again.state.retracked) == moved and plain.state.retracked is None
 
 
+def test_final_retrack_keyframes_tracks_the_keyframes_again_too(tmp_path, device):
+    """tracking.final_retrack_keyframes: the retrack also takes the keyframes, from their BA poses and
+    brightness; a keyframe that moves keeps its flag and lowers its loss on the final map, the map and
+    the keyframe list are as without the option, and the non-keyframes are retracked as before."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    base = [*TINY, "blur.motion_model=quadratic", "system.checkpoint_every=0", "tracking.final_retrack=true"]
+    plain = SLAM(seq, load_config("a2", base), device)
+    plain.run()
+    slam = SLAM(seq, load_config("a2", [*base, "tracking.final_retrack_keyframes=true"]), device)
+    slam.run()
+    assert slam.state.keyframes == plain.state.keyframes
+    for name, value in plain.mapper.gmap.params.items():
+        torch.testing.assert_close(slam.mapper.gmap.params[name], value)
+    final = slam.mapper.snapshot()
+    brightness = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}
+    moved_keyframes = [i for i in slam.state.retracked if i in slam.state.keyframes]
+    assert moved_keyframes  # the final refinement moved the map after the BA placed them
+    assert [i for i in slam.state.retracked if i not in slam.state.keyframes] == plain.state.retracked
+    for i in slam.state.keyframes:
+        new, old = slam.state.records[i], plain.state.records[i]
+        assert new.keyframe
+        if i not in moved_keyframes:
+            torch.testing.assert_close(new.viewmat_end, old.viewmat_end)
+            continue
+        f, image, events = seq.frames[i], slam.image(i), slam.events(i)
+        loss = [slam.tracker.track(final, image, r.viewmat_start, r.viewmat_end, events, f.t_start, f.t_end,
+                                   brightness[i], init_bend=r.bend, iters=0).loss for r in (old, new)]
+        loss[1] = slam.tracker.track(final, image, new.viewmat_start, new.viewmat_end, events, f.t_start,
+                                     f.t_end, new.brightness, init_bend=new.bend, iters=0).loss
+        assert loss[1] < loss[0]
+
+
 def test_retrack_event_loss_puts_li_into_the_retrack_only(tmp_path, device, monkeypatch):
     """tracking.retrack_event_loss: the retrack of an A*-map run (L_LI kept out of the first tracking)
     tracks and scores with lambda_evt L_LI; the first tracking and the map are as without the retrack."""

@@ -225,6 +225,12 @@ class TrackingConfig:
     # thirty-fifth session), and the final map is the sharpest the run has; the retrack starts from
     # poses the photometric term already placed
     retrack_event_loss: bool = False
+    # not in the paper: the final retrack also re-localises the keyframes against the final map, from
+    # their BA poses, under the same keep-if-lower rule (their reported poses only: the map keeps being
+    # fitted to the BA's). The first keyframe's exposure start holds the monocular gauge and never moves;
+    # it held 46-55 % of the event rows' squared keyframe error (docs/results-log.md section 1,
+    # forty-ninth session). Needs final_retrack
+    final_retrack_keyframes: bool = False
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
     grad_block: int = 32  # side of the blocks whose median gradient sets the mask threshold, pixels

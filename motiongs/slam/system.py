@@ -277,22 +277,24 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
     final_retrack), starting from its own tracked poses and bend; a frame keeps the new poses where they
     lower its tracking loss against that map (a poor start must not make it worse). Returns the frames
     whose poses changed. With tracking.retrack_event_loss the tracker has lambda_evt L_LI in its loss
-    (both scores) where loss.event_in_tracking kept it out of the first tracking."""
+    (both scores) where loss.event_in_tracking kept it out of the first tracking; with tracking.
+    final_retrack_keyframes the keyframes are tracked again too, from their BA poses (still keyframes)."""
     tracker, cfg = slam.tracker, slam.cfg
     if cfg.tracking.retrack_event_loss and cfg.method.uses_events and not cfg.loss.event_in_tracking:
         tracker = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width,
                           slam.height)
     moved = []
+    ba_brightness = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}  # the BA's (a, b)
     for i, rec in sorted(slam.state.records.items()):
-        if rec.keyframe:
+        if rec.keyframe and not cfg.tracking.final_retrack_keyframes:
             continue
         f = slam.seq.frames[i]
         args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
-                rec.brightness)
+                ba_brightness.get(i, rec.brightness) if rec.keyframe else rec.brightness)
         before = tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
         after = tracker.track(*args, init_bend=rec.bend)
         if after.loss < before.loss:
-            slam.state.records[i] = FrameRecord.tracked(after)
+            slam.state.records[i] = replace(FrameRecord.tracked(after), keyframe=rec.keyframe)
             moved.append(i)
     return moved
 
