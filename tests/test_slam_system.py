@@ -161,20 +161,27 @@ def test_the_trajectory_reads_a_bent_exposure_at_its_own_mid_pose(rng):
     assert (bent - geodesic_mid).abs().max() > 1e-3
 
 
+def _runs_same_map(tmp_path, device, base: list[str], option: str):
+    """The 6-frame demo run with A2 and ``base``, then again with ``option`` added (an option that acts
+    after the final refinement): (sequence, plain, with option), asserted to share keyframes and map."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    plain = SLAM(seq, load_config("a2", base), device)
+    plain.run()
+    other = SLAM(seq, load_config("a2", [*base, option]), device)
+    other.run()
+    assert other.state.keyframes == plain.state.keyframes
+    for name, value in plain.mapper.gmap.params.items():
+        torch.testing.assert_close(other.mapper.gmap.params[name], value)
+    return seq, plain, other
+
+
 def test_final_retrack_tracks_non_keyframes_again_and_keeps_only_gains(tmp_path, device):
     """tracking.final_retrack: after the final refinement each non-keyframe is tracked again against the
     final map from its own poses (and bend); it keeps new poses only where they lower its loss there.
     Keyframes and the map are untouched; the rest of the run is the same as without it (sequential
     mode is deterministic)."""
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     base = [*TINY, "blur.motion_model=quadratic", "system.checkpoint_every=0"]
-    plain = SLAM(seq, load_config("a2", base), device)
-    plain.run()
-    again = SLAM(seq, load_config("a2", [*base, "tracking.final_retrack=true"]), device)
-    again.run()
-    assert plain.state.keyframes == again.state.keyframes
-    for name, value in plain.mapper.gmap.params.items():
-        torch.testing.assert_close(again.mapper.gmap.params[name], value)
+    seq, plain, again = _runs_same_map(tmp_path, device, base, "tracking.final_retrack=true")
     final, moved = again.mapper.snapshot(), 0
     for i, old in plain.state.records.items():
         new = again.state.records[i]
@@ -197,15 +204,8 @@ def test_final_retrack_keyframes_tracks_the_keyframes_again_too(tmp_path, device
     """tracking.final_retrack_keyframes: the retrack also takes the keyframes, from their BA poses and
     brightness; a keyframe that moves keeps its flag and lowers its loss on the final map, the map and
     the keyframe list are as without the option, and the non-keyframes are retracked as before."""
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     base = [*TINY, "blur.motion_model=quadratic", "system.checkpoint_every=0", "tracking.final_retrack=true"]
-    plain = SLAM(seq, load_config("a2", base), device)
-    plain.run()
-    slam = SLAM(seq, load_config("a2", [*base, "tracking.final_retrack_keyframes=true"]), device)
-    slam.run()
-    assert slam.state.keyframes == plain.state.keyframes
-    for name, value in plain.mapper.gmap.params.items():
-        torch.testing.assert_close(slam.mapper.gmap.params[name], value)
+    seq, plain, slam = _runs_same_map(tmp_path, device, base, "tracking.final_retrack_keyframes=true")
     final = slam.mapper.snapshot()
     brightness = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}
     moved_keyframes = [i for i in slam.state.retracked if i in slam.state.keyframes]
@@ -218,10 +218,10 @@ def test_final_retrack_keyframes_tracks_the_keyframes_again_too(tmp_path, device
             torch.testing.assert_close(new.viewmat_end, old.viewmat_end)
             continue
         f, image, events = seq.frames[i], slam.image(i), slam.events(i)
-        loss = [slam.tracker.track(final, image, r.viewmat_start, r.viewmat_end, events, f.t_start, f.t_end,
-                                   brightness[i], init_bend=r.bend, iters=0).loss for r in (old, new)]
-        loss[1] = slam.tracker.track(final, image, new.viewmat_start, new.viewmat_end, events, f.t_start,
-                                     f.t_end, new.brightness, init_bend=new.bend, iters=0).loss
+        # the keyframe's tracking loss on the final map: at the BA's poses and brightness, and at the new ones
+        at = ((old, brightness[i]), (new, new.brightness))
+        loss = [slam.tracker.track(final, image, r.viewmat_start, r.viewmat_end, events, f.t_start, f.t_end, b,
+                                   init_bend=r.bend, iters=0).loss for r, b in at]
         assert loss[1] < loss[0]
 
 
