@@ -85,6 +85,7 @@ def test_shipped_defaults_match_dataclasses():
     ("events.li_gain_bounds=[2.0,4.0]", "li_gain_bounds"),
     ("tracking.motion_prior=-1", "motion_prior >= 0"),
     ("tracking.bend_prior=-0.5", "bend_prior >= 0"),
+    ("tracking.final_retrack_keyframes=true", "final_retrack_keyframes needs tracking.final_retrack=true"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])

@@ -229,7 +229,7 @@ class TrackingConfig:
     # their BA poses, under the same keep-if-lower rule (their reported poses only: the map keeps being
     # fitted to the BA's). The first keyframe's exposure start holds the monocular gauge and never moves;
     # it held 46-55 % of the event rows' squared keyframe error (docs/results-log.md section 1,
-    # forty-ninth session). Needs final_retrack
+    # forty-ninth session). Needs final_retrack (validate)
     final_retrack_keyframes: bool = False
     rgb_boundary: float = 0.01  # pixels darker than this (sum of RGB) carry no information
     grad_mask_factor: float = 1.5  # keep pixels whose image gradient exceeds this x the block median
@@ -525,6 +525,9 @@ def validate(cfg: Config) -> None:
          or cfg.tracking.bend_start_iter < cfg.tracking.iters,
          f"tracking.bend_start_iter ({cfg.tracking.bend_start_iter}) must be below tracking.iters "
          f"({cfg.tracking.iters}) with blur.motion_model quadratic, or the bend never joins the tracker"),
+        # the keyframes' retrack is part of the final retrack: alone it would silently do nothing
+        (cfg.tracking.final_retrack or not cfg.tracking.final_retrack_keyframes,
+         "tracking.final_retrack_keyframes needs tracking.final_retrack=true"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
