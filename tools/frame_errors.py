@@ -30,24 +30,7 @@ from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.ate import AlignmentError, apply_alignment, ate
 from motiongs.eval.command import recorded_sequence
 from motiongs.eval.exposure_motion import END_NAME, START_NAME, true_c2w
-from motiongs.eval.protocol import frame_rows, read_keyframes
-
-
-def _positions_error_cm(aligned: Trajectory, rows: np.ndarray, seq, times: np.ndarray) -> np.ndarray:
-    """[F] cm between ``aligned``'s rows and the true positions at ``times`` [F] (NaN where a row is -1)."""
-    out = np.full(len(rows), np.nan)
-    for k, (row, t) in enumerate(zip(rows, times)):
-        if row >= 0:
-            out[k] = 100.0 * np.linalg.norm(aligned.positions[row] - true_c2w(seq, k, [t])[0, :3, 3])
-    return out
-
-
-def _rows_by_time(traj: Trajectory, times: np.ndarray, tol: float = 1e-4) -> np.ndarray:
-    """[F] row of ``traj`` stamped at each time (within ``tol`` s), -1 where none is."""
-    idx = np.clip(np.searchsorted(traj.t, times), 0, len(traj.t) - 1)
-    prev = np.clip(idx - 1, 0, len(traj.t) - 1)
-    best = np.where(np.abs(traj.t[prev] - times) < np.abs(traj.t[idx] - times), prev, idx)
-    return np.where(np.abs(traj.t[best] - times) <= tol, best, -1)
+from motiongs.eval.protocol import frame_rows, read_keyframes, rows_at
 
 
 def frame_errors(run_dir: Path, seq) -> dict:
@@ -65,40 +48,34 @@ def frame_errors(run_dir: Path, seq) -> dict:
     if not (rows >= 0).any():
         raise DataError(traj_path, f"no timestamp matches a frame of {seq.root} (a run of another sequence?)")
     keyframes = read_keyframes(run_dir / "keyframes.txt")
-    n = len(seq.frames)
-    bad = [k for k in keyframes if not 0 <= k < n or rows[k] < 0]
+    bad = [k for k in keyframes if not 0 <= k < len(seq.frames) or rows[k] < 0]
     if bad:
         raise DataError(run_dir / "keyframes.txt", f"keyframe {bad[0]} is not a tracked frame of the sequence")
     alignment = ate(est, seq.groundtruth)
     aligned = apply_alignment(est, alignment)
-    mid = _positions_error_cm(aligned, rows, seq, est.t[np.maximum(rows, 0)])
-
-    t_start = np.array([f.t_start for f in seq.frames])
-    t_end = np.array([f.t_end for f in seq.frames])
-    ends = {}
+    ends = None  # (aligned start and end trajectories, their row of each frame)
     if (run_dir / START_NAME).is_file() and (run_dir / END_NAME).is_file():
-        for name, times in ((START_NAME, t_start), (END_NAME, t_end)):
-            traj = read_tum(run_dir / name)
-            ends[name] = (apply_alignment(traj, alignment), _rows_by_time(traj, times))
+        s_traj, e_traj = read_tum(run_dir / START_NAME), read_tum(run_dir / END_NAME)
+        ends = (apply_alignment(s_traj, alignment), apply_alignment(e_traj, alignment),
+                rows_at(s_traj, np.array([f.t_start for f in seq.frames])),
+                rows_at(e_traj, np.array([f.t_end for f in seq.frames])))
     frames = []
-    for i in range(n):
+    for i, f in enumerate(seq.frames):
         if rows[i] < 0:
             continue
-        row = {"frame": i, "keyframe": i in keyframes, "mid_cm": float(mid[i]), "start_cm": None,
+        true = true_c2w(seq, i, [est.t[rows[i]], f.t_start, f.t_end])[:, :3, 3]  # [3, 3] mid, start, end
+        row = {"frame": i, "keyframe": i in keyframes,
+               "mid_cm": float(100 * np.linalg.norm(aligned.positions[rows[i]] - true[0])), "start_cm": None,
                "end_cm": None, "motion_cm": None, "true_motion_cm": None, "direction_deg": None}
-        if ends:
-            (s_traj, s_rows), (e_traj, e_rows) = ends[START_NAME], ends[END_NAME]
-            if s_rows[i] >= 0 and e_rows[i] >= 0:
-                true = true_c2w(seq, i, [t_start[i], t_end[i]])[:, :3, 3]
-                p0, p1 = s_traj.positions[s_rows[i]], e_traj.positions[e_rows[i]]
-                d_est, d_true = p1 - p0, true[1] - true[0]
-                norms = np.linalg.norm(d_est) * np.linalg.norm(d_true)
-                if norms > 0:
-                    row["direction_deg"] = float(np.degrees(np.arccos(np.clip(d_est @ d_true / norms, -1.0, 1.0))))
-                row.update(start_cm=float(100 * np.linalg.norm(p0 - true[0])),
-                           end_cm=float(100 * np.linalg.norm(p1 - true[1])),
-                           motion_cm=float(100 * np.linalg.norm(p1 - p0)),
-                           true_motion_cm=float(100 * np.linalg.norm(true[1] - true[0])))
+        if ends is not None and ends[2][i] >= 0 and ends[3][i] >= 0:
+            p0, p1 = ends[0].positions[ends[2][i]], ends[1].positions[ends[3][i]]
+            d_est, d_true = p1 - p0, true[2] - true[1]
+            norms = np.linalg.norm(d_est) * np.linalg.norm(d_true)
+            if norms > 0:
+                row["direction_deg"] = float(np.degrees(np.arccos(np.clip(d_est @ d_true / norms, -1.0, 1.0))))
+            row.update(start_cm=float(100 * np.linalg.norm(p0 - true[1])),
+                       end_cm=float(100 * np.linalg.norm(p1 - true[2])),
+                       motion_cm=float(100 * np.linalg.norm(d_est)), true_motion_cm=float(100 * np.linalg.norm(d_true)))
         frames.append(row)
 
     out = {"run": str(run_dir), "sequence": str(seq.root), "scale": alignment.scale, "frames": frames,

@@ -150,9 +150,9 @@ def main(argv=None) -> int:
                          f"{ratios[name]:.2f}x L_photo's)")
             print(line)
         if ratios:
-            ratios = [ratios[a] for a in AXES[:6]]  # the pose axes, not the span
-            print(f"  L_LI's rise over L_photo's on the pose axes: mean {np.mean(ratios):.2f} "
-                  f"({min(ratios):.2f}-{max(ratios):.2f})")
+            pose = [ratios[a] for a in AXES[:6]]  # the pose axes, not the span
+            print(f"  L_LI's rise over L_photo's on the pose axes: mean {np.mean(pose):.2f} "
+                  f"({min(pose):.2f}-{max(pose):.2f})")
     return 0
 
 

@@ -81,7 +81,7 @@ def read_keyframes(path: Path) -> list[int]:
     return out
 
 
-def _rows_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
+def rows_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
     """[T] index of the trajectory row at each time, -1 where none lies within TIME_TOL."""
     rows = np.full(len(times), -1, dtype=np.int64)
     at, row = associate(times, traj.t, TIME_TOL)
@@ -92,8 +92,8 @@ def _rows_at(traj: Trajectory, times: np.ndarray) -> np.ndarray:
 def frame_rows(traj: Trajectory, seq) -> np.ndarray:
     """[n] trajectory row of each frame of ``seq``, matched at its timestamp or else at its mid-exposure
     time (a run may stamp either); -1 where neither matches."""
-    rows = _rows_at(traj, np.array([f.t for f in seq.frames]))
-    return np.where(rows >= 0, rows, _rows_at(traj, np.array([f.t_mid for f in seq.frames])))
+    rows = rows_at(traj, np.array([f.t for f in seq.frames]))
+    return np.where(rows >= 0, rows, rows_at(traj, np.array([f.t_mid for f in seq.frames])))
 
 
 def _subset(traj: Trajectory, rows: np.ndarray) -> Trajectory:
