@@ -174,6 +174,12 @@ def test_the_blurred_row_is_scored_at_the_runs_working_resolution(tmp_path, monk
     assert "| blurred input (do nothing) | – | – | – | 25.00 [26.50 / 30.00] |" in text
     downscale = lambda sets: tool.system_settings(Namespace(set=sets)).downscale
     assert downscale(["system.downscale=2"]) == 2 and downscale([]) == 1
+    # an override valid only on a row's config (the retrack rows set final_retrack) does not stop the suite
+    assert downscale(["tracking.final_retrack_keyframes=true", "system.downscale=2"]) == 2
+    from motiongs.slam.config import load_config
+
+    config, overrides = tool.VARIANTS["A2-map-bend-late-gap-retrack-evt05-last-photoref"]
+    assert load_config(config, [*overrides, "tracking.final_retrack_keyframes=true"]).tracking.final_retrack_keyframes
 
 
 def test_every_row_has_a_config_that_loads():

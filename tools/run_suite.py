@@ -131,12 +131,14 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
 
 
 def system_settings(args):
-    """The runs' system settings (the default config under --set): among them ``eval_every``, the
-    eval-frame stride (the protocol's 5 unless overridden), and ``downscale``, the working-resolution
-    divisor."""
-    from motiongs.slam.config import load_config
+    """The runs' system settings (the default config under --set's system.* overrides): among them
+    ``eval_every``, the eval-frame stride (the protocol's 5 unless overridden), and ``downscale``, the
+    working-resolution divisor. The other overrides go on top of each row's own config, where one may need
+    the row's settings (tracking.final_retrack_keyframes needs final_retrack, which rows set), so they are
+    left out here rather than checked against the bare defaults."""
+    from motiongs.slam.config import load_config, parse_override
 
-    return load_config(None, args.set).system
+    return load_config(None, [s for s in args.set if parse_override(s)[0][0] == "system"]).system
 
 
 def blurred_row(seq: Path, out: Path, device: str, every: int, s: int = 1, cached_only: bool = False) -> dict:
