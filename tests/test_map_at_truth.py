@@ -173,3 +173,40 @@ def test_map_at_truth_quadratic_motion_bends_each_path_through_the_true_mid_pose
     with pytest.raises(ValueError, match="motion_model=quadratic"):
         tool.map_at_truth(seq, load_config("ablation/a1.yaml", sets), device, [0, 2], [1], iters=1,
                           log=lambda m: None, motion="quadratic")
+
+
+def test_map_at_truth_span_scale_cuts_every_true_exposure_about_its_middle(tmp_path, device):
+    """--span-scale F: each keyframe's exposure is the middle F of its true geodesic (the same mid pose,
+    F times the twist), frozen there, so the keyframes' motion against the truth reads F; with the bend,
+    the path still passes the true mid pose. Refused with a moving start or the true sub-frame poses."""
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device),
+                          "--set", "scene.texture_size=16"]) == 0
+    tool = load_tool("map_at_truth")
+    from motiongs import lie
+    from motiongs.slam import exposure
+    from motiongs.slam.config import load_config
+
+    seq = read_sequence(seq_dir)
+    factor = float(np.random.default_rng().uniform(0.3, 0.9))
+    vs, ve = tool.true_viewmats(seq, 2)
+    cs, ce = tool.scaled_span(vs, ve, factor)
+    twist = lambda a, b: lie.se3_log(b.double() @ lie.se3_inverse(a.double()))
+    torch.testing.assert_close(twist(cs, ce), factor * twist(vs, ve), rtol=1e-3, atol=1e-6)
+    torch.testing.assert_close(exposure.mid_pose(cs, ce), exposure.mid_pose(vs, ve), rtol=0, atol=1e-5)
+    for got, want in zip(tool.scaled_span(vs, ve, 1.0), (vs, ve)):  # the whole span: the true exposure
+        torch.testing.assert_close(got, want, rtol=0, atol=1e-6)
+
+    sets = [*tool.AT_TRUTH, "mapping.final_refine_iters=0", "blur.n0=5", "blur.motion_model=quadratic"]
+    cfg = load_config("ablation/a1.yaml", sets)
+    result = tool.map_at_truth(seq, cfg, device, [0, 2, 3], [1], iters=2, log=lambda m: None, motion="quadratic",
+                               span_scale=factor)
+    assert result["mean"] > 15.0
+    assert abs(result["motion"]["rot_ratio_median"] - factor) < 0.02
+    for kf in result["mapper"].keyframes:
+        mid = exposure.mid_pose(*(v.detach().cpu() for v in kf.viewmats(cfg)), kf.bend(cfg).detach().cpu())
+        torch.testing.assert_close(mid, tool.true_mid_viewmat(seq, kf.frame_index), rtol=0, atol=1e-5)
+    for bad in ({"start": "mid"}, {"motion": "true"}, {"span_scale": -1.0}):
+        with pytest.raises(ValueError, match="span-scale"):
+            tool.map_at_truth(seq, cfg, device, [0, 2], [1], iters=1, log=lambda m: None,
+                              **{"span_scale": 0.5, **bad})

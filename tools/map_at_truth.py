@@ -21,6 +21,10 @@ through the two frames before (their true poses, `tracker.predict`).
 ``--motion true`` asks what eq. 2's geodesic costs: the blur model's sub-frames are rendered at the
 ground truth's poses at their times (the true, possibly curved, motion inside the exposure) instead of
 on the geodesic between the true start and end (`TrueMotionMapper`; poses frozen, ``--start truth``).
+``--span-scale F`` asks what an exposure of the wrong length costs a map: every keyframe's true
+exposure is cut to F of its span about its middle (`scaled_span`; the runs' BA leaves the exposures 10-20 %
+short in translation) and frozen there, so the map must take up the rest of the blur itself.
+
 ``--motion quadratic`` asks how much of that a third pose recovers: blur.motion_model "quadratic", each
 keyframe's path bent through the true mid-exposure pose (`true_bend`; with ``--start truth`` and no pose
 window, frozen there).
@@ -115,6 +119,14 @@ STARTS = ("truth", "mid", "velocity")
 MOTIONS = ("geodesic", "true", "quadratic")
 
 
+def scaled_span(vs: torch.Tensor, ve: torch.Tensor, factor: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """An exposure's (start, end) world-to-camera [4, 4] cut to ``factor`` of its span about its middle: the
+    piece of eq. 2's geodesic between times (1 - factor) / 2 and (1 + factor) / 2 (above 1, extended)."""
+    t = torch.tensor([(1.0 - factor) / 2, (1.0 + factor) / 2], dtype=torch.float64)
+    ends = lie.geodesic(vs.double(), ve.double(), t).to(vs.dtype)
+    return ends[0], ends[1]
+
+
 def true_bend(seq, i: int, vs: torch.Tensor, ve: torch.Tensor) -> torch.Tensor:
     """[6] the bend (`exposure.mid_pose`) that takes the geodesic midpoint of vs, ve [4, 4] to frame i's true
     mid-exposure pose (`true_mid_viewmat`): Exp(bend) mid = true mid."""
@@ -137,7 +149,7 @@ def start_poses(seq, i: int, start: str) -> tuple[torch.Tensor, torch.Tensor]:
 
 def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_frames: list[int], iters: int,
                  log=print, out: Path | None = None, start: str = "truth", score_every: int = 0,
-                 motion: str = "geodesic") -> dict:
+                 motion: str = "geodesic", span_scale: float = 1.0) -> dict:
     """Map at the true poses (module docstring); returns {"psnr": {frame: dB}, "mean": dB, "motion": the
     keyframes' (after the first) exposure motion against the truth, "map": the GaussianMap, "mapper": the
     Mapper, ...}. ``out``: a folder for OUT/frame_<i>.npz (render and gt [H, W, 3] linear float32 of each
@@ -151,7 +163,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     the default, the chunked run is the unchunked one exactly; a pose window's optimiser restarts per
     chunk; the refinement never moves poses). ``motion``: "geodesic" (eq. 2), "true" (`TrueMotionMapper`)
     or "quadratic" (the paths bent through the true mid poses, `true_bend`; cfg's blur.motion_model
-    "quadratic"), the last two with ``start`` "truth" and no pose window only)."""
+    "quadratic"), the last two with ``start`` "truth" and no pose window only. ``span_scale``: the true
+    exposures cut to that share of their span (`scaled_span`; ``start`` "truth", not ``motion`` "true")."""
     if start not in STARTS:
         raise ValueError(f"start must be one of {', '.join(STARTS)}, not {start!r}")
     if motion not in MOTIONS:
@@ -159,6 +172,9 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     if motion in ("true", "quadratic") and (start != "truth" or cfg.mapping.pose_window > 0):
         raise ValueError(f"--motion {motion} renders the sub-frames at fixed true poses: it needs --start truth "
                          "and mapping.pose_window=0")
+    if span_scale != 1.0 and (start != "truth" or motion == "true" or not span_scale > 0):
+        raise ValueError(f"--span-scale {span_scale}: a positive share of the true exposures, with --start truth "
+                         "and not --motion true")
     if (motion == "quadratic") != exposure.bends(cfg):
         raise ValueError("--motion quadratic goes with a blur model and blur.motion_model=quadratic (and only it)")
     if start == "velocity" and min(keyframes[1:], default=2) < 2:
@@ -180,6 +196,8 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
         if start != "truth" and n > 0:
             vs, ve = start_poses(seq, i, start)
+        if span_scale != 1.0:
+            vs, ve = scaled_span(vs, ve, span_scale)
         vs, ve = as_rendered(cfg, seq, i, vs, ve)
         if n == 0:
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
@@ -309,6 +327,8 @@ def main(argv=None) -> int:
                    help="the blur model's sub-frames on eq. 2's geodesic, at the ground truth's poses at their "
                         "times (the true curved motion), or on a path bent through the true mid pose "
                         "(blur.motion_model=quadratic, set by it); the last two with --start truth")
+    p.add_argument("--span-scale", type=float, default=1.0, metavar="F",
+                   help="cut every keyframe's true exposure to F of its span about its middle (frozen there)")
     args = p.parse_args(argv)
     try:
         bent = ["blur.motion_model=quadratic"] if args.motion == "quadratic" else []
@@ -317,7 +337,8 @@ def main(argv=None) -> int:
         eval_frames = [int(v) for v in args.eval_frames.split(",")]
         result = map_at_truth(read_sequence(args.sequence), cfg, resolve_device(args.device), keyframes,
                               eval_frames, args.iters, log=lambda m: print(m, flush=True), out=args.out,
-                              start=args.start, score_every=args.score_every, motion=args.motion)
+                              start=args.start, score_every=args.score_every, motion=args.motion,
+                              span_scale=args.span_scale)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
