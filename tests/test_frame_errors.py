@@ -126,3 +126,24 @@ def test_prints_a_row_per_frame_and_writes_json(tmp_path, rng, capsys):
     assert "without the first keyframe" in out and len([ln for ln in out.splitlines() if ln[:5].strip().isdigit()]) == N
     data = json.loads((tmp_path / "e.json").read_text())
     assert data[0]["frames"][0]["frame"] == 0 and len(data[0]["keyframes"]) == len(KEYFRAMES)
+
+
+def test_a_drifting_scale_shows_in_the_keyframe_steps(tmp_path, rng):
+    """Each frame-to-frame step lengthened by a factor growing along the run (monocular scale drift): the
+    keyframe steps against the truth rise monotonically; the exact run's steps are all 1."""
+    tool = load_tool("frame_errors")
+    gt = _truth(rng)
+    seq = _sequence(tmp_path / "seq", gt)
+    exact = tool.frame_errors(_run(tmp_path / "exact", seq, gt), seq)
+    steps = [k["step_scale"] for k in exact["keyframes"]]
+    assert steps[-1] is None and max(abs(s - 1.0) for s in steps[:-1]) < 1e-6
+    run = _run(tmp_path / "run", seq, gt)
+    traj = tool.read_tum(run / "trajectory.txt")
+    drift = float(np.random.default_rng().uniform(0.3, 0.8))  # the scale grows by this over the run
+    c2w = traj.c2w.copy()
+    grow = 1.0 + drift * (traj.t[1:] - traj.t[0]) / (traj.t[-1] - traj.t[0])  # [N - 1], one per step
+    steps = grow[:, None] * np.diff(traj.positions, axis=0)
+    c2w[1:, :3, 3] = traj.positions[0] + np.cumsum(steps, axis=0)
+    write_tum(run / "trajectory.txt", Trajectory(t=traj.t, c2w=c2w))
+    steps = [k["step_scale"] for k in tool.frame_errors(run, seq)["keyframes"]][:-1]
+    assert all(b > a for a, b in zip(steps, steps[1:])) and steps[-1] / steps[0] > 1.0 + 0.5 * drift

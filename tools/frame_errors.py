@@ -6,9 +6,12 @@ RUN/exposure_start.txt and exposure_end.txt, where the run wrote them), and the 
 path inside the exposure against the truth's (the estimate scaled by the alignment) and the angle between
 the two displacements (in the world frame, after the alignment). Then the keyframes,
 aligned alone as the keyframe ATE is: each keyframe's error and its share of the squared error, and the
-keyframe RMSE with the first keyframe left out and the rest aligned again. The first keyframe holds the
-monocular gauge (its exposure start never moves) and is not retracked; docs/results-log.md section 1
-(forty-ninth session) found it holding 46-55 % of the event rows' squared keyframe error.
+keyframe RMSE with the first keyframe left out and the rest aligned again, and each keyframe-to-keyframe
+step's length against the truth's under that alignment (1 = right; a trend along the run is monocular scale
+drift, which one Sim(3) leaves at the ends). The first keyframe holds the monocular gauge (its exposure start
+never moves in the BA); docs/results-log.md section 1 found it holding 46-55 % of the event rows' squared
+keyframe error (forty-ninth session), with the first step 1.2-1.45 times the truth's length on the living
+sequences and 0.74-0.81 on office_harsh, drifting towards 0.9-1.1 by the last (fiftieth).
 
     python tools/frame_errors.py RUN [RUN ...] [--gt SEQUENCE] [--json OUT]
 
@@ -35,9 +38,10 @@ from motiongs.eval.protocol import frame_rows, read_keyframes, rows_at
 
 def frame_errors(run_dir: Path, seq) -> dict:
     """{frames: [{frame, keyframe, mid_cm, start_cm, end_cm, motion_cm, true_motion_cm, direction_deg}], scale,
-    keyframes: [{frame, error_cm, share}], keyframe_rmse_cm, keyframe_rmse_without_first_cm} (module
-    docstring); start/end/motion/direction entries are None without the run's exposure files (direction
-    also where either displacement is zero)."""
+    keyframes: [{frame, error_cm, share, step_scale}], keyframe_rmse_cm, keyframe_rmse_without_first_cm} (module
+    docstring; step_scale: the step from this keyframe to the next, None at the last); start/end/motion/
+    direction entries are None without the run's exposure files (direction also where either displacement
+    is zero)."""
     traj_path = run_dir / "trajectory.txt"
     if not traj_path.is_file():
         raise DataError(traj_path, "missing: not a finished run folder")
@@ -59,11 +63,12 @@ def frame_errors(run_dir: Path, seq) -> dict:
         ends = (apply_alignment(s_traj, alignment), apply_alignment(e_traj, alignment),
                 rows_at(s_traj, np.array([f.t_start for f in seq.frames])),
                 rows_at(e_traj, np.array([f.t_end for f in seq.frames])))
-    frames = []
+    frames, true_mid = [], {}
     for i, f in enumerate(seq.frames):
         if rows[i] < 0:
             continue
         true = true_c2w(seq, i, [est.t[rows[i]], f.t_start, f.t_end])[:, :3, 3]  # [3, 3] mid, start, end
+        true_mid[i] = true[0]
         row = {"frame": i, "keyframe": i in keyframes,
                "mid_cm": float(100 * np.linalg.norm(aligned.positions[rows[i]] - true[0])), "start_cm": None,
                "end_cm": None, "motion_cm": None, "true_motion_cm": None, "direction_deg": None}
@@ -85,14 +90,23 @@ def frame_errors(run_dir: Path, seq) -> dict:
         sub = lambda ks: Trajectory(t=est.t[rows[ks]], c2w=est.c2w[rows[ks]])  # noqa: E731
         res = ate(sub(kf), seq.groundtruth)
         sq = res.errors_cm ** 2
-        out["keyframes"] = [{"frame": k, "error_cm": float(e), "share": float(s / sq.sum()) if sq.sum() else 0.0}
-                            for k, e, s in zip(kf, res.errors_cm, sq)]
+        pos = est.positions[rows[kf]]  # [K, 3]
+        steps = [_step_scale(res.scale * (pos[j + 1] - pos[j]), true_mid[kf[j + 1]] - true_mid[kf[j]])
+                 for j in range(len(kf) - 1)] + [None]
+        out["keyframes"] = [{"frame": k, "error_cm": float(e), "share": float(s / sq.sum()) if sq.sum() else 0.0,
+                             "step_scale": st} for k, e, s, st in zip(kf, res.errors_cm, sq, steps)]
         out["keyframe_rmse_cm"] = res.rmse_cm
         try:
             out["keyframe_rmse_without_first_cm"] = ate(sub(kf[1:]), seq.groundtruth).rmse_cm
         except AlignmentError:  # the rest too few or degenerate to align
             pass
     return out
+
+
+def _step_scale(d_est: np.ndarray, d_true: np.ndarray) -> float | None:
+    """|d_est| / |d_true| (both [3]); None where the truth did not move."""
+    n = float(np.linalg.norm(d_true))
+    return float(np.linalg.norm(d_est)) / n if n > 1e-9 else None
 
 
 def _cm(v) -> str:
@@ -112,6 +126,10 @@ def report(r: dict) -> str:
             f"{k['frame']}: {k['error_cm']:.2f} cm ({100 * k['share']:.0f} %)" for k in r["keyframes"]))
         lines.append(f"keyframe RMSE {_cm(r['keyframe_rmse_cm'])} cm; without the first keyframe (aligned again) "
                      f"{_cm(r['keyframe_rmse_without_first_cm'])} cm")
+        kfs = r["keyframes"]
+        lines.append("keyframe steps / truth: " + "  ".join(
+            f"{a['frame']}-{b['frame']}: {'–' if a['step_scale'] is None else format(a['step_scale'], '.2f')}"
+            for a, b in zip(kfs, kfs[1:])))
     return "\n".join(lines)
 
 
