@@ -1,8 +1,9 @@
 # The best form measured so far (docs/results-log.md section 1, forty-fifth session: 49 % less keyframe ATE
 # and +1.3 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
-# on a GPU at 15 frames, every run ending on a keyframe; not the paper's method: eight switches away from
-# it, all at the paper's in motiongs.yaml). `motiongs map SEQ --config best`; row
-# `A2-map-bend-late-gap-retrack-evt05-photoref` of tools/run_suite.py runs the same (tests/test_config.py
+# on a GPU at 15 frames, every run ending on a keyframe; the keyframes re-localised in the final retrack
+# since the fiftieth; not the paper's method: nine switches away from it, all at the paper's in
+# motiongs.yaml). `motiongs map SEQ --config best`; row
+# `A2-map-bend-late-gap-retrack-evt05-photoref-kfr` of tools/run_suite.py runs the same (tests/test_config.py
 # keeps the two equal).
 inherit_from: ablation/a2.yaml   # A5's modulations on top: 0.2 dB less PSNR, 0.1 cm less ATE (two seeds, 48th-49th sessions)
 loss:
@@ -13,7 +14,8 @@ blur:
 tracking:
   bend_start_iter: 50        # the bend joins the tracker once L_photo has placed the exposure
   final_retrack: true        # every non-keyframe tracked again against the final map ...
-  retrack_event_loss: true   # ... with lambda_evt L_LI in that tracker
+  retrack_event_loss: true   # ... with lambda_evt L_LI in that tracker ...
+  final_retrack_keyframes: true   # ... and the keyframes too: less keyframe ATE in 12 of 12 runs (50th session)
 keyframes:
   max_frame_gap: 3           # a keyframe at least every third frame
 mapping:

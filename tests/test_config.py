@@ -95,17 +95,17 @@ def test_bad_override_is_named(override, needle):
 
 
 def test_best_config_is_the_suite_row_it_names():
-    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref of tools/suite_rows.py (run by
+    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref-kfr of tools/suite_rows.py (run by
     tools/run_suite.py): the form the results name best, runnable by name, and the row that measured it,
     kept equal."""
     from conftest import load_tool
 
-    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref"]
+    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref-kfr"]
     best = load_config("best")
     assert best == load_config(config, overrides)
     assert best != load_config(config)  # the departures are there
     assert best.loss.lambda_evt == 0.5 and not best.loss.event_in_tracking and best.tracking.final_retrack
-    assert not best.mapping.final_refine_event_loss
+    assert not best.mapping.final_refine_event_loss and best.tracking.final_retrack_keyframes
 
 
 def test_a_late_bend_past_the_last_tracking_iteration_is_named():

@@ -13,6 +13,9 @@ _BEST = [*_MAP_BEND_LATE, _GAP, _RETRACK, _RETRACK_EVT, "loss.lambda_evt=0.5"]
 # the final refinement (poses fixed) without L_LI: +0.31 dB on the harsh sequences at the same ATE
 # (section 1, forty-fifth session); with it, configs/best.yaml since that session
 _PHOTOREF = "mapping.final_refine_event_loss=false"
+# the final retrack re-localises the keyframes too (reported poses only): 0.03-0.79 cm less keyframe ATE
+# in all 12 runs of the best form and A5 over two seeds (section 1, fiftieth session)
+_KFR = "tracking.final_retrack_keyframes=true"
 _MARGIN = "mapping.seed_margin=0.05"  # seeds 5 % past each image edge (not in the paper or MonoGS)
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
@@ -165,6 +168,13 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A0-cover": ("ablation/a0.yaml", [_COVER]),
     "A1-cover": ("ablation/a1.yaml", [_COVER]),
     "A5-map-bend-late-cover": ("ablation/a5.yaml", [*_MAP_BEND_LATE, _COVER]),
+    # next (section 6, fiftieth session): the ladder with the keyframes re-localised in the final retrack
+    # (A0 given the retrack too, so that every row's reported poses get the same last step)
+    "A0-gap-retrack-last-kfr": ("ablation/a0.yaml", [_GAP, _RETRACK, _LAST, _KFR]),
+    "A1-bend-late-gap-retrack-last-kfr": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK, _LAST, _KFR]),
+    **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr": (f"ablation/a{k}.yaml", [*_BEST, _LAST, _PHOTOREF,
+                                                                                         _KFR]) for k in (2, 3, 4, 5)},
+    "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),  # = best.yaml
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -241,4 +251,11 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
               "A4 in the best form, the last frame a keyframe, the final refinement without L_LI",
           "A0-cover": "A0, a keyframe where the map covers under 90 % of the view",
           "A1-cover": "A1, a keyframe where the map covers under 90 % of the view",
-          "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view"}
+          "A5-map-bend-late-cover": "A5-map-bend-late, a keyframe where the map covers under 90 % of the view",
+          "A0-gap-retrack-last-kfr": "A0-gap-last, every frame (keyframes too) tracked again against the final map",
+          "A1-bend-late-gap-retrack-last-kfr": "A1-bend-late-gap-retrack-last, the keyframes tracked again too",
+          **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr":
+             f"A{k} in the best form, the last frame a keyframe, the final refinement without L_LI, the keyframes "
+             "tracked again" for k in (2, 3, 4, 5)},
+          "A2-map-bend-late-gap-retrack-evt05-photoref-kfr":
+              "the best form, the final refinement without L_LI, the keyframes tracked again"}
