@@ -279,3 +279,29 @@ def test_zero_tracking_iterations_score_the_initial_poses_and_bend(tmp_path, dev
     torch.testing.assert_close(res.viewmat_start, rec.viewmat_start)
     torch.testing.assert_close(res.viewmat_end, rec.viewmat_end)
     torch.testing.assert_close(res.bend.cpu(), bend)
+
+
+def test_final_ba_moves_every_keyframe_and_carries_the_frames_between(tmp_path, device):
+    """mapping.final_ba_iters: after the last keyframe the BA moves the poses of keyframes the window BA
+    no longer reached (pose_window 1: only the newest moved before), never keyframe 0's exposure start,
+    and adds no Gaussian; each non-keyframe keeps its poses relative to the mid pose of the keyframe before
+    it. Up to the last keyframe the run is the plain one (sequential mode is deterministic)."""
+    base = [*TINY, "system.checkpoint_every=0", "mapping.pose_window=1", "keyframes.max_frame_gap=2"]
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    plain = SLAM(seq, load_config("a1", [*base, "mapping.final_refine_iters=0"]), device)
+    plain.run()
+    slam = SLAM(seq, load_config("a1", [*base, "mapping.final_refine_iters=0", "mapping.final_ba_iters=8"]), device)
+    slam.run()
+    kfs = slam.state.keyframes
+    assert kfs == plain.state.keyframes and len(kfs) >= 3
+    assert len(slam.mapper.gmap) == len(plain.mapper.gmap)
+    new, old = slam.state.records, plain.state.records
+    torch.testing.assert_close(new[0].viewmat_start, old[0].viewmat_start, rtol=0, atol=0)  # the gauge
+    early = kfs[1:-1]  # out of the window BA's reach since the next keyframe came
+    assert any(float((new[i].viewmat_end - old[i].viewmat_end).abs().max()) > 1e-6 for i in early)
+    for i in (i for i in new if not new[i].keyframe):
+        ref = max(k for k in kfs if k < i)
+        for which in ("viewmat_start", "viewmat_end"):
+            rel_new = getattr(new[i], which) @ torch.linalg.inv(new[ref].mid)
+            rel_old = getattr(old[i], which) @ torch.linalg.inv(old[ref].mid)
+            torch.testing.assert_close(rel_new, rel_old, rtol=0, atol=1e-4)

@@ -344,6 +344,12 @@ class MappingConfig:
     # is seen only from the views near the one that made it. 0 = off
     min_covisible: int = 0
     unconfirmed_keyframes: int = 3
+    # BA iterations over every keyframe's poses and the map after the last keyframe, before the final
+    # refinement (`Mapper.global_ba`; not in the paper or MonoGS). The keyframe steps of the best form's
+    # runs drift from 1.2-1.8x the truth's length early to 0.6-0.9x late on the living sequences (the
+    # other way on office_harsh; docs/results-log.md section 1, fiftieth session), which the window BA,
+    # moving only the newest poses, never takes back. 0 = off
+    final_ba_iters: int = 0
     final_refine_iters: int = 100
     # whether lambda_evt L_LI stays in the final refinement (eq. 13 throughout). Its poses are fixed, so
     # there L_LI can only move the map, where it costs PSNR (docs/results-log.md section 1, eleventh and

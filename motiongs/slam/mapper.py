@@ -211,19 +211,19 @@ class Mapper:
         self.gmap.append(new, self.opt)
 
     # ------------------------------------------------------------------ bundle adjustment
-    def optimise(self, iters: int, refine: bool = False) -> float:
-        """``iters`` window BA iterations (``refine``: every keyframe, Gaussians only, no densify).
-        Returns the last loss."""
+    def optimise(self, iters: int, refine: bool = False, every_pose: bool = False) -> float:
+        """``iters`` window BA iterations (``refine``: every keyframe, Gaussians only, no densify;
+        ``every_pose``: every keyframe's poses too, `global_ba`). Returns the last loss."""
         cfg, m = self.cfg, self.cfg.mapping
         if iters <= 0:
             return 0.0
         last = None
         with self.lock:
-            pose_kfs = [] if refine else self._pose_keyframes()
+            pose_kfs = [] if refine else list(self.keyframes) if every_pose else self._pose_keyframes()
             pose_opt = self._pose_optimizer(pose_kfs)
         for _ in range(iters):
             with self.lock:  # per iteration, so a concurrent tracker can snapshot the map in between
-                selection = self._selection(refine)
+                selection = self._selection(refine, every_pose)
                 self.opt.zero_grad(set_to_none=True)
                 if refine:
                     self._refine_lr()
@@ -254,12 +254,12 @@ class Mapper:
                     g, radii = exposure.screen_grads(meta, grad2d)
                     self._accumulate_densify_stats(g, radii, exposure.camera_blocks(renders))
                 self.iteration += 1
-                if not refine and m.densify_every > 0 and self.iteration % m.densify_every == 0:
+                if not (refine or every_pose) and m.densify_every > 0 and self.iteration % m.densify_every == 0:
                     self.densify()
         with self.lock:
             for kf in pose_kfs:
                 kf.fold(cfg)
-            if self._prune_due and not refine:
+            if self._prune_due and not (refine or every_pose):
                 self._prune_due = False
                 self._prune_unconfirmed()
         return float(last)
@@ -300,10 +300,13 @@ class Mapper:
             {"params": [kf.omega for kf in kfs], "lr": scale * tc.lr_rot},
         ])
 
-    def _selection(self, refine: bool) -> list[Keyframe]:
+    def _selection(self, refine: bool, every_pose: bool = False) -> list[Keyframe]:
         if refine:
             i = int(torch.randint(0, len(self.keyframes), (1,), generator=self.gen))
             return [self.keyframes[i]]
+        if every_pose:  # a window's worth of keyframes drawn from all of them
+            order = torch.randperm(len(self.keyframes), generator=self.gen)[: self.cfg.keyframes.window]
+            return [self.keyframes[int(j)] for j in order]
         chosen = list(self.window.ids)
         others = [i for i in range(len(self.keyframes)) if i not in chosen]
         if others and self.cfg.mapping.extra_keyframes > 0:
@@ -410,6 +413,13 @@ class Mapper:
             if kf.seen is not None:
                 kf.seen = _padded(kf.seen, len(keep))[keep]
         self.version += 1
+
+    def global_ba(self, iters: int) -> float:
+        """mapping.final_ba_iters (not in the paper or MonoGS): after the last keyframe, BA over every
+        keyframe's exposure poses (keyframe 0's start still the gauge) and the Gaussians, keyframes.window
+        keyframes drawn at random an iteration, no densification or pruning. The window BA moves only the
+        newest pose_window poses, so the monocular scale drift of a run stays in its keyframes for good."""
+        return self.optimise(iters, every_pose=True)
 
     def final_refine(self, iters: int) -> float:
         """Gaussians only, one random keyframe an iteration, poses fixed (MonoGS' final colour refinement),

@@ -143,6 +143,10 @@ class SLAM:
         finally:
             if backend is not None:
                 backend.stop()
+        if cfg.mapping.final_ba_iters > 0:
+            if self.progress is not None:
+                self.progress.message("bundle adjustment over every keyframe")
+            self._global_ba(cfg.mapping.final_ba_iters)
         if self.progress is not None:
             self.progress.message("final refinement")
         self.mapper.final_refine(cfg.mapping.final_refine_iters)
@@ -203,6 +207,21 @@ class SLAM:
         res = self.tracker.track(gmap, image, init_s, init_e, events, f.t_start, f.t_end, brightness)
         self.state.records[i] = FrameRecord.tracked(res)
         return res
+
+    def _global_ba(self, iters: int) -> None:
+        """`Mapper.global_ba`, then each non-keyframe carried along with the last keyframe before it: its
+        poses relative to that keyframe's mid pose are kept (as a trajectory stored relative to reference
+        keyframes is), so the final retrack, if any, starts from where the corrected keyframes put it."""
+        self._sync_keyframe_poses()
+        before = {i: self.state.records[i].mid for i in self.state.keyframes}
+        self.mapper.global_ba(iters)
+        self._sync_keyframe_poses()
+        for i, rec in self.state.records.items():
+            if rec.keyframe:
+                continue
+            ref = max(k for k in self.state.keyframes if k < i)
+            move = torch.linalg.inv(before[ref]) @ self.state.records[ref].mid  # right factor: old ref -> new ref
+            rec.viewmat_start, rec.viewmat_end = rec.viewmat_start @ move, rec.viewmat_end @ move
 
     def _sync_keyframe_poses(self) -> None:
         """Keyframe poses refined by the window BA replace their tracked estimates."""
