@@ -284,8 +284,9 @@ def test_zero_tracking_iterations_score_the_initial_poses_and_bend(tmp_path, dev
 def test_final_ba_moves_every_keyframe_and_carries_the_frames_between(tmp_path, device):
     """mapping.final_ba_iters: after the last keyframe the BA moves the poses of keyframes the window BA
     no longer reached (pose_window 1: only the newest moved before), never keyframe 0's exposure start,
-    and adds no Gaussian; each non-keyframe keeps its poses relative to the mid pose of the keyframe before
-    it. Up to the last keyframe the run is the plain one (sequential mode is deterministic)."""
+    and adds no Gaussian; each non-keyframe moves by the keyframes' moves (right factors of their mid
+    poses) interpolated at its time, so a frame next to one keyframe keeps its pose relative to it. Up to
+    the last keyframe the run is the plain one (sequential mode is deterministic)."""
     base = [*TINY, "system.checkpoint_every=0", "mapping.pose_window=1", "keyframes.max_frame_gap=2"]
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     plain = SLAM(seq, load_config("a1", [*base, "mapping.final_refine_iters=0"]), device)
@@ -299,9 +300,21 @@ def test_final_ba_moves_every_keyframe_and_carries_the_frames_between(tmp_path, 
     torch.testing.assert_close(new[0].viewmat_start, old[0].viewmat_start, rtol=0, atol=0)  # the gauge
     early = kfs[1:-1]  # out of the window BA's reach since the next keyframe came
     assert any(float((new[i].viewmat_end - old[i].viewmat_end).abs().max()) > 1e-6 for i in early)
+    from motiongs import lie
+
+    move = {k: torch.linalg.inv(old[k].mid.double()) @ new[k].mid.double() for k in kfs}
+    assert len(kfs) < len(new)  # frames between keyframes to carry
     for i in (i for i in new if not new[i].keyframe):
-        ref = max(k for k in kfs if k < i)
+        a = max(k for k in kfs if k < i)
+        b = min((k for k in kfs if k > i), default=None)
+        t = [seq.frames[k].t for k in (a, i, b or a)]
+        m = move[a] if b is None else lie.interpolate(move[a], move[b], (t[1] - t[0]) / (t[2] - t[0]))
         for which in ("viewmat_start", "viewmat_end"):
-            rel_new = getattr(new[i], which) @ torch.linalg.inv(new[ref].mid)
-            rel_old = getattr(old[i], which) @ torch.linalg.inv(old[ref].mid)
-            torch.testing.assert_close(rel_new, rel_old, rtol=0, atol=1e-4)
+            torch.testing.assert_close(getattr(new[i], which).double(), getattr(old[i], which).double() @ m,
+                                       rtol=0, atol=1e-4)
+    # the carry interpolates: a frame's move is neither neighbour's where they differ
+    i = next(i for i in new if not new[i].keyframe and any(k > i for k in kfs))
+    a, b = max(k for k in kfs if k < i), min(k for k in kfs if k > i)
+    got = torch.linalg.inv(old[i].viewmat_end.double()) @ new[i].viewmat_end.double()
+    assert float((move[a] - move[b]).abs().max()) > 1e-4  # the BA moved the two keyframes differently
+    assert float((got - move[a]).abs().max()) > 1e-6 and float((got - move[b]).abs().max()) > 1e-6

@@ -209,19 +209,29 @@ class SLAM:
         return res
 
     def _global_ba(self, iters: int) -> None:
-        """`Mapper.global_ba`, then each non-keyframe carried along with the last keyframe before it: its
-        poses relative to that keyframe's mid pose are kept (as a trajectory stored relative to reference
-        keyframes is), so the final retrack, if any, starts from where the corrected keyframes put it."""
+        """`Mapper.global_ba`, then each non-keyframe carried along with the keyframes around it: each
+        keyframe's move is the right factor M = V_old^-1 V_new of its mid pose (world-to-camera), and a frame
+        between keyframes a and b takes the SE(3) interpolation of M_a and M_b at its place in time (after
+        the last keyframe, M of the last), so the final retrack, if any, starts where the corrected
+        keyframes put it. (A frame carried by one keyframe's move alone would keep the old scale between
+        keyframes far apart.)"""
         self._sync_keyframe_poses()
-        before = {i: self.state.records[i].mid for i in self.state.keyframes}
+        kfs = sorted(self.state.keyframes)
+        before = {k: self.state.records[k].mid.double() for k in kfs}
         self.mapper.global_ba(iters)
         self._sync_keyframe_poses()
+        move = {k: torch.linalg.inv(before[k]) @ self.state.records[k].mid.double() for k in kfs}
+        t = [self.seq.frames[k].t for k in kfs]
         for i, rec in self.state.records.items():
             if rec.keyframe:
                 continue
-            ref = max(k for k in self.state.keyframes if k < i)
-            move = torch.linalg.inv(before[ref]) @ self.state.records[ref].mid  # right factor: old ref -> new ref
-            rec.viewmat_start, rec.viewmat_end = rec.viewmat_start @ move, rec.viewmat_end @ move
+            j = int(np.searchsorted(t, self.seq.frames[i].t)) - 1  # the keyframe before frame i
+            m = move[kfs[j]]
+            if j + 1 < len(kfs):
+                u = (self.seq.frames[i].t - t[j]) / (t[j + 1] - t[j])
+                m = lie.interpolate(m, move[kfs[j + 1]], u)
+            m = m.to(rec.viewmat_start)
+            rec.viewmat_start, rec.viewmat_end = rec.viewmat_start @ m, rec.viewmat_end @ m
 
     def _sync_keyframe_poses(self) -> None:
         """Keyframe poses refined by the window BA replace their tracked estimates."""
