@@ -10,8 +10,8 @@ keyframe RMSE with the first keyframe left out and the rest aligned again, and e
 step's length against the truth's under that alignment (1 = right; a trend along the run is monocular scale
 drift, which one Sim(3) leaves at the ends). The first keyframe holds the monocular gauge (its exposure start
 never moves in the BA); docs/results-log.md section 1 found it holding 46-55 % of the event rows' squared
-keyframe error (forty-ninth session), with the first step 1.2-1.45 times the truth's length on the living
-sequences and 0.74-0.81 on office_harsh, drifting towards 0.9-1.1 by the last (fiftieth).
+keyframe error (forty-ninth session): scale drift, the event rows' first step 1.2-1.45 times the truth's
+length on the living sequences and 0.7-0.8 on office_harsh, their last 0.85-1.0 and 1.05-1.2 (fiftieth).
 
     python tools/frame_errors.py RUN [RUN ...] [--gt SEQUENCE] [--json OUT]
 

@@ -21,13 +21,13 @@ through the two frames before (their true poses, `tracker.predict`).
 ``--motion true`` asks what eq. 2's geodesic costs: the blur model's sub-frames are rendered at the
 ground truth's poses at their times (the true, possibly curved, motion inside the exposure) instead of
 on the geodesic between the true start and end (`TrueMotionMapper`; poses frozen, ``--start truth``).
-``--span-scale F`` asks what an exposure of the wrong length costs a map: every keyframe's true
-exposure is cut to F of its span about its middle (`scaled_span`; the runs' BA leaves the exposures 10-20 %
-short in translation) and frozen there, so the map must take up the rest of the blur itself.
-
 ``--motion quadratic`` asks how much of that a third pose recovers: blur.motion_model "quadratic", each
 keyframe's path bent through the true mid-exposure pose (`true_bend`; with ``--start truth`` and no pose
 window, frozen there).
+
+``--span-scale F`` asks what an exposure of the wrong length costs a map: every keyframe's true
+exposure is cut to F of its span about its middle (`scaled_span`; the runs' BA leaves the exposures 10-20 %
+short in translation) and frozen there, so the map must take up the rest of the blur itself.
 
     python tools/map_at_truth.py data/suite/living_lowlight --config ablation/a2.yaml \
         --keyframes 0,3,6,9,12,15 --eval-frames 1,4,7,10,13 --iters 100 --set system.downscale=2
