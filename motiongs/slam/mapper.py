@@ -217,7 +217,7 @@ class Mapper:
         cfg, m = self.cfg, self.cfg.mapping
         if iters <= 0:
             return 0.0
-        last = None
+        last, window_ba = None, not (refine or every_pose)  # only the window BA densifies and prunes
         with self.lock:
             pose_kfs = [] if refine else list(self.keyframes) if every_pose else self._pose_keyframes()
             pose_opt = self._pose_optimizer(pose_kfs)
@@ -254,12 +254,12 @@ class Mapper:
                     g, radii = exposure.screen_grads(meta, grad2d)
                     self._accumulate_densify_stats(g, radii, exposure.camera_blocks(renders))
                 self.iteration += 1
-                if not (refine or every_pose) and m.densify_every > 0 and self.iteration % m.densify_every == 0:
+                if window_ba and m.densify_every > 0 and self.iteration % m.densify_every == 0:
                     self.densify()
         with self.lock:
             for kf in pose_kfs:
                 kf.fold(cfg)
-            if self._prune_due and not (refine or every_pose):
+            if self._prune_due and window_ba:
                 self._prune_due = False
                 self._prune_unconfirmed()
         return float(last)
