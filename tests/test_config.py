@@ -86,6 +86,7 @@ def test_shipped_defaults_match_dataclasses():
     ("tracking.motion_prior=-1", "motion_prior >= 0"),
     ("tracking.bend_prior=-0.5", "bend_prior >= 0"),
     ("tracking.final_retrack_keyframes=true", "final_retrack_keyframes needs tracking.final_retrack=true"),
+    ("tracking.retrack_event_loss=true", "retrack_event_loss needs tracking.final_retrack=true"),
     ("tracking.nope=1", "unknown key 'nope'"),
     ("tracking.iters", "expected section.key=value"),
 ])
@@ -95,17 +96,18 @@ def test_bad_override_is_named(override, needle):
 
 
 def test_best_config_is_the_suite_row_it_names():
-    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref-kfr of tools/suite_rows.py (run by
+    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba of tools/suite_rows.py (run by
     tools/run_suite.py): the form the results name best, runnable by name, and the row that measured it,
     kept equal."""
     from conftest import load_tool
 
-    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref-kfr"]
+    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba"]
     best = load_config("best")
     assert best == load_config(config, overrides)
     assert best != load_config(config)  # the departures are there
     assert best.loss.lambda_evt == 0.5 and not best.loss.event_in_tracking and best.tracking.final_retrack
     assert not best.mapping.final_refine_event_loss and best.tracking.final_retrack_keyframes
+    assert best.mapping.final_ba_iters == 100
 
 
 def test_a_late_bend_past_the_last_tracking_iteration_is_named():

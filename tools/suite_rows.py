@@ -16,6 +16,9 @@ _PHOTOREF = "mapping.final_refine_event_loss=false"
 # the final retrack re-localises the keyframes too (reported poses only): 0.03-0.79 cm less keyframe ATE
 # in all 12 runs of the best form and A5 over two seeds (section 1, fiftieth session)
 _KFR = "tracking.final_retrack_keyframes=true"
+# BA over every keyframe's poses and the map before the final refinement: 11 of 12 runs less keyframe ATE,
+# 12 of 12 more PSNR (+0.22-0.75 dB) for the best form and A5 over two seeds (section 1, fifty-first session)
+_GBA = "mapping.final_ba_iters=100"
 _MARGIN = "mapping.seed_margin=0.05"  # seeds 5 % past each image edge (not in the paper or MonoGS)
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
@@ -174,7 +177,15 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A1-bend-late-gap-retrack-last-kfr": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK, _LAST, _KFR]),
     **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr": (f"ablation/a{k}.yaml", [*_BEST, _LAST, _PHOTOREF,
                                                                                          _KFR]) for k in (2, 3, 4, 5)},
-    "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),  # = best.yaml
+    "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),
+    # next (section 6, fifty-first session): the ladder with the global BA, A0 and A1 given it too
+    "A0-gap-retrack-last-kfr-gba": ("ablation/a0.yaml", [_GAP, _RETRACK, _LAST, _KFR, _GBA]),
+    "A1-bend-late-gap-retrack-last-kfr-gba": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK, _LAST, _KFR,
+                                                                   _GBA]),
+    **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr-gba": (f"ablation/a{k}.yaml", [
+        *_BEST, _LAST, _PHOTOREF, _KFR, _GBA]) for k in (2, 3, 4, 5)},
+    "A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR,
+                                                                                 _GBA]),  # = best.yaml
 }
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -258,4 +269,12 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
              f"A{k} in the best form, the last frame a keyframe, the final refinement without L_LI, the keyframes "
              "tracked again" for k in (2, 3, 4, 5)},
           "A2-map-bend-late-gap-retrack-evt05-photoref-kfr":
-              "the best form, the final refinement without L_LI, the keyframes tracked again"}
+              "the best form, the final refinement without L_LI, the keyframes tracked again",
+          "A0-gap-retrack-last-kfr-gba": "A0-gap-retrack-last-kfr, a global BA before the final refinement",
+          "A1-bend-late-gap-retrack-last-kfr-gba": "A1-bend-late-gap-retrack-last-kfr, a global BA before the "
+                                                   "final refinement",
+          **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr-gba":
+             f"A{k} in the best form, the last frame a keyframe, the final refinement without L_LI, the keyframes "
+             "tracked again, a global BA" for k in (2, 3, 4, 5)},
+          "A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba":
+              "the best form, the final refinement without L_LI, the keyframes tracked again, a global BA"}

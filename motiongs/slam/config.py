@@ -223,7 +223,7 @@ class TrackingConfig:
     # the retrack with lambda_evt L_LI in the tracker (eq. 10) where loss.event_in_tracking keeps it out of
     # the first tracking: L_LI is unbiased on the right path at a sharp map (docs/results-log.md section 1,
     # thirty-fifth session), and the final map is the sharpest the run has; the retrack starts from
-    # poses the photometric term already placed
+    # poses the photometric term already placed. Needs final_retrack (validate)
     retrack_event_loss: bool = False
     # not in the paper: the final retrack also re-localises the keyframes against the final map, from
     # their BA poses, under the same keep-if-lower rule (their reported poses only: the map keeps being
@@ -531,9 +531,12 @@ def validate(cfg: Config) -> None:
          or cfg.tracking.bend_start_iter < cfg.tracking.iters,
          f"tracking.bend_start_iter ({cfg.tracking.bend_start_iter}) must be below tracking.iters "
          f"({cfg.tracking.iters}) with blur.motion_model quadratic, or the bend never joins the tracker"),
-        # the keyframes' retrack is part of the final retrack: alone it would silently do nothing
+        # the keyframes' retrack and the retrack's L_LI are parts of the final retrack: alone either would
+        # silently do nothing
         (cfg.tracking.final_retrack or not cfg.tracking.final_retrack_keyframes,
          "tracking.final_retrack_keyframes needs tracking.final_retrack=true"),
+        (cfg.tracking.final_retrack or not cfg.tracking.retrack_event_loss,
+         "tracking.retrack_event_loss needs tracking.final_retrack=true"),
         (cfg.loss.event_tracking_scale >= 0.0, "loss.event_tracking_scale must be >= 0"),
         (cfg.keyframes.window > cfg.keyframes.protect_newest >= 1,
          "keyframes: need window > protect_newest >= 1"),
