@@ -129,6 +129,28 @@ def test_depth_input_seeds_gaussians_at_the_measured_depth(tmp_path, device):
     assert mono.depth(0) is None
 
 
+def test_init_depth_input_seeds_the_first_keyframe_alone_at_its_depth(tmp_path, device):
+    """system.init_depth_input: frame 0's map from its depth map (the scale from one depth frame), every
+    later keyframe monocular (no depth handed to the mapper)."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a0", ["system.init_depth_input=true", "system.downscale=2",
+                                        "mapping.init_iters=0"]), device)
+    assert slam.depth(3) is None and slam.depth(0) is None  # a later keyframe's, and frame 0 asked as any frame
+    depth = slam.depth(0, first=True)  # [12, 16]
+    slam._step(0, None)  # the run's own first step: initialise the map
+    means = slam.mapper.gmap.means.detach()
+    uv = means @ slam.K.T
+    u, v = (uv[:, 0] / uv[:, 2]).floor().long(), (uv[:, 1] / uv[:, 2]).floor().long()
+    torch.testing.assert_close(means[:, 2], depth[v, u])
+    for f in (seq.root / "depth").iterdir():
+        if not f.name.startswith(seq.frames[0].depth_path.stem):
+            f.unlink()  # the later frames' depth maps are not needed ...
+    assert SLAM(read_sequence(seq.root), load_config("a0", ["system.init_depth_input=true"]), device)
+    seq.frames[0].depth_path.unlink()  # ... the first one is
+    with pytest.raises(DataError, match="init_depth_input needs the first frame's depth map"):
+        SLAM(read_sequence(seq.root), load_config("a0", ["system.init_depth_input=true"]), device)
+
+
 def test_depth_input_without_depth_maps_is_a_clear_error(tmp_path, device):
     root = demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device))
     for f in (root / "depth").iterdir():

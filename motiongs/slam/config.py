@@ -378,6 +378,10 @@ class SystemConfig:
     # RGB-D mode: seed new Gaussians at the sequence's depth maps (metres) instead of random (frame 0)
     # or rendered depths; monocular (False) is the default and the paper's setting
     depth_input: bool = False
+    # the first keyframe alone seeded at its depth map, every later one monocular (not in the paper): the
+    # map's scale from one depth frame (a stereo or depth-sensor start), and a probe of how much of a
+    # monocular run's scale drift its flat random start causes
+    init_depth_input: bool = False
     downscale: int = 1  # track and map at 1/downscale of the resolution (evaluation renders stay full size)
     checkpoint_every: int = 10  # frames between checkpoints for --resume (0 = never)
     progress: bool = True  # live display on a terminal

@@ -90,6 +90,8 @@ class SLAM:
             raise DataError(seq.root, "system.input=sharp needs the sharp ground-truth images (sharp.txt)")
         if cfg.system.depth_input and any(f.depth_path is None for f in seq.frames[: self.n_frames]):
             raise DataError(seq.root, "system.depth_input needs a depth map for every frame (depth/<image>.npy|png)")
+        if cfg.system.init_depth_input and seq.frames[0].depth_path is None:
+            raise DataError(seq.root, "system.init_depth_input needs the first frame's depth map (depth/<image>.npy|png)")
         if cfg.method.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
@@ -105,8 +107,10 @@ class SLAM:
             img = cv2.resize(img, (self.width, self.height), interpolation=cv2.INTER_AREA)
         return torch.from_numpy(np.ascontiguousarray(img)).float().to(self.device)
 
-    def depth(self, i: int) -> torch.Tensor | None:  # [H, W] metres, or None in monocular mode
-        if not self.cfg.system.depth_input:
+    def depth(self, i: int, first: bool = False) -> torch.Tensor | None:  # [H, W] metres, or None in monocular mode
+        """Frame i's depth map at the working resolution where the map takes depths: every keyframe with
+        system.depth_input, the first (``first``) with system.init_depth_input."""
+        if not (self.cfg.system.depth_input or (first and self.cfg.system.init_depth_input)):
             return None
         d = load_frame_depth(self.seq, self.seq.frames[i])
         if d.shape != (self.height, self.width):  # nearest: averaging would invent depths across edges
@@ -163,7 +167,7 @@ class SLAM:
         image, events = self.image(i), self.events(i)
         if i == 0 and not self.mapper.keyframes:
             eye = torch.eye(4, device=exposure.POSE_DEVICE)
-            self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye, depth=self.depth(i))
+            self.mapper.initialise(i, image, events, f.t_start, f.t_end, eye, depth=self.depth(i, first=True))
             self._last_kf_visible = self.mapper.keyframes[0].visible
             self.state.records[i] = FrameRecord(eye, eye, torch.zeros(2, device=self.device), keyframe=True)
             self.state.keyframes.append(i)
