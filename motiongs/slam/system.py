@@ -91,7 +91,8 @@ class SLAM:
         if cfg.system.depth_input and any(f.depth_path is None for f in seq.frames[: self.n_frames]):
             raise DataError(seq.root, "system.depth_input needs a depth map for every frame (depth/<image>.npy|png)")
         if cfg.system.init_depth_input and seq.frames[0].depth_path is None:
-            raise DataError(seq.root, "system.init_depth_input needs the first frame's depth map (depth/<image>.npy|png)")
+            raise DataError(seq.root, "system.init_depth_input needs the first frame's depth map "
+                                      "(depth/<image>.npy|png)")
         if cfg.method.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
