@@ -1,0 +1,125 @@
+"""Could two-view geometry start a monocular map better than a flat random plane?
+
+The monocular start (`Mapper.initialise`) seeds frame 0's Gaussians at depths drawn around
+mapping.init_depth_mean: a flat plane. Seeded at the true depth instead (`system.init_depth_input`), A0's
+keyframe ATE halved on living_shaky (docs/results-log.md section 1, fifty-first session), so the start's
+wrong structure matters. The classical alternative (ORB-SLAM's) is two-view geometry: match features between
+frame 0 and frame k, the essential matrix, the relative pose, and triangulated depths. This measures, for each
+frame k, how well those depths agree with frame 0's true depth map, up to the one scale monocular depth
+lacks (the median ratio), against the best flat plane (the median true depth):
+
+    python tools/two_view_depth.py SEQUENCE [--frames 2,3,4,6] [--sharp]
+
+Per pair: ORB keypoints and matches, RANSAC inliers, the correlation of the triangulated depths with the
+true ones, and the median relative depth error of the scaled triangulation and of the flat plane at the
+same pixels. ``--sharp`` uses the sequence's sharp ground-truth frames (the blur's share).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motiongs.data.sequence import load_frame_depth, load_frame_image, load_sharp_image, read_sequence
+from motiongs.errors import DataError, MotionGSError
+
+ORB_FEATURES = 2000  # keypoints per image: the images are small, so take what there is
+ORB_FAST_THRESHOLD = 5  # low: blurred frames have weak corners
+RANSAC_PX = 1.0  # the essential matrix's inlier threshold, pixels
+
+
+def match_orb(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """ORB matches (cross-checked Hamming) between grey images a, b [H, W] uint8: points [n, 2] in each."""
+    orb = cv2.ORB_create(ORB_FEATURES, fastThreshold=ORB_FAST_THRESHOLD, edgeThreshold=15)
+    ka, da = orb.detectAndCompute(a, None)
+    kb, db = orb.detectAndCompute(b, None)
+    if da is None or db is None:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
+    matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(da, db)
+    pa = np.float32([ka[m.queryIdx].pt for m in matches]).reshape(-1, 2)
+    pb = np.float32([kb[m.trainIdx].pt for m in matches]).reshape(-1, 2)
+    return pa, pb
+
+
+def triangulate(pa: np.ndarray, pb: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Depths in view a of the matches pa, pb [n, 2] (pixels) that fit one essential matrix (RANSAC) and lie
+    in front of both cameras, up to the baseline's unknown scale: (their points in a [m, 2], depths [m])."""
+    if len(pa) < 8:
+        return np.zeros((0, 2)), np.zeros(0)
+    E, inliers = cv2.findEssentialMat(pa, pb, K, cv2.RANSAC, 0.999, RANSAC_PX)
+    if E is None or E.shape != (3, 3):  # degenerate: no motion, or several solutions stacked
+        return np.zeros((0, 2)), np.zeros(0)
+    _, R, t, inliers = cv2.recoverPose(E, pa, pb, K, mask=inliers)
+    keep = inliers.ravel() > 0
+    P_a = K @ np.hstack([np.eye(3), np.zeros((3, 1))])
+    P_b = K @ np.hstack([R, t])
+    X = cv2.triangulatePoints(P_a, P_b, pa[keep].T.astype(np.float64), pb[keep].T.astype(np.float64))
+    z = X[2] / X[3]
+    front = z > 0
+    return pa[keep][front].astype(np.float64), z[front]
+
+
+def agreement(z_est: np.ndarray, z_true: np.ndarray) -> dict:
+    """How the scaled estimate [n] agrees with the truth [n]: the correlation, and the median relative error
+    after the median-ratio scale, with the best flat plane's (the median true depth) beside it."""
+    scale = np.median(z_true / z_est)
+    return {"n": len(z_est), "corr": float(np.corrcoef(z_est, z_true)[0, 1]) if len(z_est) > 2 else float("nan"),
+            "rel_err": float(np.median(np.abs(z_est * scale - z_true) / z_true)),
+            "flat_rel_err": float(np.median(np.abs(np.median(z_true) - z_true) / z_true))}
+
+
+def pair_rows(seq, frames: list[int], sharp: bool = False) -> list[dict]:
+    """One row per frame k of ``frames``: two-view depths of (0, k) against frame 0's depth map."""
+    load = load_sharp_image if sharp else load_frame_image
+    truth = load_frame_depth(seq, seq.frames[0])
+    if truth is None:
+        raise DataError(seq.root, "frame 0 has no depth map (depth/<image>.npy|png): nothing to compare with")
+    K = seq.calib.K.astype(np.float64)
+
+    def grey(i):
+        return cv2.cvtColor((np.clip(load(seq, seq.frames[i]), 0, 1) * 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+
+    rows, a = [], grey(0)
+    for k in frames:
+        pa, pb = match_orb(a, grey(k))
+        pts, z = triangulate(pa, pb, K)
+        row = {"frame": k, "matches": len(pa)}
+        if len(z) > 2:
+            u = np.clip(pts[:, 0].astype(int), 0, truth.shape[1] - 1)
+            v = np.clip(pts[:, 1].astype(int), 0, truth.shape[0] - 1)
+            row |= agreement(z, truth[v, u].astype(np.float64))
+        rows.append(row)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("sequence", type=Path)
+    ap.add_argument("--frames", default="2,3,4,6", help="the second views, comma-separated")
+    ap.add_argument("--sharp", action="store_true", help="the sharp ground-truth frames instead of the blurred")
+    args = ap.parse_args(argv)
+    try:
+        frames = [int(x) for x in args.frames.split(",")]
+        seq = read_sequence(args.sequence, load_events=False)
+        if any(not 0 < k < len(seq.frames) for k in frames):
+            raise DataError(args.sequence, f"--frames must lie in 1..{len(seq.frames) - 1}")
+        rows = pair_rows(seq, frames, args.sharp)
+    except (MotionGSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print("pair   matches  inliers  corr   rel.err  flat rel.err")
+    for r in rows:
+        if "n" not in r:
+            print(f"0-{r['frame']:<4} {r['matches']:7d}  too few inliers")
+            continue
+        print(f"0-{r['frame']:<4} {r['matches']:7d}  {r['n']:7d}  {r['corr']:5.2f}  {r['rel_err']:7.3f}  "
+              f"{r['flat_rel_err']:12.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
