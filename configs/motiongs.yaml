@@ -48,6 +48,7 @@ keyframes:          # MonoGS' Replica settings (indoor, like EventReplica and ou
 mapping:
   init_iters: 1050
   iters: 10
+  bootstrap_keyframes: 0  # > 0: that many keyframes after frame 0 get bootstrap_iters BA iterations (not in the paper)
   final_ba_iters: 0     # > 0: BA over every keyframe's poses and the map before the refinement (not in the paper)
   final_refine_iters: 100
   final_refine_lr_ratio: 0.01   # the means' lr at the refinement's end, a fraction of lr_means (3DGS decay)

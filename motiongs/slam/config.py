@@ -276,6 +276,13 @@ class KeyframeConfig:
 class MappingConfig:
     init_iters: int = 1050
     iters: int = 10  # per new keyframe
+    # not in the paper: the first bootstrap_keyframes keyframes after frame 0 get bootstrap_iters window BA
+    # iterations instead of `iters`. Frame 0's map is a flat random plane (monocular: one view holds no
+    # depth), and parallax first arrives with them; seeded at frame 0's true depth instead, A0's keyframe
+    # ATE halved (docs/results-log.md section 1, fifty-first session), so the start's structure is worth
+    # settling before the trajectory rests on it. 0 = off
+    bootstrap_keyframes: int = 0
+    bootstrap_iters: int = 300
     iters_per_frame: int = 0  # BA iterations after every other frame too (MonoGS' back-end never idles)
     lr_means: float = 1.6e-3  # times the scene extent (MonoGS)
     lr_colors: float = 2.5e-3
@@ -547,6 +554,8 @@ def validate(cfg: Config) -> None:
         (0.0 <= cfg.keyframes.overlap <= 1.0, "keyframes.overlap must lie in [0, 1]"),
         (0.0 <= cfg.keyframes.min_coverage <= 1.0, "keyframes.min_coverage must lie in [0, 1]"),
         (cfg.tracking.iters >= 0 and cfg.mapping.iters >= 0, "tracking.iters and mapping.iters must be >= 0"),
+        (cfg.mapping.bootstrap_keyframes >= 0 and cfg.mapping.bootstrap_iters >= 0,
+         "mapping.bootstrap_keyframes and mapping.bootstrap_iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
         (0.0 <= cfg.mapping.seed_margin <= 0.5, "mapping.seed_margin must lie in [0, 0.5]"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),

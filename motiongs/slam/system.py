@@ -188,11 +188,13 @@ class SLAM:
             self._last_kf_visible = res.visible
             job = (i, image, events, f.t_start, f.t_end, res.viewmat_start, res.viewmat_end, res.brightness,
                    res.visible, self.depth(i), res.bend)
+            m = self.cfg.mapping
+            iters = m.bootstrap_iters if len(self.state.keyframes) - 1 <= m.bootstrap_keyframes else m.iters
             if backend is None:
                 self.mapper.add_keyframe(*job)
-                self.mapper.optimise(self.cfg.mapping.iters)
+                self.mapper.optimise(iters)
             else:
-                backend.submit(job)
+                backend.submit(job, iters)
         elif self.cfg.mapping.iters_per_frame > 0:
             if backend is None:
                 self.mapper.optimise(self.cfg.mapping.iters_per_frame)
