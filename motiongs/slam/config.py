@@ -280,7 +280,8 @@ class MappingConfig:
     # iterations instead of `iters`. Frame 0's map is a flat random plane (monocular: one view holds no
     # depth), and parallax first arrives with them; seeded at frame 0's true depth instead, A0's keyframe
     # ATE halved (docs/results-log.md section 1, fifty-first session), so the start's structure is worth
-    # settling before the trajectory rests on it. 0 = off
+    # settling before the trajectory rests on it. 0 = off: at 2 x 300 it raised A0's keyframe ATE 3.51 -> 5.08
+    # cm on living_shaky, the first steps longer still (the poses, not the structure, took it up; same session)
     bootstrap_keyframes: int = 0
     bootstrap_iters: int = 300
     iters_per_frame: int = 0  # BA iterations after every other frame too (MonoGS' back-end never idles)
