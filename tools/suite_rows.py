@@ -178,15 +178,11 @@ VARIANTS = {  # row name -> (config, extra overrides)
     **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr": (f"ablation/a{k}.yaml", [*_BEST, _LAST, _PHOTOREF,
                                                                                          _KFR]) for k in (2, 3, 4, 5)},
     "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),
-    # next (section 6, fifty-first session): the ladder with the global BA, A0 and A1 given it too
-    "A0-gap-retrack-last-kfr-gba": ("ablation/a0.yaml", [_GAP, _RETRACK, _LAST, _KFR, _GBA]),
-    "A1-bend-late-gap-retrack-last-kfr-gba": ("ablation/a1.yaml", [*_MAP_BEND_LATE[1:], _GAP, _RETRACK, _LAST, _KFR,
-                                                                   _GBA]),
-    **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr-gba": (f"ablation/a{k}.yaml", [
-        *_BEST, _LAST, _PHOTOREF, _KFR, _GBA]) for k in (2, 3, 4, 5)},
-    "A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR,
-                                                                                 _GBA]),  # = best.yaml
 }
+# next (section 6, fifty-first session): each -kfr row with the global BA, A0 and A1 too; the best form's
+# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba) is configs/best.yaml
+VARIANTS |= {f"{name}-gba": (config, [*overrides, _GBA]) for name, (config, overrides) in list(VARIANTS.items())
+             if name.endswith("-kfr")}
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
@@ -269,12 +265,5 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
              f"A{k} in the best form, the last frame a keyframe, the final refinement without L_LI, the keyframes "
              "tracked again" for k in (2, 3, 4, 5)},
           "A2-map-bend-late-gap-retrack-evt05-photoref-kfr":
-              "the best form, the final refinement without L_LI, the keyframes tracked again",
-          "A0-gap-retrack-last-kfr-gba": "A0-gap-retrack-last-kfr, a global BA before the final refinement",
-          "A1-bend-late-gap-retrack-last-kfr-gba": "A1-bend-late-gap-retrack-last-kfr, a global BA before the "
-                                                   "final refinement",
-          **{f"A{k}-map-bend-late-gap-retrack-evt05-last-photoref-kfr-gba":
-             f"A{k} in the best form, the last frame a keyframe, the final refinement without L_LI, the keyframes "
-             "tracked again, a global BA" for k in (2, 3, 4, 5)},
-          "A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba":
-              "the best form, the final refinement without L_LI, the keyframes tracked again, a global BA"}
+              "the best form, the final refinement without L_LI, the keyframes tracked again"}
+LABELS |= {f"{name}-gba": f"{LABELS[name]}, a global BA" for name in VARIANTS if name.endswith("-kfr")}
