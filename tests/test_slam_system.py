@@ -258,9 +258,9 @@ def test_retrack_event_loss_puts_li_into_the_retrack_only(tmp_path, device, monk
     built = []  # event_in_tracking of every tracker the system builds
 
     class Recording(Tracker):
-        def __init__(self, cfg, *args):
+        def __init__(self, cfg, *args, **kwargs):
             built.append(cfg.loss.event_in_tracking)
-            super().__init__(cfg, *args)
+            super().__init__(cfg, *args, **kwargs)
 
     monkeypatch.setattr(system, "Tracker", Recording)
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))

@@ -20,6 +20,7 @@ from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure, losses
 from motiongs.slam.config import Config
+from motiongs.slam.finite import NonFiniteGuard
 from motiongs.slam.keyframes import KeyframeWindow
 
 
@@ -97,6 +98,7 @@ class Mapper:
         self._half = torch.tensor([0.5 * width, 0.5 * height], device=self.device)  # densify normalisation
         self._prune_due = False  # a keyframe was added: check the covisibility once its BA round is done
         self._window_filled = False  # the window has been full once (covisibility pruning then narrows)
+        self.guard = NonFiniteGuard()  # non-finite gradient entries zeroed before each step
 
     # ------------------------------------------------------------------ set-up
     def _lrs(self) -> dict[str, float]:
@@ -245,8 +247,11 @@ class Mapper:
                 else:
                     self._event_to_leaves(event, self._event_leaves(pose_kfs, selection))
                 grad2d = self._backward(photo, rest, exposure.screen_means(meta))
+                self.guard.zero_("map", self.gmap.params.values())
+                self.guard.zero_("map streaks", [kf.ctx.streak for kf in selection if kf.ctx.streak is not None])
                 self.opt.step()
                 if pose_opt is not None:
+                    self.guard.zero_("keyframe poses", [p for g in pose_opt.param_groups for p in g["params"]])
                     pose_opt.step()
                 for kf in selection:
                     kf.ctx.step_streak()
@@ -448,6 +453,7 @@ class Mapper:
             "optimizer": self.opt.state_dict() if self.opt is not None else None,
             "densify_stats": (self.gmap.grad_accum.detach().cpu(), self.gmap.grad_count.detach().cpu()),
             "keyframes": [_keyframe_state(kf, self.cfg) for kf in self.keyframes],
+            "non_finite": self.guard.counts(),
         }
 
     def load_state_dict(self, state: dict, load_keyframe) -> None:
@@ -464,6 +470,7 @@ class Mapper:
             self.iteration = int(state["iteration"])
             self.refine_iteration = int(state.get("refine_iteration", 0))  # absent before the twenty-ninth session
             self._window_filled = bool(state.get("window_filled", False))
+            self.guard = NonFiniteGuard(state.get("non_finite"))  # absent before the fifty-second session
             self.keyframes = []
             for j, k in enumerate(state["keyframes"]):
                 image, events = load_keyframe(k["frame_index"])

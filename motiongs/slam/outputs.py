@@ -68,6 +68,7 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     run_dir.mkdir(parents=True, exist_ok=True)
     save_config(cfg, run_dir / "config.yaml")
     est = trajectory(slam)
+    diverged = [i for i, c2w in zip(sorted(slam.state.records), est.c2w) if not np.isfinite(c2w).all()]
     write_tum(run_dir / "trajectory.txt", est)
     for name, traj in zip((exposure_motion.START_NAME, exposure_motion.END_NAME), exposure_trajectories(slam)):
         write_tum(run_dir / name, traj)
@@ -76,7 +77,7 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     slam.mapper.gmap.save_ply(run_dir / "map.ply")
     eval_frames = protocol.eval_frame_indices(slam.n_frames, keyframes, cfg.system.eval_every)
     empty = {}  # eval frame -> share of its render's pixels the map leaves empty
-    if cfg.system.save_renders:
+    if cfg.system.save_renders and not diverged:  # no render from a non-finite pose
         for i in eval_frames:
             image, empty[i] = render_frame(slam, i)
             save_image(run_dir / protocol.RENDER_NAME.format(i), image)
@@ -90,6 +91,7 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
         "tracking_inlier_ratio_min": float(min(r.inlier_ratio for r in records.values())),
         "tracking_coverage_min": float(min(r.coverage for r in records.values())),
         "subframes_mean": float(np.mean([r.n_samples for r in records.values()])),
+        "non_finite_gradients": slam.non_finite_counts(),  # entries the guards zeroed, by owner (finite.py)
         # what the tracker saw per frame: where a run went wrong, and what a keyframe policy would read
         "tracking_per_frame": [{"frame": i, "loss": r.loss, "inlier_ratio": r.inlier_ratio, "coverage": r.coverage,
                                 "iters": r.iters, "keyframe": r.keyframe, "failed": r.failed}
@@ -100,6 +102,10 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
     if slam.state.retracked is not None:  # tracking.final_retrack
         run_metrics["retracked_frames"] = slam.state.retracked
     protocol.write_metrics(run_dir / "metrics.json", run_metrics)
+    if diverged:
+        raise MotionGSError(f"{run_dir}: the run diverged: the poses of frames {diverged} are not finite "
+                            f"(gradient entries zeroed on the way: {run_metrics['non_finite_gradients'] or 'none'}); "
+                            "its outputs are written, not evaluated")
     metrics = dict(run_metrics)
     if evaluate:
         metrics.update(protocol.evaluate_run(run_dir, slam.seq.root, device=slam.device))

@@ -25,6 +25,7 @@ from motiongs.errors import DataError
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure
 from motiongs.slam.config import Config
+from motiongs.slam.finite import NonFiniteGuard
 from motiongs.slam.keyframes import is_new_keyframe
 from motiongs.slam.mapper import Mapper
 from motiongs.slam.tracker import Tracker, TrackResult, predict
@@ -249,12 +250,18 @@ class SLAM:
                     rec.viewmat_start, rec.viewmat_end, rec.bend = (
                         None if v is None else v.detach().clone() for v in kf.exposure_pose(self.cfg))
 
+    def non_finite_counts(self) -> dict[str, int]:
+        """Gradient entries the run's guards zeroed (`finite.NonFiniteGuard`), by what they belonged to;
+        empty when none was needed."""
+        return {**self.tracker.guard.counts(), **self.mapper.guard.counts()}
+
     # ------------------------------------------------------------------ checkpoints
     def _save_checkpoint(self, path: Path, next_frame: int) -> None:
         self._sync_keyframe_poses()
         state = {
             "next_frame": next_frame, "mapper": self.mapper.state_dict(), "seconds": self.state.seconds,
             "keyframes": list(self.state.keyframes), "generator": self.gen.get_state(),
+            "tracker_non_finite": self.tracker.guard.counts(),
             "records": {i: {**r.__dict__, "viewmat_start": r.viewmat_start.cpu(), "viewmat_end": r.viewmat_end.cpu(),
                             "brightness": r.brightness.cpu(), "bend": None if r.bend is None else r.bend.cpu()}
                         for i, r in self.state.records.items()},
@@ -271,6 +278,7 @@ class SLAM:
         dev = self.device
         self.gen.set_state(state["generator"])
         self.mapper.load_state_dict(state["mapper"], lambda i: (self.image(i), self.events(i)))
+        self.tracker.guard = NonFiniteGuard(state.get("tracker_non_finite"))  # absent before the fifty-second session
         self.state.keyframes = list(state["keyframes"])
         self.state.seconds = float(state["seconds"])
         self._last_kf_visible = self.mapper.keyframes[-1].visible
@@ -318,7 +326,7 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
     tracker, cfg = slam.tracker, slam.cfg
     if cfg.tracking.retrack_event_loss and cfg.method.uses_events and not cfg.loss.event_in_tracking:
         tracker = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width,
-                          slam.height)
+                          slam.height, guard=slam.tracker.guard)
     moved = []
     ba_brightness = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}  # the BA's (a, b)
     for i, rec in sorted(slam.state.records.items()):

@@ -28,6 +28,7 @@ from motiongs.events.stream import EventStream
 from motiongs.gaussians import GaussianMap
 from motiongs.slam import exposure, losses
 from motiongs.slam.config import Config
+from motiongs.slam.finite import NonFiniteGuard
 
 
 @dataclass
@@ -74,8 +75,9 @@ def predict(prev: list[tuple[torch.Tensor, torch.Tensor, float, float, torch.Ten
 
 
 class Tracker:
-    def __init__(self, cfg: Config, K: torch.Tensor, width: int, height: int):
+    def __init__(self, cfg: Config, K: torch.Tensor, width: int, height: int, guard: NonFiniteGuard | None = None):
         self.cfg, self.K, self.width, self.height = cfg, K, width, height  # K [3, 3]
+        self.guard = guard if guard is not None else NonFiniteGuard()  # shared by a run's trackers
 
     def track(self, gmap: GaussianMap, image: torch.Tensor, init_start: torch.Tensor, init_end: torch.Tensor,
               events: EventStream | None, t_start: float, t_end: float,
@@ -146,11 +148,14 @@ class Tracker:
             if bend_waits:  # a zero gradient leaves Adam's moments, and so the bend, at zero
                 for p in (rho, omega):
                     p.grad[2] = 0.0
+            guarded = self.guard.zero_("tracking poses", [rho, omega])  # on the host with the poses: no sync
+            self.guard.zero_("tracking brightness", [ab])
             with torch.no_grad():
                 before = deltas()  # a new tensor: opt.step() does not touch it
                 opt.step()
                 step = deltas() - before  # [R, 6], of the poses (and the bend) whatever the parameters
-            pending = (warmup and uses_event) or bend_waits  # a zero step while a part waits is no convergence
+            # a zero step while a part waits, or from a gradient the guard zeroed, is no convergence
+            pending = (warmup and uses_event) or bend_waits or bool(guarded > 0)
             if not pending and (step[:2].mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
