@@ -6,6 +6,7 @@ import json
 
 import pytest
 import torch
+from test_slam_tracker import H, W, intrinsics, pose, position_error, wall
 
 from motiongs import blur
 from motiongs.errors import MotionGSError
@@ -13,7 +14,6 @@ from motiongs.slam import losses
 from motiongs.slam.config import Config, load_config
 from motiongs.slam.finite import NonFiniteGuard
 from motiongs.slam.tracker import Tracker
-from test_slam_tracker import H, W, intrinsics, pose, position_error, wall
 
 
 def test_guard_zeroes_only_the_bad_entries_and_counts_them_by_name(device):
@@ -103,7 +103,8 @@ def test_a_run_with_non_finite_poses_is_reported_not_evaluated(two_keyframe_slam
 
     slam = two_keyframe_slam
     eye = torch.eye(4)
-    slam.state.records = {0: FrameRecord(eye, eye, torch.zeros(2)), 1: FrameRecord(eye * float("nan"), eye, torch.zeros(2))}
+    nan = eye * float("nan")
+    slam.state.records = {0: FrameRecord(eye, eye, torch.zeros(2)), 1: FrameRecord(nan, eye, torch.zeros(2))}
     slam.state.keyframes = [0]
     with pytest.raises(MotionGSError, match=r"diverged: the poses of frames \[1\] are not finite"):
         write_run(tmp_path / "run", slam, slam.cfg)
