@@ -303,30 +303,32 @@ def test_zero_tracking_iterations_score_the_initial_poses_and_bend(tmp_path, dev
     torch.testing.assert_close(res.bend.cpu(), bend)
 
 
-@pytest.mark.parametrize("sequential", [True, False])
+@pytest.mark.parametrize("sequential,poses", [(True, True), (False, True), (True, False), (False, False)])
 def test_bootstrap_gives_the_first_keyframes_after_frame_0_their_own_ba_iterations(tmp_path, device, monkeypatch,
-                                                                                  sequential):
+                                                                                  sequential, poses):
     """mapping.bootstrap_keyframes: the first N keyframes after frame 0 get bootstrap_iters window BA
-    iterations, later ones mapping.iters, frame 0 its init_iters; in the back-end thread too."""
+    iterations, later ones mapping.iters, frame 0 its init_iters; in the back-end thread too; with
+    mapping.bootstrap_poses false those iterations hold the window's poses."""
     from motiongs.slam.mapper import Mapper
 
     calls = []
     real = Mapper.optimise
 
-    def counting(self, iters, refine=False, every_pose=False):
+    def counting(self, iters, refine=False, every_pose=False, poses=True):
         if not refine and not every_pose:
-            calls.append(iters)
-        return real(self, iters, refine, every_pose)
+            calls.append(iters if poses else (iters, "held"))
+        return real(self, iters, refine, every_pose, poses)
 
     monkeypatch.setattr(Mapper, "optimise", counting)
     seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
     cfg = load_config("a1", [*TINY, "system.checkpoint_every=0", "keyframes.max_frame_gap=1",
                              f"system.sequential={str(sequential).lower()}", "mapping.bootstrap_keyframes=2",
-                             "mapping.bootstrap_iters=7"])
+                             "mapping.bootstrap_iters=7", f"mapping.bootstrap_poses={str(poses).lower()}"])
     slam = SLAM(seq, cfg, device)
     slam.run()
     assert slam.state.keyframes == [0, 1, 2, 3, 4, 5]  # a gap of 1: every frame a keyframe
-    assert calls == [15, 7, 7, 3, 3, 3]  # init_iters, bootstrap_iters twice, then mapping.iters
+    boot = 7 if poses else (7, "held")
+    assert calls == [15, boot, boot, 3, 3, 3]  # init_iters, bootstrap_iters twice, then mapping.iters
 
 
 def test_final_ba_moves_every_keyframe_and_carries_the_frames_between(tmp_path, device):

@@ -213,15 +213,17 @@ class Mapper:
         self.gmap.append(new, self.opt)
 
     # ------------------------------------------------------------------ bundle adjustment
-    def optimise(self, iters: int, refine: bool = False, every_pose: bool = False) -> float:
+    def optimise(self, iters: int, refine: bool = False, every_pose: bool = False, poses: bool = True) -> float:
         """``iters`` window BA iterations (``refine``: every keyframe, Gaussians only, no densify;
-        ``every_pose``: every keyframe's poses too, `global_ba`). Returns the last loss."""
+        ``every_pose``: every keyframe's poses too, `global_ba`; ``poses`` False: the window BA with its
+        poses held, mapping.bootstrap_poses). Returns the last loss."""
         cfg, m = self.cfg, self.cfg.mapping
         if iters <= 0:
             return 0.0
         last, window_ba = None, not (refine or every_pose)  # only the window BA densifies and prunes
         with self.lock:
-            pose_kfs = [] if refine else list(self.keyframes) if every_pose else self._pose_keyframes()
+            pose_kfs = ([] if refine or not poses else list(self.keyframes) if every_pose
+                        else self._pose_keyframes())
             pose_opt = self._pose_optimizer(pose_kfs)
         for _ in range(iters):
             with self.lock:  # per iteration, so a concurrent tracker can snapshot the map in between

@@ -190,12 +190,13 @@ class SLAM:
             job = (i, image, events, f.t_start, f.t_end, res.viewmat_start, res.viewmat_end, res.brightness,
                    res.visible, self.depth(i), res.bend)
             m = self.cfg.mapping
-            iters = m.bootstrap_iters if len(self.state.keyframes) - 1 <= m.bootstrap_keyframes else m.iters
+            bootstrap = len(self.state.keyframes) - 1 <= m.bootstrap_keyframes
+            iters, poses = (m.bootstrap_iters, m.bootstrap_poses) if bootstrap else (m.iters, True)
             if backend is None:
                 self.mapper.add_keyframe(*job)
-                self.mapper.optimise(iters)
+                self.mapper.optimise(iters, poses=poses)
             else:
-                backend.submit(job, iters)
+                backend.submit(job, iters, poses)
         elif self.cfg.mapping.iters_per_frame > 0:
             if backend is None:
                 self.mapper.optimise(self.cfg.mapping.iters_per_frame)
@@ -352,10 +353,11 @@ class Backend(threading.Thread):
         self.jobs: queue.Queue = queue.Queue()
         self.error: BaseException | None = None
 
-    def submit(self, job, iters: int | None = None) -> None:
-        """Queue a keyframe (then ``self.iters`` BA iterations), or with job None just ``iters`` of them."""
+    def submit(self, job, iters: int | None = None, poses: bool = True) -> None:
+        """Queue a keyframe (then ``self.iters`` BA iterations; ``poses`` False holds the window's poses in
+        them), or with job None just ``iters`` of them."""
         self._check()
-        self.jobs.put((job, self.iters if iters is None else iters))
+        self.jobs.put((job, self.iters if iters is None else iters, poses))
 
     def drain(self) -> None:
         self.jobs.join()
@@ -376,11 +378,11 @@ class Backend(threading.Thread):
             try:
                 if job is None:
                     return
-                keyframe, iters = job
+                keyframe, iters, poses = job
                 if self.error is None:
                     if keyframe is not None:
                         self.mapper.add_keyframe(*keyframe)
-                    self.mapper.optimise(iters)
+                    self.mapper.optimise(iters, poses=poses)
             except BaseException as e:  # handed to the front-end, which re-raises it
                 self.error = e
             finally:
