@@ -48,6 +48,8 @@ def test_batches_run_apart_and_come_back_packed(tmp_path):
     assert "mapping.iters=30" in two and "mapping.iters=30" not in one  # each batch its own overrides
     assert "## living_shaky" not in one and "A1, a keyframe" in two and "A1, a keyframe" not in one
     assert "living_shaky: skipped" in result.stdout and "--- two" in result.stdout
+    # the 16 default slots shared by run counts (1 and 2 x 2 x 2 = 8), not evenly
+    assert "batch one: 1 runs, 1 at once" in result.stdout and "batch two: 8 runs, 14 at once" in result.stdout
     assert (tmp_path / "runs" / "one").is_dir() and (tmp_path / "runs" / "two").is_dir()
 
 

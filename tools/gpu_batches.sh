@@ -13,7 +13,8 @@
 # --refine-poses` in a later call). What gpu_quick.sh writes for each batch comes back packed, as the
 # lent machine returns at most 8 files: $OUT/batches.tgz (NAME/results.md, NAME/runs.tgz,
 # NAME/common_<sequence>.txt, NAME/batch.log) and each report again as $OUT/NAME.md. JOBS (default 16)
-# is shared out evenly; FINAL_REFINE, BUDGET_MIN, DEVICE, REFINE_POSES and KEEP_MAPS pass through to gpu_quick.sh
+# is shared out by the batches' run counts (sequences x variants x seeds), at least one slot each (an
+# even share once left a batch of 18 runs queueing on 12 slots beside one of 6); FINAL_REFINE, BUDGET_MIN, DEVICE, REFINE_POSES and KEEP_MAPS pass through to gpu_quick.sh
 # (REFINE_POSES=N scores every batch's finished runs with refined poses in the same call, while the maps
 # exist; REFINE below is for maps a batch of an earlier call on the same warm machine left).
 #
@@ -49,7 +50,16 @@ for r in $REFINE; do
 done
 
 IFS=';' read -ra batches <<< "$BATCHES"
-jobs=$(( ${JOBS:-16} / (${#batches[@]} > 0 ? ${#batches[@]} : 1) )); (( jobs >= 1 )) || jobs=1
+n_runs() {  # runs of one batch: sequences x variants x seeds (gpu_quick.sh's default seeds 0,1,2)
+  local seqs=$1 variants=$2 seeds=${3:-0,1,2}
+  echo $(( $(wc -w <<< "$seqs") * $(wc -w <<< "${variants//,/ }") * $(wc -w <<< "${seeds//,/ }") ))
+}
+total=0
+for b in "${batches[@]}"; do
+  IFS='|' read -r _ seqs variants seeds _ <<< "$b"
+  total=$(( total + $(n_runs "$seqs" "$variants" "$seeds") ))
+done
+(( total >= 1 )) || total=1
 
 missing=()
 for b in "${batches[@]}"; do
@@ -69,6 +79,9 @@ out=$(mktemp -d /tmp/motiongs-batches-out.XXXXXX)
 pids=()
 for b in "${batches[@]}"; do
   IFS='|' read -r name seqs variants seeds extra <<< "$b"
+  n=$(n_runs "$seqs" "$variants" "$seeds")
+  jobs=$(( ${JOBS:-16} * n / total )); (( jobs >= 1 )) || jobs=1
+  echo "batch $name: $n runs, $jobs at once"
   mkdir -p "$out/$name"
   OUT=$out/$name SUITE=$suite RUNS=$runs_root/$name SEQUENCES=$seqs VARIANTS=$variants SEEDS=$seeds \
     EXTRA_SETS=$extra JOBS=$jobs bash "$(dirname "$0")/gpu_quick.sh" > "$out/$name/batch.log" 2>&1 &
