@@ -14,7 +14,8 @@ import torch
 
 
 class NonFiniteGuard:
-    """Zeroes non-finite gradient entries in place and counts them per name (e.g. "means", "poses")."""
+    """Zeroes non-finite gradient entries in place and counts them per name (the owner: "map",
+    "keyframe poses", "tracking poses", ...)."""
 
     def __init__(self, counts: dict[str, int] | None = None):  # counts: a checkpoint's, to go on from
         self._pending: dict[str, torch.Tensor] = {}  # name -> count tensor on the gradient's device

@@ -155,7 +155,7 @@ class Tracker:
                 opt.step()
                 step = deltas() - before  # [R, 6], of the poses (and the bend) whatever the parameters
             # a zero step while a part waits, or from a gradient the guard zeroed, is no convergence
-            pending = (warmup and uses_event) or bend_waits or bool(guarded > 0)
+            pending = (warmup and uses_event) or bend_waits or (guarded is not None and bool(guarded > 0))
             if not pending and (step[:2].mean(0) if tc.converge_on == "mid" else step).norm() < tc.converge_eps:
                 converged = True
                 break
