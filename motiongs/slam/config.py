@@ -284,8 +284,8 @@ class MappingConfig:
     # cm on living_shaky, the first steps longer still (the poses, not the structure, took it up; same session)
     bootstrap_keyframes: int = 0
     bootstrap_iters: int = 300
-    # false: those iterations hold the window's poses, so only the structure moves (the flat start's depths
-    # taking up the parallax instead of the poses); not in the paper
+    # false: those iterations hold the window's poses, so only the structure moves; not in the paper. Worse
+    # still on living_shaky (A0 3.51 -> 4.60 cm for one keyframe, 6.37 for two; fifty-second session)
     bootstrap_poses: bool = True
     iters_per_frame: int = 0  # BA iterations after every other frame too (MonoGS' back-end never idles)
     lr_means: float = 1.6e-3  # times the scene extent (MonoGS)
