@@ -14,9 +14,10 @@
 # lent machine returns at most 8 files: $OUT/batches.tgz (NAME/results.md, NAME/runs.tgz,
 # NAME/common_<sequence>.txt, NAME/batch.log) and each report again as $OUT/NAME.md. JOBS (default 16)
 # is shared out by the batches' run counts (sequences x variants x seeds), at least one slot each (an
-# even share once left a batch of 18 runs queueing on 12 slots beside one of 6); FINAL_REFINE, BUDGET_MIN, DEVICE, REFINE_POSES and KEEP_MAPS pass through to gpu_quick.sh
-# (REFINE_POSES=N scores every batch's finished runs with refined poses in the same call, while the maps
-# exist; REFINE below is for maps a batch of an earlier call on the same warm machine left).
+# even share once left a batch of 18 runs queueing on 12 slots beside one of 6); FINAL_REFINE,
+# BUDGET_MIN, DEVICE, REFINE_POSES and KEEP_MAPS pass through to gpu_quick.sh (REFINE_POSES=N scores
+# every batch's finished runs with refined poses in the same call, while the maps exist; REFINE below is
+# for maps a batch of an earlier call on the same warm machine left).
 #
 # REFINE: space-separated run folders under RUNS_ROOT kept from an earlier call (NAME/SEQUENCE/ROW[.seedK]),
 # scored meanwhile with `motiongs eval RUN --refine-poses REFINE_STEPS (default 100) --no-lpips` against
