@@ -1,5 +1,7 @@
 """tools/run_suite.py: the paper's targets are computed on the sequences where both A0 and A5 finished."""
 
+import json
+
 from conftest import load_tool
 
 
@@ -295,3 +297,15 @@ def test_the_report_goes_under_the_runs_folder_by_default(tmp_path):
     assert _tool().main(["--suite-dir", str(tmp_path), "--out", str(out), "--report-only",
                          "--sequences", "office_harsh", "--variants", "A0"]) == 0
     assert "office_harsh" in (out / "results.md").read_text()
+
+
+def test_a_run_s_status_names_what_its_gradient_guard_zeroed(tmp_path):
+    tool = _tool()
+    run = tmp_path / "run"
+    run.mkdir()
+    assert tool.guard_note(run) == ""  # no metrics.json yet
+    (run / "metrics.json").write_text(json.dumps({"non_finite_gradients": {}}))
+    assert tool.guard_note(run) == ""
+    (run / "metrics.json").write_text(json.dumps({"non_finite_gradients": {"map": 12, "keyframe poses": 3}}))
+    assert tool.guard_note(run) == "non-finite gradient entries zeroed: keyframe poses 3, map 12"
+

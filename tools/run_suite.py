@@ -126,8 +126,19 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
         return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
     if rc != 0:
         return f"failed (exit {rc}, see {run / 'suite.log'})"
-    note = refined_eval(run, args, deadline) if args.refine_poses > 0 else ""
+    note = "; ".join(x for x in (guard_note(run), refined_eval(run, args, deadline) if args.refine_poses > 0 else "")
+                     if x)
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
+
+
+def guard_note(run: Path) -> str:
+    """What the run's non-finite gradient guard zeroed (metrics.json `non_finite_gradients`), or ""."""
+    try:
+        counts = json.loads((run / "metrics.json").read_text()).get("non_finite_gradients") or {}
+    except (OSError, ValueError):
+        return ""
+    return ("non-finite gradient entries zeroed: " + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+            if counts else "")
 
 
 def system_settings(args):
