@@ -78,6 +78,7 @@ def test_map_eval_tracks(tmp_path, tiny_sequence, device, config, capsys):
     assert metrics["eval_frames"] == [i for i in range(0, len(seq.frames), every) if i not in keyframes]
     assert metrics["n_eval_frames"] == len(metrics["eval_frames"])  # a render was saved for each
     assert metrics["n_tracking_failures"] <= 2
+    assert metrics["non_finite_gradients"] == {}  # a healthy run needs no guard (motiongs/slam/finite.py)
     assert metrics["tracking_coverage_min"] > 0.5  # the map covers the frames it tracked
     per_frame = metrics["tracking_per_frame"]  # one record per frame, keyframes marked as keyframes.txt
     assert [r["frame"] for r in per_frame] == list(range(len(seq.frames)))
