@@ -39,6 +39,25 @@ def true_pose_map(tmp_path: Path, device: torch.device):
     return seq_dir, seq, built
 
 
+def two_keyframe_slam(tmp_path: Path, device: torch.device):
+    """A SLAM on a 4-frame 32x24 demo sequence (A1, blur.n0 3) whose mapper holds keyframes 0 and 2, both at
+    the identity pose, with no BA run yet."""
+    from motiongs.data.sequence import read_sequence
+    from motiongs.sim.demo import demo_sequence
+    from motiongs.slam.config import load_config
+    from motiongs.slam.system import SLAM
+
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a1", ["mapping.init_iters=0", "blur.n0=3"]), device)
+    f0, f2 = seq.frames[0], seq.frames[2]
+    slam.mapper.initialise(0, slam.image(0), None, f0.t_start, f0.t_end, torch.eye(4))
+    visible = torch.ones(len(slam.mapper.gmap), dtype=torch.bool, device=device)
+    eye = torch.eye(4)
+    slam.mapper.add_keyframe(2, slam.image(2), None, f2.t_start, f2.t_end, eye, eye, torch.zeros(2, device=device),
+                             visible)
+    return slam
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _warp():
     warp_bridge.init()

@@ -4,6 +4,7 @@ instead of failing in its own trajectory reader."""
 
 import json
 
+import conftest
 import pytest
 import torch
 from test_slam_tracker import H, W, intrinsics, pose, position_error, wall
@@ -11,7 +12,7 @@ from test_slam_tracker import H, W, intrinsics, pose, position_error, wall
 from motiongs import blur
 from motiongs.errors import MotionGSError
 from motiongs.slam import losses
-from motiongs.slam.config import Config, load_config
+from motiongs.slam.config import Config
 from motiongs.slam.finite import NonFiniteGuard
 from motiongs.slam.tracker import Tracker
 
@@ -67,19 +68,7 @@ def test_tracker_steps_past_a_nan_gradient(rng, device, monkeypatch):
 
 @pytest.fixture
 def two_keyframe_slam(tmp_path, device):
-    from motiongs.data.sequence import read_sequence
-    from motiongs.sim.demo import demo_sequence
-    from motiongs.slam.system import SLAM
-
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a1", ["mapping.init_iters=0", "blur.n0=3"]), device)
-    f0, f2 = seq.frames[0], seq.frames[2]
-    slam.mapper.initialise(0, slam.image(0), None, f0.t_start, f0.t_end, torch.eye(4))
-    visible = torch.ones(len(slam.mapper.gmap), dtype=torch.bool, device=device)
-    eye = torch.eye(4)
-    slam.mapper.add_keyframe(2, slam.image(2), None, f2.t_start, f2.t_end, eye, eye, torch.zeros(2, device=device),
-                             visible)
-    return slam
+    return conftest.two_keyframe_slam(tmp_path, device)
 
 
 def test_global_ba_steps_past_a_nan_gradient(two_keyframe_slam, monkeypatch):

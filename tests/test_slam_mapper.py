@@ -444,17 +444,9 @@ def test_the_first_keyframe_keeps_its_brightness_under_the_gauge(tmp_path, devic
 def test_window_ba_with_poses_held_moves_only_the_structure(tmp_path, device, poses):
     """Mapper.optimise(poses=False) (mapping.bootstrap_poses false): the window BA moves the Gaussians and
     leaves every keyframe's exposure poses where they were; with poses it moves the newest keyframe's."""
-    from motiongs.data.sequence import read_sequence
-    from motiongs.sim.demo import demo_sequence
-    from motiongs.slam.system import SLAM
+    from conftest import two_keyframe_slam
 
-    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=4, size=(32, 24), device=str(device)))
-    slam = SLAM(seq, load_config("a1", ["mapping.init_iters=0", "blur.n0=3"]), device)
-    mapper, f0, f2 = slam.mapper, seq.frames[0], seq.frames[2]
-    mapper.initialise(0, slam.image(0), None, f0.t_start, f0.t_end, torch.eye(4))
-    visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
-    mapper.add_keyframe(2, slam.image(2), None, f2.t_start, f2.t_end, torch.eye(4), torch.eye(4),
-                        torch.zeros(2, device=device), visible)
+    mapper = two_keyframe_slam(tmp_path, device).mapper
     before = [torch.stack(kf.viewmats(mapper.cfg)).detach().clone() for kf in mapper.keyframes]
     means = mapper.gmap.means.detach().clone()
     mapper.optimise(3, poses=poses)

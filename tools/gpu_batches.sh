@@ -55,10 +55,11 @@ n_runs() {  # runs of one batch: sequences x variants x seeds (gpu_quick.sh's de
   local seqs=$1 variants=$2 seeds=${3:-0,1,2}
   echo $(( $(wc -w <<< "$seqs") * $(wc -w <<< "${variants//,/ }") * $(wc -w <<< "${seeds//,/ }") ))
 }
-total=0
+runs=() total=0  # runs[i]: batch i's run count
 for b in "${batches[@]}"; do
   IFS='|' read -r _ seqs variants seeds _ <<< "$b"
-  total=$(( total + $(n_runs "$seqs" "$variants" "$seeds") ))
+  n=$(n_runs "$seqs" "$variants" "$seeds")
+  runs+=("$n") total=$(( total + n ))
 done
 (( total >= 1 )) || total=1
 
@@ -78,9 +79,9 @@ fi
 
 out=$(mktemp -d /tmp/motiongs-batches-out.XXXXXX)
 pids=()
-for b in "${batches[@]}"; do
-  IFS='|' read -r name seqs variants seeds extra <<< "$b"
-  n=$(n_runs "$seqs" "$variants" "$seeds")
+for i in "${!batches[@]}"; do
+  IFS='|' read -r name seqs variants seeds extra <<< "${batches[i]}"
+  n=${runs[i]}
   jobs=$(( ${JOBS:-16} * n / total )); (( jobs >= 1 )) || jobs=1
   echo "batch $name: $n runs, $jobs at once"
   mkdir -p "$out/$name"

@@ -126,8 +126,8 @@ def run_one(seq: Path, run: Path, variant: str, args, deadline: float, seed: int
         return f"stopped at the time budget after {time.perf_counter() - started:.0f} s (resumable)"
     if rc != 0:
         return f"failed (exit {rc}, see {run / 'suite.log'})"
-    note = "; ".join(x for x in (guard_note(run), refined_eval(run, args, deadline) if args.refine_poses > 0 else "")
-                     if x)
+    notes = [guard_note(run), refined_eval(run, args, deadline) if args.refine_poses > 0 else ""]
+    note = "; ".join(x for x in notes if x)
     return f"done in {time.perf_counter() - started:.0f} s" + (f"; {note}" if note else "")
 
 

@@ -148,7 +148,7 @@ class Tracker:
             if bend_waits:  # a zero gradient leaves Adam's moments, and so the bend, at zero
                 for p in (rho, omega):
                     p.grad[2] = 0.0
-            guarded = self.guard.zero_("tracking poses", [rho, omega])  # on the host with the poses: no sync
+            guarded = self.guard.zero_("tracking poses", [rho, omega])  # where the poses live, as the test below
             self.guard.zero_("tracking brightness", [ab])
             with torch.no_grad():
                 before = deltas()  # a new tensor: opt.step() does not touch it
