@@ -23,6 +23,13 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
                                out=tmp_path / "frames")
     assert result["mean"] > 15.0 and result["gaussians"] > 0
     assert set(result["blurred"]) == {1} and 10.0 < result["blurred"][1] < 80.0  # the do-nothing reference
+    # seeded at the true depth, the map's depth at keyframe 0 is the truth's, far closer than a flat plane
+    truth_seeded = result["first_depth"]
+    assert truth_seeded["corr"] > 0.9 and truth_seeded["rel_err"] < 0.5 * truth_seeded["flat_rel_err"]
+    flat = tool.map_at_truth(read_sequence(seq_dir), load_config("ablation/a2.yaml", [
+        *tool.AT_TRUTH, "mapping.final_refine_iters=5", "system.depth_input=false"]), device, [0, 2, 3], [1],
+        iters=5, log=lambda m: None)["first_depth"]  # the monocular start: a plane at init_depth_mean
+    assert flat["rel_err"] > 2 * truth_seeded["rel_err"] and flat["corr"] < truth_seeded["corr"]
 
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)
@@ -59,6 +66,7 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
                       "--device", str(device)]) == 0
     printed = capsys.readouterr().out
     assert "mid pose" in printed and "blurred input on those frames" in printed
+    assert "keyframe 0's map depth against the truth" in printed
     assert tool.main([str(seq_dir), "--keyframes", "0,1", "--start", "velocity", "--device", str(device)]) == 2
     assert "two frames before" in capsys.readouterr().err
     assert tool.main([str(seq_dir), "--keyframes", "0,9", "--eval-frames", "1", "--device", str(device)]) == 2

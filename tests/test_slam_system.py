@@ -368,3 +368,16 @@ def test_final_ba_moves_every_keyframe_and_carries_the_frames_between(tmp_path, 
     got = torch.linalg.inv(old[i].viewmat_end.double()) @ new[i].viewmat_end.double()
     assert float((move[a] - move[b]).abs().max()) > 1e-4  # the BA moved the two keyframes differently
     assert float((got - move[a]).abs().max()) > 1e-6 and float((got - move[b]).abs().max()) > 1e-6
+
+
+def test_keyframe_records_take_the_window_bas_brightness(tmp_path, device):
+    """The window BA refines each keyframe's affine brightness (a, b) with its poses (all but keyframe 0's,
+    the gauge); the frame records, which the next frame's tracker starts from and the retrack reads, carry
+    the BA's values, not the tracker's."""
+    seq = read_sequence(demo_sequence(tmp_path / "seq", frames=6, size=(32, 24), device=str(device)))
+    slam = SLAM(seq, load_config("a1", [*TINY, "system.checkpoint_every=0", "keyframes.max_frame_gap=2"]), device)
+    slam.run()
+    kfs = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}
+    assert len(kfs) >= 3 and any(float(b.abs().max()) > 0 for b in kfs.values())
+    for i, b in kfs.items():
+        torch.testing.assert_close(slam.state.records[i].brightness, b, rtol=0, atol=0)

@@ -59,6 +59,9 @@ from motiongs.slam.system import SLAM
 from motiongs.slam.tracker import predict
 from motiongs.warp_bridge import resolve_device
 
+sys.path.insert(0, str(Path(__file__).parent))  # tools/ is no package: a sibling script imports so
+from two_view_depth import agreement  # noqa: E402
+
 
 def true_viewmats(seq, i: int) -> tuple[torch.Tensor, torch.Tensor]:
     """World-to-camera [4, 4] at frame i's exposure start and end (the ground truth, interpolated)."""
@@ -219,7 +222,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     psnr = score(slam, cfg, targets, out)
     mean = float(np.mean(list(psnr.values()))) if psnr else float("nan")  # (no eval frames: a map to use)
     return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
-            "gaussians": len(mapper.gmap),
+            "gaussians": len(mapper.gmap), "first_depth": first_depth_agreement(seq, slam, keyframes[0]),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
             "refine_curve": refine_curve, "map": mapper.gmap, "mapper": mapper}
 
@@ -276,6 +279,26 @@ def blurred_input(seq, targets: dict, downscale: int) -> dict[int, float]:
                                                                             downscale)))
         psnr[i] = float(psnr_per_image(frame.double()[None], gt.double()[None])[0])
     return psnr
+
+
+def first_depth_agreement(seq, slam, i: int) -> dict | None:
+    """How the map's depth at the first keyframe i (rendered at its true mid-exposure pose, where the
+    sequence's depth map is) agrees with the truth where the map is opaque (mapping.opaque_alpha):
+    `two_view_depth.agreement` (correlation, median relative error after the median scale, the flat
+    plane's). Seeded at the true depth (the default) it stays near it; with ``--set
+    system.depth_input=false`` the start is the monocular flat plane, and this says whether the BA at the
+    true poses learns the structure. None without a depth map or an opaque pixel."""
+    truth = slam.depth_map(i)
+    if truth is None:
+        return None
+    cfg = slam.cfg
+    depth, alpha, _ = exposure.render_sharp(slam.mapper.snapshot(), true_mid_viewmat(seq, i).to(slam.device),
+                                            slam.K, slam.width, slam.height, cfg, render_mode="ED")
+    depth, alpha, truth = (v.detach().cpu().numpy() for v in (depth[..., 0], alpha[..., 0], truth))
+    opaque = (alpha > cfg.mapping.opaque_alpha) & (truth > 0)
+    if opaque.sum() < 3:
+        return None
+    return {**agreement(depth[opaque], truth[opaque]), "covered": float(opaque.mean())}
 
 
 def keyframe_motion(seq, mapper, cfg) -> dict | None:
@@ -348,6 +371,11 @@ def main(argv=None) -> int:
     if result["blurred"]:
         per = "  ".join(f"{i}: {v:.2f}" for i, v in result["blurred"].items())
         print(f"blurred input on those frames: {np.mean(list(result['blurred'].values())):.2f} dB ({per})")
+    fd = result["first_depth"]
+    if fd is not None:
+        print(f"keyframe {keyframes[0]}'s map depth against the truth (opaque {fd['covered']:.0%} of it): "
+              f"correlation {fd['corr']:.3f}, median relative error {fd['rel_err']:.3f} (the flat plane's "
+              f"{fd['flat_rel_err']:.3f})")
     mo = result["motion"]
     keys = ("rot_err_deg_median", "rot_ratio_median", "trans_ratio_median", "trans_cos_median")
     if mo is not None and all(mo[k] is not None for k in keys):  # None: no measurable true motion

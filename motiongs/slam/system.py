@@ -114,7 +114,13 @@ class SLAM:
         system.depth_input, the first (``first``) with system.init_depth_input."""
         if not (self.cfg.system.depth_input or (first and self.cfg.system.init_depth_input)):
             return None
+        return self.depth_map(i)
+
+    def depth_map(self, i: int) -> torch.Tensor | None:  # [H, W] metres
+        """Frame i's depth map (the sequence's depth/) at the working resolution; None where it has none."""
         d = load_frame_depth(self.seq, self.seq.frames[i])
+        if d is None:
+            return None
         if d.shape != (self.height, self.width):  # nearest: averaging would invent depths across edges
             d = cv2.resize(d, (self.width, self.height), interpolation=cv2.INTER_NEAREST)
         return torch.from_numpy(np.ascontiguousarray(d)).float().to(self.device)
@@ -243,13 +249,14 @@ class SLAM:
             rec.viewmat_start, rec.viewmat_end = rec.viewmat_start @ m, rec.viewmat_end @ m
 
     def _sync_keyframe_poses(self) -> None:
-        """Keyframe poses refined by the window BA replace their tracked estimates."""
+        """Keyframe poses and affine brightness refined by the window BA replace their tracked estimates."""
         with self.mapper.lock:
             for kf in self.mapper.keyframes:
                 rec = self.state.records.get(kf.frame_index)
                 if rec is not None:
                     rec.viewmat_start, rec.viewmat_end, rec.bend = (
                         None if v is None else v.detach().clone() for v in kf.exposure_pose(self.cfg))
+                    rec.brightness = kf.brightness.detach().clone()
 
     def non_finite_counts(self) -> dict[str, int]:
         """Gradient entries the run's guards zeroed (`finite.NonFiniteGuard`), by what they belonged to;
@@ -329,13 +336,12 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
         tracker = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width,
                           slam.height, guard=slam.tracker.guard)
     moved = []
-    ba_brightness = {kf.frame_index: kf.brightness.detach() for kf in slam.mapper.keyframes}  # the BA's (a, b)
     for i, rec in sorted(slam.state.records.items()):
         if rec.keyframe and not cfg.tracking.final_retrack_keyframes:
             continue
         f = slam.seq.frames[i]
         args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
-                ba_brightness.get(i, rec.brightness) if rec.keyframe else rec.brightness)
+                rec.brightness)  # a keyframe's: the BA's (a, b), synced before the retrack
         before = tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
         after = tracker.track(*args, init_bend=rec.bend)
         if after.loss < before.loss:
