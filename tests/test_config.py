@@ -96,18 +96,18 @@ def test_bad_override_is_named(override, needle):
 
 
 def test_best_config_is_the_suite_row_it_names():
-    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba of tools/suite_rows.py (run by
-    tools/run_suite.py): the form the results name best, runnable by name, and the row that measured it,
+    """configs/best.yaml is row A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300 of tools/suite_rows.py
+    (run by tools/run_suite.py): the form the results name best, runnable by name, and the row that measured it,
     kept equal."""
     from conftest import load_tool
 
-    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba"]
+    config, overrides = load_tool("run_suite").VARIANTS["A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300"]
     best = load_config("best")
     assert best == load_config(config, overrides)
     assert best != load_config(config)  # the departures are there
     assert best.loss.lambda_evt == 0.5 and not best.loss.event_in_tracking and best.tracking.final_retrack
     assert not best.mapping.final_refine_event_loss and best.tracking.final_retrack_keyframes
-    assert best.mapping.final_ba_iters == 100
+    assert best.mapping.final_ba_iters == 300
 
 
 def test_a_late_bend_past_the_last_tracking_iteration_is_named():

@@ -19,6 +19,9 @@ _KFR = "tracking.final_retrack_keyframes=true"
 # BA over every keyframe's poses and the map before the final refinement: 11 of 12 runs less keyframe ATE,
 # 12 of 12 more PSNR (+0.22-0.75 dB) for the best form and A5 over two seeds (section 1, fifty-first session)
 _GBA = "mapping.final_ba_iters=100"
+# 300 of them: A5 less keyframe ATE and more PSNR in 5 of 5 paired runs (H100, fifty-second session); the
+# whole ladder at 300 on one H200 (fifty-third): A5 -67 % / +2.46 dB against A0, the best form -70 % / +3.04
+_GBA300 = "mapping.final_ba_iters=300"
 _MARGIN = "mapping.seed_margin=0.05"  # seeds 5 % past each image edge (not in the paper or MonoGS)
 VARIANTS = {  # row name -> (config, extra overrides)
     "A0": ("ablation/a0.yaml", []),
@@ -180,8 +183,12 @@ VARIANTS = {  # row name -> (config, extra overrides)
     "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),
 }
 # next (section 6, fifty-first session): each -kfr row with the global BA, A0 and A1 too; the best form's
-# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba) is configs/best.yaml
+# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba) was configs/best.yaml in the fifty-first and fifty-second
 VARIANTS |= {f"{name}-gba": (config, [*overrides, _GBA]) for name, (config, overrides) in list(VARIANTS.items())
+             if name.endswith("-kfr")}
+# the same with 300 global BA iterations (section 6, fifty-second session); the best form's
+# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300) is configs/best.yaml since the fifty-third
+VARIANTS |= {f"{name}-gba300": (config, [*overrides, _GBA300]) for name, (config, overrides) in list(VARIANTS.items())
              if name.endswith("-kfr")}
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
@@ -267,3 +274,5 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
           "A2-map-bend-late-gap-retrack-evt05-photoref-kfr":
               "the best form, the final refinement without L_LI, the keyframes tracked again"}
 LABELS |= {f"{name}-gba": f"{LABELS[name]}, a global BA" for name in VARIANTS if name.endswith("-kfr")}
+LABELS |= {f"{name}-gba300": f"{LABELS[name]}, a global BA of 300 iterations" for name in VARIANTS
+           if name.endswith("-kfr")}
