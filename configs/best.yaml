@@ -2,8 +2,8 @@
 # and +1.3 dB PSNR against A0 with the same keyframe gap over three strongly blurred simulated sequences,
 # on a GPU at 15 frames, every run ending on a keyframe; the keyframes re-localised in the final retrack
 # since the fiftieth, a global BA since the fifty-first (300 iterations since the fifty-third); not the
-# paper's method: ten switches away from it, all at the paper's in motiongs.yaml). `motiongs map SEQ --config best`; row
-# `A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300` of tools/run_suite.py runs the same
+# paper's method: ten switches away from it, all at the paper's in motiongs.yaml). `motiongs map SEQ
+# --config best`; row `A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300` of tools/run_suite.py runs the same
 # (tests/test_config.py keeps the two equal).
 inherit_from: ablation/a2.yaml   # A5's modulations on top: 0.2 dB less PSNR, 0.1 cm less ATE (two seeds, 48th-49th sessions)
 loss:
