@@ -182,14 +182,14 @@ VARIANTS = {  # row name -> (config, extra overrides)
                                                                                          _KFR]) for k in (2, 3, 4, 5)},
     "A2-map-bend-late-gap-retrack-evt05-photoref-kfr": ("ablation/a2.yaml", [*_BEST, _PHOTOREF, _KFR]),
 }
-# next (section 6, fifty-first session): each -kfr row with the global BA, A0 and A1 too; the best form's
-# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba) was configs/best.yaml in the fifty-first and fifty-second
-VARIANTS |= {f"{name}-gba": (config, [*overrides, _GBA]) for name, (config, overrides) in list(VARIANTS.items())
-             if name.endswith("-kfr")}
-# the same with 300 global BA iterations (section 6, fifty-second session); the best form's
-# (A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300) is configs/best.yaml since the fifty-third
-VARIANTS |= {f"{name}-gba300": (config, [*overrides, _GBA300]) for name, (config, overrides) in list(VARIANTS.items())
-             if name.endswith("-kfr")}
+# each -kfr row with the global BA at 100 iterations (section 6, fifty-first session; the best form's,
+# A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba, was configs/best.yaml in the fifty-first and fifty-second)
+# and at 300 (section 6, fifty-second; the best form's, A2-map-bend-late-gap-retrack-evt05-photoref-kfr-gba300,
+# is configs/best.yaml since the fifty-third): suffix -> (override, label addition)
+_GLOBAL_BA_ROWS = {"gba": (_GBA, "a global BA"), "gba300": (_GBA300, "a global BA of 300 iterations")}
+_KFR_ROWS = [name for name in VARIANTS if name.endswith("-kfr")]
+VARIANTS |= {f"{name}-{suffix}": (VARIANTS[name][0], [*VARIANTS[name][1], override])
+             for suffix, (override, _) in _GLOBAL_BA_ROWS.items() for name in _KFR_ROWS}
 PAPER_ROWS = ("A0", "A1", "A2", "A3", "A4", "A5", "sharp")
 LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-like)", "A1": "A1 blur model only",
           "A2": "A2 + events (L_LI)", "A3": "A3 + spatial modulation", "A4": "A4 + temporal modulation",
@@ -273,6 +273,5 @@ LABELS = {"blurred": "blurred input (do nothing)", "A0": "A0 baseline (MonoGS-li
              "tracked again" for k in (2, 3, 4, 5)},
           "A2-map-bend-late-gap-retrack-evt05-photoref-kfr":
               "the best form, the final refinement without L_LI, the keyframes tracked again"}
-LABELS |= {f"{name}-gba": f"{LABELS[name]}, a global BA" for name in VARIANTS if name.endswith("-kfr")}
-LABELS |= {f"{name}-gba300": f"{LABELS[name]}, a global BA of 300 iterations" for name in VARIANTS
-           if name.endswith("-kfr")}
+LABELS |= {f"{name}-{suffix}": f"{LABELS[name]}, {label}" for suffix, (_, label) in _GLOBAL_BA_ROWS.items()
+           for name in _KFR_ROWS}
