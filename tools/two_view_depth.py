@@ -13,6 +13,11 @@ lacks (the median ratio), against the best flat plane (the median true depth):
 Per pair: ORB keypoints and matches, RANSAC inliers, the correlation of the triangulated depths with the
 true ones, and the median relative depth error of the scaled triangulation and of the flat plane at the
 same pixels. ``--sharp`` uses the sequence's sharp ground-truth frames (the blur's share).
+
+``--sweep`` asks the same of a dense plane sweep (`motiongs.slam.sweep.plane_sweep`) at the TRUE mid-exposure
+poses, at 1/``--downscale`` of the resolution: frame 0 against each frame k alone, then against all of them
+together, scored on the pixels the sweep marks reliable (their share printed). Known poses are what a
+monocular system has after tracking a few frames, so this is the structure a start could build from them.
 """
 
 from __future__ import annotations
@@ -26,6 +31,10 @@ import numpy as np
 
 from motiongs.data.sequence import load_frame_depth, load_frame_image, load_sharp_image, read_sequence
 from motiongs.errors import DataError, MotionGSError
+from motiongs.eval.exposure_motion import true_c2w
+from motiongs.eval.protocol import to_working_resolution
+from motiongs.slam.sweep import grey as luma
+from motiongs.slam.sweep import plane_sweep
 
 ORB_FEATURES = 2000  # keypoints per image: the images are small, so take what there is
 ORB_FAST_THRESHOLD = 5  # low: blurred frames have weak corners
@@ -96,21 +105,63 @@ def pair_rows(seq, frames: list[int], sharp: bool = False) -> list[dict]:
     return rows
 
 
+def sweep_rows(seq, frames: list[int], sharp: bool = False, downscale: int = 2, near: float = 0.8,
+               far: float = 6.0) -> list[dict]:
+    """One row per frame k of ``frames`` (the sweep of frame 0 against k alone) and a last one against all of
+    them, at the true mid-exposure poses and 1/downscale of the resolution."""
+    import torch
+
+    load = load_sharp_image if sharp else load_frame_image
+    truth = load_frame_depth(seq, seq.frames[0])
+    if truth is None:
+        raise DataError(seq.root, "frame 0 has no depth map (depth/<image>.npy|png): nothing to compare with")
+    truth = truth[downscale // 2::downscale, downscale // 2::downscale] if downscale > 1 else truth
+    K = torch.from_numpy(seq.calib.K.astype(np.float64)).clone()
+    K[:2] /= downscale
+
+    def view(i):
+        img = torch.from_numpy(to_working_resolution(load(seq, seq.frames[i]), downscale).astype(np.float64))
+        w2c = np.linalg.inv(true_c2w(seq, i, [seq.frames[i].t_mid])[0])
+        return luma(img), torch.from_numpy(w2c)
+
+    ref, ref_w2c = view(0)
+    srcs = {k: view(k) for k in frames}
+    rows = []
+    for name, ks in [*((str(k), [k]) for k in frames), ("all", frames)]:
+        sources = [(srcs[k][0], srcs[k][1] @ torch.linalg.inv(ref_w2c)) for k in ks]
+        res = plane_sweep(ref, sources, K, near, far)
+        ok = res.reliable.numpy() & (truth[:ref.shape[0], :ref.shape[1]] > 0)
+        row = {"frame": name, "reliable": float(ok.mean())}
+        if ok.sum() > 2:
+            row |= agreement(res.depth.numpy()[ok], truth[ok].astype(np.float64))
+        rows.append(row)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sequence", type=Path)
     ap.add_argument("--frames", default="2,3,4,6", help="the second views, comma-separated")
     ap.add_argument("--sharp", action="store_true", help="the sharp ground-truth frames instead of the blurred")
+    ap.add_argument("--sweep", action="store_true", help="a dense plane sweep at the true poses instead of ORB")
+    ap.add_argument("--downscale", type=int, default=2, help="--sweep's resolution divisor (default 2)")
     args = ap.parse_args(argv)
     try:
         frames = [int(x) for x in args.frames.split(",")]
         seq = read_sequence(args.sequence, load_events=False)
         if any(not 0 < k < len(seq.frames) for k in frames):
             raise DataError(args.sequence, f"--frames must lie in 1..{len(seq.frames) - 1}")
-        rows = pair_rows(seq, frames, args.sharp)
+        rows = sweep_rows(seq, frames, args.sharp, args.downscale) if args.sweep else pair_rows(seq, frames, args.sharp)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if args.sweep:
+        print("views  reliable  corr   rel.err  flat rel.err")
+        for r in rows:
+            tail = (f"{r['corr']:5.2f}  {r['rel_err']:7.3f}  {r['flat_rel_err']:12.3f}" if "n" in r
+                    else "too few reliable pixels")
+            print(f"0-{r['frame']:<4} {r['reliable']:8.2f}  {tail}")
+        return 0
     print("pair   matches  inliers  corr   rel.err  flat rel.err")
     for r in rows:
         if "n" not in r:

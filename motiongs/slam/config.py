@@ -376,6 +376,30 @@ class MappingConfig:
 
 
 @dataclass
+class StartConfig:
+    """The monocular start's structure (not in the paper, whose start, MonoGS', is frame 0's Gaussians on a
+    flat random plane at mapping.init_depth_mean). The window BA does not learn that plane's structure even
+    at the true poses (frame 0's depth correlation -0.01 after six keyframes; docs/results-log.md section
+    1, fifty-third session). With ``sweep_frame`` N > 0, once frame N is tracked, frame 0's depth is
+    searched by a plane sweep against the frames 1..N at their tracked mid-exposure poses
+    (`motiongs.slam.sweep`), and every Gaussian in frame 0's view moves along its ray from frame 0's camera
+    to that depth (its size scaled alike), before frame N's keyframe test. 0 = off."""
+
+    sweep_frame: int = 0
+    sweep_planes: int = 64  # fronto-parallel planes, uniform in inverse depth
+    sweep_near: float = 0.4  # the searched depths: these multiples of mapping.init_depth_mean
+    sweep_far: float = 3.0
+    sweep_patch: int = 11  # ZNCC window, pixels (odd)
+    # a pixel's depth is kept where its window's std is at least min_texture and its sources' mean ZNCC at
+    # least min_score; elsewhere it is filled from the kept ones. At the true poses, frames 1-6 against
+    # frame 0 at 160x120 (tools/two_view_depth.py --sweep): median relative error 0.07-0.15 on the living
+    # sequences against the flat plane's 0.29, on 35-44 % of the pixels
+    sweep_min_texture: float = 0.02
+    sweep_min_score: float = 0.8
+    sweep_fill_sigma: float = 0.1  # the fill's Gaussian, as a share of the image width
+
+
+@dataclass
 class SystemConfig:
     device: str = "auto"
     sequence: str = ""  # the sequence a run was made on (filled in by `motiongs map`)
@@ -408,6 +432,7 @@ class Config:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
     mapping: MappingConfig = field(default_factory=MappingConfig)
+    start: StartConfig = field(default_factory=StartConfig)
     system: SystemConfig = field(default_factory=SystemConfig)
 
 
@@ -561,6 +586,12 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.bootstrap_keyframes >= 0 and cfg.mapping.bootstrap_iters >= 0,
          "mapping.bootstrap_keyframes and mapping.bootstrap_iters must be >= 0"),
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
+        (cfg.start.sweep_frame >= 0, "start.sweep_frame must be >= 0"),
+        (cfg.start.sweep_planes >= 3, "start.sweep_planes must be >= 3"),
+        (0.0 < cfg.start.sweep_near < cfg.start.sweep_far, "start: need 0 < sweep_near < sweep_far"),
+        (cfg.start.sweep_patch >= 1 and cfg.start.sweep_patch % 2 == 1, "start.sweep_patch must be odd and >= 1"),
+        (-1.0 <= cfg.start.sweep_min_score <= 1.0, "start.sweep_min_score must lie in [-1, 1]"),
+        (cfg.start.sweep_fill_sigma > 0.0, "start.sweep_fill_sigma must be > 0"),
         (0.0 <= cfg.mapping.seed_margin <= 0.5, "mapping.seed_margin must lie in [0, 0.5]"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
         (cfg.system.eval_every >= 1, "system.eval_every must be >= 1"),

@@ -169,6 +169,28 @@ class Mapper:
             self.version += 1
             self._prune_due = True
 
+    def restructure(self, viewmat: torch.Tensor, depth: torch.Tensor) -> int:
+        """Move every Gaussian in front of the camera ``viewmat`` [4, 4] (world-to-camera) whose centre
+        projects inside the image along its ray from that camera to ``depth`` [H, W] at its pixel, its size
+        scaled by the same ratio (so it covers the same pixels): the start's structure, `StartConfig`.
+        Returns how many moved."""
+        with self.lock, torch.no_grad():
+            V = viewmat.to(self.device, torch.float32)
+            means, log_scales = self.gmap.params["means"], self.gmap.params["log_scales"]
+            cam = means @ V[:3, :3].T + V[:3, 3]
+            z = cam[:, 2]
+            zs = torch.where(z > 0, z, torch.ones_like(z))
+            u = self.K[0, 0] * cam[:, 0] / zs + self.K[0, 2]
+            v = self.K[1, 1] * cam[:, 1] / zs + self.K[1, 2]
+            hit = (z > 0) & (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
+            col, row = u[hit].long().clamp(0, self.width - 1), v[hit].long().clamp(0, self.height - 1)
+            ratio = depth.to(self.device)[row, col] / z[hit]
+            moved = (cam[hit] * ratio[:, None] - V[:3, 3]) @ V[:3, :3]  # back to the world
+            means[hit] = moved
+            log_scales[hit] += ratio.log()[:, None]
+            self.version += 1
+        return int(hit.sum())
+
     def _bend_or_none(self, bend: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor | None:
         """A new keyframe's bend [6]: ``bend``, or zeros (the geodesic) when the path bends and none was
         tracked; None when it does not bend."""

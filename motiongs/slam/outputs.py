@@ -101,6 +101,8 @@ def write_run(run_dir: Path, slam, cfg: Config, *, evaluate: bool = True) -> dic
         run_metrics["render_empty_per_frame"] = [{"frame": i, "empty": e} for i, e in sorted(empty.items())]
     if slam.state.retracked is not None:  # tracking.final_retrack
         run_metrics["retracked_frames"] = slam.state.retracked
+    if slam.state.start_sweep is not None:  # start.sweep_frame
+        run_metrics["start_sweep"] = slam.state.start_sweep
     protocol.write_metrics(run_dir / "metrics.json", run_metrics)
     if diverged:
         raise MotionGSError(f"{run_dir}: the run diverged: the poses of frames {diverged} are not finite "

@@ -23,7 +23,7 @@ from motiongs.data.sequence import load_frame_depth, load_frame_image, load_shar
 from motiongs.data.types import Sequence
 from motiongs.errors import DataError
 from motiongs.gaussians import GaussianMap
-from motiongs.slam import exposure
+from motiongs.slam import exposure, sweep
 from motiongs.slam.config import Config
 from motiongs.slam.finite import NonFiniteGuard
 from motiongs.slam.keyframes import is_new_keyframe
@@ -66,6 +66,7 @@ class RunState:
     keyframes: list[int] = field(default_factory=list)  # frame indices
     seconds: float = 0.0
     retracked: list[int] | None = None  # frames whose poses tracking.final_retrack changed (None: not run)
+    start_sweep: dict | None = None  # what StartConfig's sweep did (None: not run)
 
 
 class SLAM:
@@ -182,6 +183,8 @@ class SLAM:
             return
         self._sync_keyframe_poses()
         res = self._track(i, image, events, self.mapper.snapshot())
+        if i == self.cfg.start.sweep_frame:
+            self._sweep_start(i, backend)
         last = self.state.keyframes[-1]
         kf_record = self.state.records[last]
         mid, kf_mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend), kf_record.mid
@@ -208,6 +211,31 @@ class SLAM:
                 self.mapper.optimise(self.cfg.mapping.iters_per_frame)
             else:
                 backend.submit(None, self.cfg.mapping.iters_per_frame)
+
+    def _sweep_start(self, n: int, backend) -> None:
+        """`StartConfig`: frame 0's depth by a plane sweep against frames 1..n at their tracked mid poses, and
+        the map's Gaussians moved to it along frame 0's rays."""
+        if backend is not None:
+            backend.drain()  # the window BA must not move the map under the move
+        self._sync_keyframe_poses()
+        st, m = self.cfg.start, self.cfg.mapping
+        ref_pose = self.state.records[0].mid.double()
+        sources = [(sweep.grey(self.image(j)), self.state.records[j].mid.double() @ torch.linalg.inv(ref_pose))
+                   for j in range(1, n + 1)]
+        res = sweep.plane_sweep(sweep.grey(self.image(0)), sources, self.K, st.sweep_near * m.init_depth_mean,
+                                st.sweep_far * m.init_depth_mean, st.sweep_planes, st.sweep_patch,
+                                st.sweep_min_texture, st.sweep_min_score)
+        if not bool(res.reliable.any()):
+            if self.progress is not None:
+                self.progress.message(f"start: no reliable depth from frames 1..{n}; the flat start stays")
+            return
+        depth = sweep.filled(res.depth, res.reliable, st.sweep_fill_sigma * self.width)
+        moved = self.mapper.restructure(ref_pose.float(), depth.float())
+        self.state.start_sweep = {"frame": n, "reliable": float(res.reliable.float().mean()), "moved": moved,
+                                  "median_depth": float(depth.median())}
+        if self.progress is not None:
+            self.progress.message(f"start: frame 0's depth from frames 1..{n} "
+                                  f"({self.state.start_sweep['reliable']:.0%} of its pixels), {moved} Gaussians moved")
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
@@ -269,7 +297,7 @@ class SLAM:
         state = {
             "next_frame": next_frame, "mapper": self.mapper.state_dict(), "seconds": self.state.seconds,
             "keyframes": list(self.state.keyframes), "generator": self.gen.get_state(),
-            "tracker_non_finite": self.tracker.guard.counts(),
+            "tracker_non_finite": self.tracker.guard.counts(), "start_sweep": self.state.start_sweep,
             "records": {i: {**r.__dict__, "viewmat_start": r.viewmat_start.cpu(), "viewmat_end": r.viewmat_end.cpu(),
                             "brightness": r.brightness.cpu(), "bend": None if r.bend is None else r.bend.cpu()}
                         for i, r in self.state.records.items()},
@@ -289,6 +317,7 @@ class SLAM:
         self.tracker.guard = NonFiniteGuard(state.get("tracker_non_finite"))  # absent before the fifty-second session
         self.state.keyframes = list(state["keyframes"])
         self.state.seconds = float(state["seconds"])
+        self.state.start_sweep = state.get("start_sweep")  # absent before the fifty-fourth session
         self._last_kf_visible = self.mapper.keyframes[-1].visible
         self.state.records = {
             int(i): FrameRecord(**{**r, "viewmat_start": r["viewmat_start"].to(exposure.POSE_DEVICE),

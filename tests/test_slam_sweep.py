@@ -1,0 +1,126 @@
+"""motiongs.slam.sweep (the start's plane sweep), Mapper.restructure and the system's start.sweep_frame."""
+
+import json
+
+import pytest
+import torch
+
+from motiongs.slam import sweep
+from motiongs.slam.config import ConfigError, load_config
+
+W, H = 48, 36
+K = torch.tensor([[40.0, 0.0, W / 2], [0.0, 40.0, H / 2], [0.0, 0.0, 1.0]], dtype=torch.float64)
+NEAR_Z, FAR_Z = 1.5, 2.5  # the scene: a textured step, x < 0 at NEAR_Z, x >= 0 at FAR_Z
+
+
+def _texture(gen: torch.Generator):
+    """A random sum of sinusoids over the planes' (x, y): grey values around 0.5."""
+    freq = torch.rand(6, 2, generator=gen, dtype=torch.float64) * 12 + 3
+    phase = torch.rand(6, generator=gen, dtype=torch.float64) * 6.28
+    return lambda x, y: 0.5 + 0.08 * torch.sin(freq[:, 0] * x[..., None] + freq[:, 1] * y[..., None] + phase).sum(-1)
+
+
+def _view(tex, centre: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Ray-cast the step from a camera at ``centre`` [3] looking along +z: (grey [H, W], depth [H, W])."""
+    v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64) + 0.5, torch.arange(W, dtype=torch.float64) + 0.5,
+                          indexing="ij")
+    dx, dy = (u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1]
+    best = torch.full((H, W), float("inf"), dtype=torch.float64)
+    image = torch.zeros(H, W, dtype=torch.float64)
+    for z, side in ((NEAR_Z, -1.0), (FAR_Z, 1.0)):
+        s = z - centre[2]  # ray parameter where it meets the plane (the ray's z step is 1)
+        x, y = centre[0] + s * dx, centre[1] + s * dy
+        hit = ((x < 0) if side < 0 else (x >= 0)) & (s < best)
+        best = torch.where(hit, s, best)
+        image = torch.where(hit, tex(x, y), image)
+    return image, best
+
+
+def _ref_to_src(centre: torch.Tensor) -> torch.Tensor:  # [4, 4]: a camera translated by centre, no rotation
+    T = torch.eye(4, dtype=torch.float64)
+    T[:3, 3] = -centre
+    return T
+
+
+def test_the_sweep_finds_a_steps_two_depths(rng):
+    tex = _texture(rng)
+    ref, truth = _view(tex, torch.zeros(3, dtype=torch.float64))
+    centres = [torch.tensor([bx, by, 0.0], dtype=torch.float64) for bx, by in
+               (torch.rand(3, 2, generator=rng, dtype=torch.float64) * 0.1 + 0.05).tolist()]
+    res = sweep.plane_sweep(ref, [(_view(tex, c)[0], _ref_to_src(c)) for c in centres], K, 1.0, 4.0,
+                            planes=48, patch=7, min_score=0.8)
+    ok = res.reliable
+    assert ok.float().mean() > 0.5  # textured everywhere: most pixels are reliable
+    err = ((res.depth - truth).abs() / truth)[ok]
+    assert err.median() < 0.03 and (err < 0.05).double().mean() > 0.8
+    # both sides of the step found, each at its own depth
+    left, right = ok & (truth < 2.0), ok & (truth > 2.0)
+    assert left.sum() > 50 and right.sum() > 50
+    assert abs(res.depth[left].median() - NEAR_Z) < 0.05 and abs(res.depth[right].median() - FAR_Z) < 0.08
+
+
+def test_a_flat_image_is_unreliable_and_the_sweep_rejects_bad_arguments():
+    flat = torch.full((H, W), 0.5, dtype=torch.float64)
+    res = sweep.plane_sweep(flat, [(flat, _ref_to_src(torch.tensor([0.1, 0.0, 0.0], dtype=torch.float64)))], K,
+                            1.0, 4.0, planes=8)
+    assert not bool(res.reliable.any())
+    with pytest.raises(ValueError, match="at least one source"):
+        sweep.plane_sweep(flat, [], K, 1.0, 4.0)
+    with pytest.raises(ValueError, match="0 < near < far"):
+        sweep.plane_sweep(flat, [(flat, torch.eye(4, dtype=torch.float64))], K, 2.0, 1.0)
+
+
+def test_filled_keeps_reliable_depths_and_interpolates_between_them():
+    depth = torch.full((10, 20), 7.0)
+    depth[:, :10], depth[:, 10:] = 1.0, 2.0
+    reliable = torch.zeros(10, 20, dtype=torch.bool)
+    reliable[:, :3], reliable[:, 17:] = True, True
+    out = sweep.filled(depth, reliable, sigma=4.0)
+    assert torch.equal(out[reliable], depth[reliable])
+    middle = out[:, 8:12]  # between the two sides: in inverse depth between 1 and 1/2
+    assert bool((middle > 1.0).all() and (middle < 2.0).all())
+    assert bool((out[:, 4] < out[:, 15]).all())  # nearer the near side, nearer
+    with pytest.raises(ValueError, match="no reliable pixel"):
+        sweep.filled(depth, torch.zeros_like(reliable), sigma=4.0)
+
+
+def test_restructure_moves_gaussians_along_the_rays_of_the_view(device):
+    from motiongs.gaussians import GaussianMap
+    from motiongs.slam.mapper import Mapper
+
+    cfg = load_config("a0")
+    Kf = K.float().to(device)
+    mapper = Mapper(cfg, Kf, W, H, torch.Generator().manual_seed(0))
+    pts = torch.tensor([[0.1, -0.05, 2.0], [0.0, 0.0, -1.0], [5.0, 0.0, 1.0]], device=device)  # in, behind, outside
+    mapper.gmap = GaussianMap.from_points(pts.clone(), torch.full((3, 3), 0.5, device=device),
+                                          torch.full((3,), 0.01, device=device), 0.5)
+    before = mapper.gmap.params["log_scales"].detach().clone()
+    depth = torch.full((H, W), 3.0, device=device)
+    assert mapper.restructure(torch.eye(4), depth) == 1
+    means = mapper.gmap.params["means"].detach()
+    assert torch.allclose(means[0], pts[0] * 1.5, atol=1e-6)  # same ray, depth 2 -> 3
+    assert torch.equal(means[1:], pts[1:])
+    growth = mapper.gmap.params["log_scales"].detach() - before
+    assert torch.allclose(growth[0], torch.full((3,), 1.5, device=device).log(), atol=1e-6)
+    assert torch.equal(growth[1:], torch.zeros_like(growth[1:]))
+
+
+def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device):
+    from motiongs.cli import main as motiongs_main
+
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device)]) == 0
+    out = tmp_path / "run"
+    sets = ["mapping.init_iters=5", "mapping.iters=2", "tracking.iters=3", "mapping.final_refine_iters=0",
+            "start.sweep_frame=2", "start.sweep_min_score=0.3", "start.sweep_planes=16", "start.sweep_patch=5",
+            "system.progress=false"]
+    args = ["map", str(seq_dir), "--config", "a0", "--device", str(device), "--out", str(out)]
+    assert motiongs_main([*args, *(x for s in sets for x in ("--set", s))]) == 0
+    done = json.loads((out / "metrics.json").read_text())["start_sweep"]
+    assert done["frame"] == 2 and done["moved"] > 0 and 0.0 < done["reliable"] <= 1.0
+
+
+@pytest.mark.parametrize("bad", ["start.sweep_patch=4", "start.sweep_near=3.0", "start.sweep_frame=-1"])
+def test_bad_sweep_settings_are_refused(bad):
+    with pytest.raises(ConfigError):
+        load_config("a0", [bad])
