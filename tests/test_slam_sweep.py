@@ -84,6 +84,34 @@ def test_filled_keeps_reliable_depths_and_interpolates_between_them():
         sweep.filled(depth, torch.zeros_like(reliable), sigma=4.0)
 
 
+def test_fit_plane_recovers_a_tilted_plane_through_outliers_and_tells_a_step_from_it(rng):
+    # a plane n . X = d seen from the camera: inverse depth (n . ray) / d, linear in the ray
+    n = torch.tensor([0.2, -0.1, 1.0], dtype=torch.float64) + 0.05 * torch.randn(3, generator=rng, dtype=torch.float64)
+    v, u = torch.meshgrid(torch.arange(H, dtype=torch.float64) + 0.5, torch.arange(W, dtype=torch.float64) + 0.5,
+                          indexing="ij")
+    rays = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)
+    truth = 2.0 / (rays @ n)
+    noisy = truth.clone()
+    outliers = torch.rand(H, W, generator=rng) < 0.2
+    noisy[outliers] *= 1.5  # a fifth of the pixels far off
+    reliable = torch.ones(H, W, dtype=torch.bool)
+    plane, inliers = sweep.fit_plane(noisy, reliable, K, tolerance=0.1)
+    assert ((plane - truth).abs() / truth).max() < 1e-6
+    assert abs(inliers - (1 - outliers.double().mean())) < 1e-9  # the 1.5x ones lie 0.5 off it
+    step = _view(_texture(rng), torch.zeros(3, dtype=torch.float64))[1]  # depths 1.5 | 2.5
+    assert sweep.fit_plane(step, reliable, K, tolerance=0.1)[1] < 0.7  # one side at most
+    assert sweep.fit_plane(step, torch.zeros_like(reliable), K, tolerance=0.1)[1] == 0.0  # nothing to fit
+
+
+def test_median_filtered_removes_a_speck_and_keeps_an_edge():
+    depth = torch.ones(12, 12)
+    depth[:, 6:] = 2.0
+    depth[3, 2] = 9.0
+    out = sweep.median_filtered(depth, 3)
+    assert out[3, 2] == 1.0 and torch.equal(out[:, :5], torch.ones(12, 5)) and torch.equal(out[:, 7:], depth[:, 7:])
+    assert torch.equal(sweep.median_filtered(depth, 1), depth)
+
+
 def test_restructure_moves_gaussians_along_the_rays_of_the_view(device):
     from motiongs.gaussians import GaussianMap
     from motiongs.slam.mapper import Mapper
@@ -118,9 +146,18 @@ def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device):
     assert motiongs_main([*args, *(x for s in sets for x in ("--set", s))]) == 0
     done = json.loads((out / "metrics.json").read_text())["start_sweep"]
     assert done["frame"] == 2 and done["moved"] > 0 and 0.0 < done["reliable"] <= 1.0
+    assert done["plane"] is False  # start.sweep_plane_deviation 0: the dense depth
+    planar = tmp_path / "planar"  # a tolerance of 100 %: every depth fits the plane
+    args = [*args[:-1], str(planar), "--set", "start.sweep_plane_inliers=0.5", "--set", "start.sweep_plane_tolerance=1",
+            "--set", "start.sweep_median=3"]
+    assert motiongs_main([*args, *(x for s in sets for x in ("--set", s))]) == 0
+    done = json.loads((planar / "metrics.json").read_text())["start_sweep"]
+    assert done["plane"] is True and done["plane_inliers"] > 0.5
 
 
-@pytest.mark.parametrize("bad", ["start.sweep_patch=4", "start.sweep_near=3.0", "start.sweep_frame=-1"])
+@pytest.mark.parametrize("bad", ["start.sweep_patch=4", "start.sweep_near=3.0", "start.sweep_frame=-1",
+                                 "start.sweep_median=2", "start.sweep_plane_inliers=1.5",
+                                 "start.sweep_plane_tolerance=0"])
 def test_bad_sweep_settings_are_refused(bad):
     with pytest.raises(ConfigError):
         load_config("a0", [bad])

@@ -397,6 +397,18 @@ class StartConfig:
     sweep_min_texture: float = 0.02
     sweep_min_score: float = 0.8
     sweep_fill_sigma: float = 0.1  # the fill's Gaussian, as a share of the image width
+    # the filled depth through a median of this window (pixels; odd; 1 = none): at the true poses a 21 px
+    # window took frames 1..9's median relative error on living_shaky 0.099 -> 0.084, office_harsh
+    # 0.049 -> 0.047 (fifty-fourth session)
+    sweep_median: int = 1
+    # The plane or the structure, as ORB-SLAM's start chooses a homography or the fundamental matrix by how
+    # many matches each explains: where at least this share of the reliable depths lies within
+    # sweep_plane_tolerance (relative) of one 3D plane (`sweep.fit_plane`), the plane is the start's depth;
+    # 0 = always the dense depth. At the true poses, of frames 1..6 / 1..9: 35-44 % on the living
+    # sequences, 73-77 % on office_harsh, whose plane is closer to the truth (median relative error 0.036
+    # at 1..9) than its dense depth (0.049) (fifty-fourth session)
+    sweep_plane_inliers: float = 0.0
+    sweep_plane_tolerance: float = 0.1
 
 
 @dataclass
@@ -592,6 +604,9 @@ def validate(cfg: Config) -> None:
         (cfg.start.sweep_patch >= 1 and cfg.start.sweep_patch % 2 == 1, "start.sweep_patch must be odd and >= 1"),
         (-1.0 <= cfg.start.sweep_min_score <= 1.0, "start.sweep_min_score must lie in [-1, 1]"),
         (cfg.start.sweep_fill_sigma > 0.0, "start.sweep_fill_sigma must be > 0"),
+        (cfg.start.sweep_median >= 1 and cfg.start.sweep_median % 2 == 1, "start.sweep_median must be odd and >= 1"),
+        (0.0 <= cfg.start.sweep_plane_inliers <= 1.0, "start.sweep_plane_inliers must lie in [0, 1]"),
+        (cfg.start.sweep_plane_tolerance > 0.0, "start.sweep_plane_tolerance must be > 0"),
         (0.0 <= cfg.mapping.seed_margin <= 0.5, "mapping.seed_margin must lie in [0, 0.5]"),
         (cfg.system.downscale >= 1, "system.downscale must be >= 1"),
         (cfg.system.eval_every >= 1, "system.eval_every must be >= 1"),

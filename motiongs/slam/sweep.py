@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+TUKEY_C = 4.685  # the biweight's cutoff in robust sigmas (95 % efficiency under Gaussian noise)
+
 
 @dataclass
 class SweepResult:
@@ -116,3 +118,44 @@ def filled(depth: torch.Tensor, reliable: torch.Tensor, sigma: float) -> torch.T
     median_inv = 1.0 / depth[reliable].median()
     smooth = torch.where(den > 1e-3 * float(g.sum()) ** 2, num / den.clamp_min(1e-12), median_inv)
     return torch.where(reliable, depth, 1.0 / smooth)
+
+
+def median_filtered(depth: torch.Tensor, window: int) -> torch.Tensor:
+    """depth [H, W] through a window x window median (edges replicated); window <= 1 returns it as it is."""
+    if window <= 1:
+        return depth
+    p = window // 2
+    x = F.pad(depth[None, None], (p, p, p, p), mode="replicate")
+    patches = x.unfold(2, window, 1).unfold(3, window, 1)  # [1, 1, H, W, window, window]
+    return patches.reshape(*depth.shape, -1).median(-1).values
+
+
+def fit_plane(depth: torch.Tensor, reliable: torch.Tensor, K: torch.Tensor, tolerance: float,
+              iters: int = 10) -> tuple[torch.Tensor, float]:
+    """The 3D plane that best explains the reliable depths of depth [H, W] (K [3, 3]): a plane n . X = d seen
+    from the camera has inverse depth linear in the ray (x/z, y/z, 1), so it is fitted there by least squares
+    reweighted against outliers (Tukey's biweight: far residuals get no weight at all). Returns (the plane's depth
+    [H, W], the share of the reliable depths within ``tolerance`` relative deviation of it: its inliers).
+    Fewer than 3 reliable pixels, or a plane behind the camera somewhere in the view (inverse depth <= 0),
+    give a share of 0."""
+    H, W = depth.shape
+    dev, dt = depth.device, depth.dtype
+    K = K.to(dev, dt)
+    v, u = torch.meshgrid(torch.arange(H, device=dev, dtype=dt) + 0.5, torch.arange(W, device=dev, dtype=dt) + 0.5,
+                          indexing="ij")
+    A = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)  # [H, W, 3]
+    X, y = A[reliable], 1.0 / depth[reliable]
+    if len(y) < 3:
+        return depth, 0.0
+    w = torch.ones_like(y)
+    for _ in range(iters):
+        coef = torch.linalg.lstsq(X * w[:, None], (y * w)[:, None]).solution[:, 0]
+        res = (X @ coef - y).abs()
+        cutoff = TUKEY_C * 1.4826 * res.median() + 1e-12  # Tukey's biweight at its usual 4.685 robust sigmas
+        w = (1 - (res / cutoff) ** 2).clamp_min(0)  # the square root of the biweight: lstsq squares it
+    inv = A @ coef
+    if not bool((inv > 0).all()):
+        return depth, 0.0
+    plane = 1.0 / inv
+    deviation = (depth[reliable] - plane[reliable]).abs() / plane[reliable]
+    return plane, float((deviation < tolerance).to(dt).mean())

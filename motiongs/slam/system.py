@@ -229,13 +229,19 @@ class SLAM:
             if self.progress is not None:
                 self.progress.message(f"start: no reliable depth from frames 1..{n}; the flat start stays")
             return
-        depth = sweep.filled(res.depth, res.reliable, st.sweep_fill_sigma * self.width)
+        depth = sweep.median_filtered(sweep.filled(res.depth, res.reliable, st.sweep_fill_sigma * self.width),
+                                      st.sweep_median)
+        plane, inliers = sweep.fit_plane(res.depth, res.reliable, self.K, st.sweep_plane_tolerance)
+        flat = st.sweep_plane_inliers > 0 and inliers >= st.sweep_plane_inliers
+        if flat:
+            depth = plane
         moved = self.mapper.restructure(ref_pose.float(), depth.float())
         self.state.start_sweep = {"frame": n, "reliable": float(res.reliable.float().mean()), "moved": moved,
-                                  "median_depth": float(depth.median())}
+                                  "median_depth": float(depth.median()), "plane_inliers": inliers, "plane": flat}
         if self.progress is not None:
             self.progress.message(f"start: frame 0's depth from frames 1..{n} "
-                                  f"({self.state.start_sweep['reliable']:.0%} of its pixels), {moved} Gaussians moved")
+                                  f"({self.state.start_sweep['reliable']:.0%} of its pixels"
+                                  f"{', one plane' if flat else ''}), {moved} Gaussians moved")
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
