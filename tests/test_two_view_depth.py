@@ -50,3 +50,10 @@ def test_the_command_prints_each_pair_and_refuses_frame_zero(tmp_path, capsys, d
     assert out.count("\n0-") == 2 and "0-2" in out and "0-3" in out
     assert tv.main([str(root), "--frames", "0"]) == 2
     assert "--frames must lie in 1..3" in capsys.readouterr().err
+
+
+def test_the_sweep_mode_scores_each_frame_and_all_together(tmp_path, capsys, device):
+    root = demo_sequence(tmp_path / "seq", frames=4, size=(64, 48), device=str(device))
+    assert tv.main([str(root), "--frames", "2,3", "--sweep", "--sharp", "--downscale", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "views  reliable" in out and out.count("\n0-") == 3 and "0-all" in out
