@@ -66,6 +66,8 @@ def test_a_flat_image_is_unreliable_and_the_sweep_rejects_bad_arguments():
     assert not bool(res.reliable.any())
     with pytest.raises(ValueError, match="at least one source"):
         sweep.plane_sweep(flat, [], K, 1.0, 4.0)
+    with pytest.raises(ValueError, match="at least 3 planes"):
+        sweep.plane_sweep(flat, [(flat, torch.eye(4, dtype=torch.float64))], K, 1.0, 4.0, planes=2)
     with pytest.raises(ValueError, match="0 < near < far"):
         sweep.plane_sweep(flat, [(flat, torch.eye(4, dtype=torch.float64))], K, 2.0, 1.0)
 
@@ -133,7 +135,7 @@ def test_restructure_moves_gaussians_along_the_rays_of_the_view(device):
     assert torch.equal(growth[1:], torch.zeros_like(growth[1:]))
 
 
-def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device):
+def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device, capsys):
     from motiongs.cli import main as motiongs_main
 
     seq_dir = tmp_path / "seq"
@@ -153,6 +155,10 @@ def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device):
     assert motiongs_main([*args, *(x for s in sets for x in ("--set", s))]) == 0
     done = json.loads((planar / "metrics.json").read_text())["start_sweep"]
     assert done["plane"] is True and done["plane_inliers"] > 0.5
+    late = ["map", str(seq_dir), "--config", "a0", "--device", str(device), "--out", str(tmp_path / "late"),
+            "--set", "start.sweep_frame=4"]  # frames 0..3
+    assert motiongs_main(late) == 2
+    assert "start.sweep_frame 4 is not a frame of this run" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("bad", ["start.sweep_patch=4", "start.sweep_near=3.0", "start.sweep_frame=-1",

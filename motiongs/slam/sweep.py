@@ -59,6 +59,8 @@ def plane_sweep(ref: torch.Tensor, sources: list[tuple[torch.Tensor, torch.Tenso
     units); min_score: the least mean ZNCC of a reliable pixel."""
     if not sources:
         raise ValueError("plane_sweep needs at least one source view")
+    if planes < 3:
+        raise ValueError(f"plane_sweep needs at least 3 planes (a parabola through the best), got {planes}")
     if not 0 < near < far:
         raise ValueError(f"plane_sweep needs 0 < near < far, got near={near}, far={far}")
     H, W = ref.shape
@@ -93,7 +95,7 @@ def plane_sweep(ref: torch.Tensor, sources: list[tuple[torch.Tensor, torch.Tenso
     curv = s0 - 2 * s1 + s2
     offset = torch.where(curv < -eps, 0.5 * (s0 - s2) / curv, torch.zeros_like(curv)).clamp(-0.5, 0.5)
     edge = (best == 0) | (best == planes - 1)  # the best plane at the range's end: no parabola around it
-    step = inv[1] - inv[0] if planes > 1 else inv.new_tensor(0.0)
+    step = inv[1] - inv[0]
     inv_best = inv[k] + torch.where(edge, torch.zeros_like(offset), offset) * step
     inv_best = torch.where(edge, inv[best], inv_best)
     score = mean.gather(0, best[None])[0]

@@ -95,6 +95,9 @@ class SLAM:
         if cfg.system.init_depth_input and seq.frames[0].depth_path is None:
             raise DataError(seq.root, "system.init_depth_input needs the first frame's depth map "
                                       "(depth/<image>.npy|png)")
+        if cfg.start.sweep_frame >= self.n_frames:
+            raise DataError(seq.root, f"start.sweep_frame {cfg.start.sweep_frame} is not a frame of this run "
+                                      f"(frames 0..{self.n_frames - 1}); give one inside it, or 0 for no sweep")
         if cfg.method.uses_events and seq.events is None:
             raise DataError(seq.root, "this config uses events (method.event_loss) but the sequence has none; "
                                       "run with --config ablation/a1.yaml (or a0) for frames only")
