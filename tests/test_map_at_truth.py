@@ -30,6 +30,15 @@ def test_map_at_truth_reproduces_a_frame_between_its_keyframes(tmp_path, device,
         *tool.AT_TRUTH, "mapping.final_refine_iters=5", "system.depth_input=false"]), device, [0, 2, 3], [1],
         iters=5, log=lambda m: None)["first_depth"]  # the monocular start: a plane at init_depth_mean
     assert flat["rel_err"] > 2 * truth_seeded["rel_err"] and flat["corr"] < truth_seeded["corr"]
+    # the start's plane sweep at the true poses (before keyframe 2 is added, against frames 1 and 2)
+    logged = []
+    swept = tool.map_at_truth(read_sequence(seq_dir), load_config("ablation/a2.yaml", [
+        *tool.AT_TRUTH, "mapping.final_refine_iters=5", "system.depth_input=false", "start.sweep_frame=2",
+        "start.sweep_min_score=0.3", "start.sweep_patch=5", "start.sweep_planes=24"]), device, [0, 2, 3], [1],
+        iters=5, log=logged.append)
+    assert swept["start_sweep"]["moved"] > 0 and 0 < swept["start_sweep"]["reliable"] <= 1
+    assert any(m.startswith("start: the sweep against frames 1..2 at the true poses") for m in logged)
+    assert swept["first_depth"]["corr"] > flat["corr"] + 0.1  # its shape nearer the truth's (0.44 against 0.15)
 
     saved = np.load(tmp_path / "frames" / "frame_0001.npz")
     assert saved["render"].shape == saved["gt"].shape == (24, 32, 3)

@@ -25,6 +25,11 @@ on the geodesic between the true start and end (`TrueMotionMapper`; poses frozen
 keyframe's path bent through the true mid-exposure pose (`true_bend`; with ``--start truth`` and no pose
 window, frozen there).
 
+With ``--set start.sweep_frame=N`` (and ``--set system.depth_input=false``, the monocular flat start) the
+first keyframe's depth is searched by `StartConfig`'s plane sweep against the frames up to N at their true
+mid-exposure poses before the first keyframe at or after N is added (`sweep_at_truth`): what that start
+gives the map where the poses are right.
+
 ``--span-scale F`` asks what an exposure of the wrong length costs a map: every keyframe's true
 exposure is cut to F of its span about its middle (`scaled_span`; the runs' BA leaves the exposures 10-20 %
 short in translation) and frozen there, so the map must take up the rest of the blur itself.
@@ -52,7 +57,7 @@ from motiongs.errors import MotionGSError
 from motiongs.eval.exposure_motion import exposure_motion, true_c2w
 from motiongs.eval.image_metrics import psnr_per_image
 from motiongs.eval.protocol import to_working_resolution
-from motiongs.slam import exposure
+from motiongs.slam import exposure, sweep
 from motiongs.slam.config import load_config
 from motiongs.slam.mapper import Mapper
 from motiongs.slam.system import SLAM
@@ -194,7 +199,7 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     def mean_psnr() -> float:
         return float(np.mean(list(score(slam, cfg, targets).values())))
 
-    t0 = time.perf_counter()
+    t0, swept = time.perf_counter(), None
     for n, i in enumerate(keyframes):
         f, (vs, ve) = seq.frames[i], true_viewmats(seq, i)
         if start != "truth" and n > 0:
@@ -206,6 +211,10 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
             mapper.initialise(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, iters=0, depth=slam.depth(i))
             mapper.keyframes[0].base[1] = ve.to(mapper.keyframes[0].base)  # its true blur, not none
         else:
+            if 0 < cfg.start.sweep_frame <= i and swept is None:
+                swept = sweep_at_truth(seq, slam, keyframes[0], cfg.start.sweep_frame)
+                log(f"start: the sweep against frames {keyframes[0] + 1}..{cfg.start.sweep_frame} at the true "
+                    f"poses: {swept}")
             visible = torch.ones(len(mapper.gmap), dtype=torch.bool, device=device)
             mapper.add_keyframe(i, slam.image(i), slam.events(i), f.t_start, f.t_end, vs, ve,
                                 torch.zeros(2, device=device), visible, depth=slam.depth(i),
@@ -224,7 +233,22 @@ def map_at_truth(seq, cfg, device: torch.device, keyframes: list[int], eval_fram
     return {"psnr": psnr, "mean": mean, "blurred": blurred_input(seq, targets, cfg.system.downscale),
             "gaussians": len(mapper.gmap), "first_depth": first_depth_agreement(seq, slam, keyframes[0]),
             "seconds": time.perf_counter() - t0, "motion": keyframe_motion(seq, mapper, cfg), "curve": curve,
-            "refine_curve": refine_curve, "map": mapper.gmap, "mapper": mapper}
+            "refine_curve": refine_curve, "map": mapper.gmap, "mapper": mapper, "start_sweep": swept}
+
+
+def sweep_at_truth(seq, slam, first: int, last: int) -> dict:
+    """`StartConfig`'s sweep (`sweep.start_depth`) of keyframe ``first`` against frames first+1..last at
+    their TRUE mid-exposure poses, and the map's Gaussians moved to it along the first keyframe's rays
+    (`Mapper.restructure`), as `SLAM._sweep_start` does at the tracked poses: what the start's structure
+    gives the map where the poses are right. Returns what the sweep found (and how many moved)."""
+    ref_pose = true_mid_viewmat(seq, first).double()
+    sources = [(sweep.grey(slam.image(j)), true_mid_viewmat(seq, j).double() @ torch.linalg.inv(ref_pose))
+               for j in range(first + 1, last + 1)]
+    depth, found = sweep.start_depth(slam.cfg.start, slam.cfg.mapping.init_depth_mean, sweep.grey(slam.image(first)),
+                                     sources, slam.K)
+    if depth is None:
+        return found
+    return {**found, "moved": slam.mapper.restructure(ref_pose.float(), depth.float())}
 
 
 def _scored_run(step, iters: int, every: int, scorer, report) -> list[tuple[int, float]]:

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from motiongs.slam.config import StartConfig
+
 TUKEY_C = 4.685  # the biweight's cutoff in robust sigmas (95 % efficiency under Gaussian noise)
 
 
@@ -161,3 +163,20 @@ def fit_plane(depth: torch.Tensor, reliable: torch.Tensor, K: torch.Tensor, tole
     plane = 1.0 / inv
     deviation = (depth[reliable] - plane[reliable]).abs() / plane[reliable]
     return plane, float((deviation < tolerance).to(dt).mean())
+
+
+def start_depth(st: StartConfig, depth_scale: float, ref: torch.Tensor,
+                sources: list[tuple[torch.Tensor, torch.Tensor]], K: torch.Tensor) -> tuple[torch.Tensor | None, dict]:
+    """`StartConfig`'s depth for the reference view: the sweep of ref [H, W] (grey) against ``sources``
+    (`plane_sweep`'s) over st.sweep_near..sweep_far x ``depth_scale`` (the start's mapping.init_depth_mean),
+    filled, median-filtered, or one plane where st.sweep_plane_inliers says so. Returns (depth [H, W], or
+    None where no pixel was reliable; what it found: reliable share, plane inliers, whether the plane)."""
+    res = plane_sweep(ref, sources, K, st.sweep_near * depth_scale, st.sweep_far * depth_scale, st.sweep_planes,
+                      st.sweep_patch, st.sweep_min_texture, st.sweep_min_score)
+    info = {"reliable": float(res.reliable.float().mean())}
+    if not bool(res.reliable.any()):
+        return None, info
+    depth = median_filtered(filled(res.depth, res.reliable, st.sweep_fill_sigma * ref.shape[1]), st.sweep_median)
+    plane, inliers = fit_plane(res.depth, res.reliable, K, st.sweep_plane_tolerance)
+    flat = st.sweep_plane_inliers > 0 and inliers >= st.sweep_plane_inliers
+    return (plane if flat else depth), {**info, "plane_inliers": inliers, "plane": flat}

@@ -221,30 +221,20 @@ class SLAM:
         if backend is not None:
             backend.drain()  # the window BA must not move the map under the move
         self._sync_keyframe_poses()
-        st, m = self.cfg.start, self.cfg.mapping
         ref_pose = self.state.records[0].mid.double()
         sources = [(sweep.grey(self.image(j)), self.state.records[j].mid.double() @ torch.linalg.inv(ref_pose))
                    for j in range(1, n + 1)]
-        res = sweep.plane_sweep(sweep.grey(self.image(0)), sources, self.K, st.sweep_near * m.init_depth_mean,
-                                st.sweep_far * m.init_depth_mean, st.sweep_planes, st.sweep_patch,
-                                st.sweep_min_texture, st.sweep_min_score)
-        if not bool(res.reliable.any()):
+        depth, found = sweep.start_depth(self.cfg.start, self.cfg.mapping.init_depth_mean, sweep.grey(self.image(0)),
+                                         sources, self.K)
+        if depth is None:
             if self.progress is not None:
                 self.progress.message(f"start: no reliable depth from frames 1..{n}; the flat start stays")
             return
-        depth = sweep.median_filtered(sweep.filled(res.depth, res.reliable, st.sweep_fill_sigma * self.width),
-                                      st.sweep_median)
-        plane, inliers = sweep.fit_plane(res.depth, res.reliable, self.K, st.sweep_plane_tolerance)
-        flat = st.sweep_plane_inliers > 0 and inliers >= st.sweep_plane_inliers
-        if flat:
-            depth = plane
         moved = self.mapper.restructure(ref_pose.float(), depth.float())
-        self.state.start_sweep = {"frame": n, "reliable": float(res.reliable.float().mean()), "moved": moved,
-                                  "median_depth": float(depth.median()), "plane_inliers": inliers, "plane": flat}
+        self.state.start_sweep = {"frame": n, **found, "moved": moved, "median_depth": float(depth.median())}
         if self.progress is not None:
-            self.progress.message(f"start: frame 0's depth from frames 1..{n} "
-                                  f"({self.state.start_sweep['reliable']:.0%} of its pixels"
-                                  f"{', one plane' if flat else ''}), {moved} Gaussians moved")
+            self.progress.message(f"start: frame 0's depth from frames 1..{n} ({found['reliable']:.0%} of its "
+                                  f"pixels{', one plane' if found['plane'] else ''}), {moved} Gaussians moved")
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
