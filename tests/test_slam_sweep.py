@@ -52,7 +52,8 @@ def test_the_sweep_finds_a_steps_two_depths(rng):
     ok = res.reliable
     assert ok.float().mean() > 0.5  # textured everywhere: most pixels are reliable
     err = ((res.depth - truth).abs() / truth)[ok]
-    assert err.median() < 0.03 and (err < 0.05).double().mean() > 0.8
+    # (the step's occlusion band, about a window wide on each side, is where the rest lie: 0.78-0.91 over 30 seeds)
+    assert err.median() < 0.03 and (err < 0.05).double().mean() > 0.7
     # both sides of the step found, each at its own depth
     left, right = ok & (truth < 2.0), ok & (truth > 2.0)
     assert left.sum() > 50 and right.sum() > 50
@@ -70,6 +71,25 @@ def test_a_flat_image_is_unreliable_and_the_sweep_rejects_bad_arguments():
         sweep.plane_sweep(flat, [(flat, torch.eye(4, dtype=torch.float64))], K, 1.0, 4.0, planes=2)
     with pytest.raises(ValueError, match="0 < near < far"):
         sweep.plane_sweep(flat, [(flat, torch.eye(4, dtype=torch.float64))], K, 2.0, 1.0)
+
+
+def test_start_depth_is_none_without_texture_and_the_plane_where_the_config_asks(rng):
+    from motiongs.slam.config import StartConfig
+
+    flat = torch.full((H, W), 0.5, dtype=torch.float64)
+    shift = _ref_to_src(torch.tensor([0.1, 0.0, 0.0], dtype=torch.float64))
+    depth, found = sweep.start_depth(StartConfig(sweep_planes=8), 2.0, flat, [(flat, shift)], K)
+    assert depth is None and found["reliable"] == 0.0
+    tex = _texture(rng)
+    ref = _view(tex, torch.zeros(3, dtype=torch.float64))[0]
+    centres = torch.tensor([[0.1, 0.02, 0.0], [0.05, 0.1, 0.0]], dtype=torch.float64)
+    sources = [(_view(tex, c)[0], _ref_to_src(c)) for c in centres]
+    st = StartConfig(sweep_planes=48, sweep_patch=7, sweep_min_score=0.8)
+    dense, found = sweep.start_depth(st, 2.0, ref, sources, K)
+    assert not found["plane"] and found["plane_inliers"] < 0.7  # the step is no plane
+    st.sweep_plane_inliers, st.sweep_plane_tolerance = 0.5, 1.0  # a tolerance of 100 %: every depth fits
+    plane, found = sweep.start_depth(st, 2.0, ref, sources, K)
+    assert found["plane"] and not torch.allclose(plane, dense)
 
 
 def test_filled_keeps_reliable_depths_and_interpolates_between_them():
