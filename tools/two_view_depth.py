@@ -14,10 +14,13 @@ Per pair: ORB keypoints and matches, RANSAC inliers, the correlation of the tria
 true ones, and the median relative depth error of the scaled triangulation and of the flat plane at the
 same pixels. ``--sharp`` uses the sequence's sharp ground-truth frames (the blur's share).
 
-``--sweep`` asks the same of a dense plane sweep (`motiongs.slam.sweep.plane_sweep`) at the TRUE mid-exposure
-poses, at 1/``--downscale`` of the resolution: frame 0 against each frame k alone, then against all of them
-together, scored on the pixels the sweep marks reliable (their share printed). Known poses are what a
-monocular system has after tracking a few frames, so this is the structure a start could build from them.
+``--sweep`` asks the same of a dense plane sweep (`motiongs.slam.sweep.plane_sweep`, with the config's
+start.* settings, ``--set start.KEY=VALUE`` as for `motiongs map`) at the TRUE mid-exposure poses, at
+1/``--downscale`` of the resolution: frame 0 against each frame k alone, then against all of them together,
+scored on the pixels the sweep marks reliable (their share printed), and over the whole image for the depth a
+start would take (`sweep.start_depth`: filled, median-filtered, or the plane; the plane's inlier share).
+Known poses are what a monocular system has after tracking a few frames, so this is the structure a start
+could build from them.
 """
 
 from __future__ import annotations
@@ -33,8 +36,9 @@ from motiongs.data.sequence import load_frame_depth, load_frame_image, load_shar
 from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.exposure_motion import true_c2w
 from motiongs.eval.protocol import to_working_resolution
+from motiongs.slam.config import StartConfig, load_config
 from motiongs.slam.sweep import grey as luma
-from motiongs.slam.sweep import plane_sweep
+from motiongs.slam.sweep import plane_sweep, start_depth
 
 ORB_FEATURES = 2000  # keypoints per image: the images are small, so take what there is
 ORB_FAST_THRESHOLD = 5  # low: blurred frames have weak corners
@@ -105,10 +109,13 @@ def pair_rows(seq, frames: list[int], sharp: bool = False) -> list[dict]:
     return rows
 
 
-def sweep_rows(seq, frames: list[int], sharp: bool = False, downscale: int = 2, near: float = 0.8,
-               far: float = 6.0) -> list[dict]:
+def sweep_rows(seq, frames: list[int], st: StartConfig, depth_scale: float, sharp: bool = False,
+               downscale: int = 2) -> list[dict]:
     """One row per frame k of ``frames`` (the sweep of frame 0 against k alone) and a last one against all of
-    them, at the true mid-exposure poses and 1/downscale of the resolution."""
+    them, at the true mid-exposure poses and 1/downscale of the resolution, with `StartConfig` ``st``'s
+    sweep (depths over st.sweep_near..sweep_far x ``depth_scale``): its reliable pixels' agreement with the
+    truth, and the whole image's for the depth a start would take (`sweep.start_depth`: filled,
+    median-filtered, or the plane), with the plane's inlier share."""
     import torch
 
     load = load_sharp_image if sharp else load_frame_image
@@ -125,15 +132,23 @@ def sweep_rows(seq, frames: list[int], sharp: bool = False, downscale: int = 2, 
         return luma(img), torch.from_numpy(w2c)
 
     ref, ref_w2c = view(0)
+    truth = truth[:ref.shape[0], :ref.shape[1]].astype(np.float64)
     srcs = {k: view(k) for k in frames}
     rows = []
     for name, ks in [*((str(k), [k]) for k in frames), ("all", frames)]:
         sources = [(srcs[k][0], srcs[k][1] @ torch.linalg.inv(ref_w2c)) for k in ks]
-        res = plane_sweep(ref, sources, K, near, far)
-        ok = res.reliable.numpy() & (truth[:ref.shape[0], :ref.shape[1]] > 0)
+        res = plane_sweep(ref, sources, K, st.sweep_near * depth_scale, st.sweep_far * depth_scale, st.sweep_planes,
+                          st.sweep_patch, st.sweep_min_texture, st.sweep_min_score)
+        ok = res.reliable.numpy() & (truth > 0)
         row = {"frame": name, "reliable": float(ok.mean())}
         if ok.sum() > 2:
-            row |= agreement(res.depth.numpy()[ok], truth[ok].astype(np.float64))
+            row |= agreement(res.depth.numpy()[ok], truth[ok])
+        depth, found = start_depth(st, depth_scale, ref, sources, K)
+        if depth is not None:
+            valid = truth > 0
+            whole = agreement(depth.numpy()[valid], truth[valid])
+            row |= {"start_rel_err": whole["rel_err"], "start_flat_rel_err": whole["flat_rel_err"],
+                    "plane_inliers": found["plane_inliers"], "plane": found["plane"]}
         rows.append(row)
     return rows
 
@@ -145,21 +160,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sharp", action="store_true", help="the sharp ground-truth frames instead of the blurred")
     ap.add_argument("--sweep", action="store_true", help="a dense plane sweep at the true poses instead of ORB")
     ap.add_argument("--downscale", type=int, default=2, help="--sweep's resolution divisor (default 2)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="--sweep's config overrides (start.*, mapping.init_depth_mean), as motiongs map's")
     args = ap.parse_args(argv)
     try:
         frames = [int(x) for x in args.frames.split(",")]
         seq = read_sequence(args.sequence, load_events=False)
         if any(not 0 < k < len(seq.frames) for k in frames):
             raise DataError(args.sequence, f"--frames must lie in 1..{len(seq.frames) - 1}")
-        rows = sweep_rows(seq, frames, args.sharp, args.downscale) if args.sweep else pair_rows(seq, frames, args.sharp)
+        if args.sweep:
+            cfg = load_config("motiongs", args.set)
+            rows = sweep_rows(seq, frames, cfg.start, cfg.mapping.init_depth_mean, args.sharp, args.downscale)
+        else:
+            rows = pair_rows(seq, frames, args.sharp)
     except (MotionGSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     if args.sweep:
-        print("views  reliable  corr   rel.err  flat rel.err")
+        print("views  reliable  corr   rel.err  flat rel.err | start rel.err  flat rel.err  plane inliers")
         for r in rows:
             tail = (f"{r['corr']:5.2f}  {r['rel_err']:7.3f}  {r['flat_rel_err']:12.3f}" if "n" in r
                     else "too few reliable pixels")
+            if "start_rel_err" in r:
+                tail += (f" | {r['start_rel_err']:13.3f}  {r['start_flat_rel_err']:12.3f}  {r['plane_inliers']:13.2f}"
+                         + (" (taken)" if r["plane"] else ""))
             print(f"0-{r['frame']:<4} {r['reliable']:8.2f}  {tail}")
         return 0
     print("pair   matches  inliers  corr   rel.err  flat rel.err")
