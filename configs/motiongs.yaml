@@ -53,8 +53,10 @@ mapping:
   final_refine_iters: 100
   final_refine_lr_ratio: 0.01   # the means' lr at the refinement's end, a fraction of lr_means (3DGS decay)
   final_refine_event_loss: true # false: the refinement (poses fixed) on the photometric term alone
+start:               # the monocular start's structure (not in the paper; its start is MonoGS' flat plane)
+  sweep_frame: 0      # > 0: once this frame is tracked, frame 0's depth by a plane sweep against frames 1..N
 system:
-  sequential: false
+  sequential: false   # the back-end in a thread; true: one thread, bit-reproducible (tests, comparisons)
 render:
   eps2d: 0.3          # 3DGS's screen-space low-pass, px^2 of the working resolution
   scale_eps2d: true   # a render at k x the working size adds k^2 eps2d (false: 0.3 px^2 at every size, 3DGS)
