@@ -153,6 +153,15 @@ def test_restructure_moves_gaussians_along_the_rays_of_the_view(device):
     growth = mapper.gmap.params["log_scales"].detach() - before
     assert torch.allclose(growth[0], torch.full((3,), 1.5, device=device).log(), atol=1e-6)
     assert torch.equal(growth[1:], torch.zeros_like(growth[1:]))
+    # keep_scale: the structure moves, the median depth stays (two Gaussians on one ray side by side)
+    pts2 = torch.tensor([[0.0, 0.0, 2.0], [0.2, 0.0, 2.0], [-0.2, 0.0, 2.0]], device=device)
+    mapper.gmap = GaussianMap.from_points(pts2.clone(), torch.full((3, 3), 0.5, device=device),
+                                          torch.full((3,), 0.01, device=device), 0.5)
+    steps = torch.full((H, W), 3.0, device=device)
+    steps[:, : W // 2 - 2] = 1.5  # the left one nearer
+    assert mapper.restructure(torch.eye(4), steps, keep_scale=True) == 3
+    z = mapper.gmap.params["means"].detach()[:, 2]
+    assert torch.allclose(z, torch.tensor([2.0, 2.0, 1.0], device=device), atol=1e-5)  # ratios 1, 1, 1/2
 
 
 def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device, capsys):

@@ -248,7 +248,8 @@ def sweep_at_truth(seq, slam, first: int, last: int) -> dict:
                                      sources, slam.K)
     if depth is None:
         return found
-    return {**found, "moved": slam.mapper.restructure(ref_pose.float(), depth.float())}
+    moved = slam.mapper.restructure(ref_pose.float(), depth.float(), slam.cfg.start.sweep_keep_scale)
+    return {**found, "moved": moved}
 
 
 def _scored_run(step, iters: int, every: int, scorer, report) -> list[tuple[int, float]]:

@@ -409,6 +409,10 @@ class StartConfig:
     # at 1..9) than its dense depth (0.049) (fifty-fourth session)
     sweep_plane_inliers: float = 0.0
     sweep_plane_tolerance: float = 0.1
+    # true: the moved Gaussians keep their median depth (the sweep gives the structure, not the scale). On
+    # office_harsh the sweep at the tracked poses put frame 0's median at 1.61-1.66 against the flat start's
+    # 2.0, and A5's later keyframe steps shortened with it (fifty-fourth session); untested in runs so far
+    sweep_keep_scale: bool = False
 
 
 @dataclass

@@ -169,11 +169,12 @@ class Mapper:
             self.version += 1
             self._prune_due = True
 
-    def restructure(self, viewmat: torch.Tensor, depth: torch.Tensor) -> int:
+    def restructure(self, viewmat: torch.Tensor, depth: torch.Tensor, keep_scale: bool = False) -> int:
         """Move every Gaussian in front of the camera ``viewmat`` [4, 4] (world-to-camera) whose centre
         projects inside the image along its ray from that camera to ``depth`` [H, W] at its pixel, its size
         scaled by the same ratio (so it covers the same pixels): the start's structure, `StartConfig`.
-        Returns how many moved."""
+        ``keep_scale``: the ratios divided by their median, so the moved Gaussians keep their median depth
+        (the structure changes, not the map's scale). Returns how many moved."""
         with self.lock, torch.no_grad():
             V = viewmat.to(self.device, torch.float32)
             means, log_scales = self.gmap.params["means"], self.gmap.params["log_scales"]
@@ -185,6 +186,8 @@ class Mapper:
             hit = (z > 0) & (u >= 0) & (u < self.width) & (v >= 0) & (v < self.height)
             col, row = u[hit].long().clamp(0, self.width - 1), v[hit].long().clamp(0, self.height - 1)
             ratio = depth.to(self.device)[row, col] / z[hit]
+            if keep_scale and len(ratio):
+                ratio = ratio / ratio.median()
             moved = (cam[hit] * ratio[:, None] - V[:3, 3]) @ V[:3, :3]  # back to the world
             means[hit] = moved
             log_scales[hit] += ratio.log()[:, None]

@@ -230,7 +230,7 @@ class SLAM:
             if self.progress is not None:
                 self.progress.message(f"start: no reliable depth from frames 1..{n}; the flat start stays")
             return
-        moved = self.mapper.restructure(ref_pose.float(), depth.float())
+        moved = self.mapper.restructure(ref_pose.float(), depth.float(), self.cfg.start.sweep_keep_scale)
         self.state.start_sweep = {"frame": n, **found, "moved": moved, "median_depth": float(depth.median())}
         if self.progress is not None:
             self.progress.message(f"start: frame 0's depth from frames 1..{n} ({found['reliable']:.0%} of its "
