@@ -18,7 +18,7 @@ same pixels. ``--sharp`` uses the sequence's sharp ground-truth frames (the blur
 start.* settings, ``--set start.KEY=VALUE`` as for `motiongs map`) at the TRUE mid-exposure poses, at
 1/``--downscale`` of the resolution: frame 0 against each frame k alone, then against all of them together,
 scored on the pixels the sweep marks reliable (their share printed), and over the whole image for the depth a
-start would take (`sweep.start_depth`: filled, median-filtered, or the plane; the plane's inlier share).
+start would take (`sweep.depth_from_sweep`: filled, median-filtered, or the plane; the plane's inlier share).
 Known poses are what a monocular system has after tracking a few frames, so this is the structure a start
 could build from them.
 """
@@ -37,8 +37,8 @@ from motiongs.errors import DataError, MotionGSError
 from motiongs.eval.exposure_motion import true_c2w
 from motiongs.eval.protocol import to_working_resolution
 from motiongs.slam.config import StartConfig, load_config
+from motiongs.slam.sweep import depth_from_sweep, start_sweep
 from motiongs.slam.sweep import grey as luma
-from motiongs.slam.sweep import plane_sweep, start_depth
 
 ORB_FEATURES = 2000  # keypoints per image: the images are small, so take what there is
 ORB_FAST_THRESHOLD = 5  # low: blurred frames have weak corners
@@ -137,13 +137,12 @@ def sweep_rows(seq, frames: list[int], st: StartConfig, depth_scale: float, shar
     rows = []
     for name, ks in [*((str(k), [k]) for k in frames), ("all", frames)]:
         sources = [(srcs[k][0], srcs[k][1] @ torch.linalg.inv(ref_w2c)) for k in ks]
-        res = plane_sweep(ref, sources, K, st.sweep_near * depth_scale, st.sweep_far * depth_scale, st.sweep_planes,
-                          st.sweep_patch, st.sweep_min_texture, st.sweep_min_score)
+        res = start_sweep(st, depth_scale, ref, sources, K)
         ok = res.reliable.numpy() & (truth > 0)
         row = {"frame": name, "reliable": float(ok.mean())}
         if ok.sum() > 2:
             row |= agreement(res.depth.numpy()[ok], truth[ok])
-        depth, found = start_depth(st, depth_scale, ref, sources, K)
+        depth, found = depth_from_sweep(st, res, K)  # the same sweep, not run again
         if depth is not None:
             valid = truth > 0
             whole = agreement(depth.numpy()[valid], truth[valid])

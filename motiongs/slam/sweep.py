@@ -35,6 +35,13 @@ def grey(image: torch.Tensor) -> torch.Tensor:
     return image[..., 0] * 0.299 + image[..., 1] * 0.587 + image[..., 2] * 0.114
 
 
+def _rays(K: torch.Tensor, H: int, W: int) -> torch.Tensor:
+    """Each pixel centre's ray (x/z, y/z, 1) [H, W, 3] through K [3, 3] (on K's device and dtype)."""
+    v, u = torch.meshgrid(torch.arange(H, device=K.device, dtype=K.dtype) + 0.5,
+                          torch.arange(W, device=K.device, dtype=K.dtype) + 0.5, indexing="ij")
+    return torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)
+
+
 def _box(x: torch.Tensor, patch: int) -> torch.Tensor:
     """Windowed mean of x [B, H, W] over patch x patch (edges: the mean of what lies inside)."""
     return F.avg_pool2d(x[:, None], patch, stride=1, padding=patch // 2, count_include_pad=False)[:, 0]
@@ -68,9 +75,7 @@ def plane_sweep(ref: torch.Tensor, sources: list[tuple[torch.Tensor, torch.Tenso
     H, W = ref.shape
     dev, dt = ref.device, ref.dtype
     K = K.to(dev, dt)
-    v, u = torch.meshgrid(torch.arange(H, device=dev, dtype=dt) + 0.5,
-                          torch.arange(W, device=dev, dtype=dt) + 0.5, indexing="ij")
-    rays = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)  # [H, W, 3]
+    rays = _rays(K, H, W)  # [H, W, 3]
     inv = torch.linspace(1.0 / far, 1.0 / near, planes, device=dev, dtype=dt)  # [D]
     points = rays[None] / inv[:, None, None, None]  # [D, H, W, 3] in the reference camera
     total = torch.zeros(planes, H, W, device=dev, dtype=dt)
@@ -142,12 +147,8 @@ def fit_plane(depth: torch.Tensor, reliable: torch.Tensor, K: torch.Tensor, tole
     [H, W], the share of the reliable depths within ``tolerance`` relative deviation of it: its inliers).
     Fewer than 3 reliable pixels, or a plane behind the camera somewhere in the view (inverse depth <= 0),
     give a share of 0."""
-    H, W = depth.shape
-    dev, dt = depth.device, depth.dtype
-    K = K.to(dev, dt)
-    v, u = torch.meshgrid(torch.arange(H, device=dev, dtype=dt) + 0.5, torch.arange(W, device=dev, dtype=dt) + 0.5,
-                          indexing="ij")
-    A = torch.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], torch.ones_like(u)], -1)  # [H, W, 3]
+    A = _rays(K.to(depth.device, depth.dtype), *depth.shape)  # [H, W, 3]
+    dt = depth.dtype
     X, y = A[reliable], 1.0 / depth[reliable]
     if len(y) < 3:
         return depth, 0.0
@@ -169,14 +170,26 @@ def start_depth(st: StartConfig, depth_scale: float, ref: torch.Tensor,
                 sources: list[tuple[torch.Tensor, torch.Tensor]], K: torch.Tensor) -> tuple[torch.Tensor | None, dict]:
     """`StartConfig`'s depth for the reference view: the sweep of ref [H, W] (grey) against ``sources``
     (`plane_sweep`'s) over st.sweep_near..sweep_far x ``depth_scale`` (the start's mapping.init_depth_mean),
-    filled, median-filtered, or one plane where st.sweep_plane_inliers says so. Returns (depth [H, W], or
-    None where no pixel was reliable; what it found: reliable share, plane inliers, whether the plane)."""
-    res = plane_sweep(ref, sources, K, st.sweep_near * depth_scale, st.sweep_far * depth_scale, st.sweep_planes,
-                      st.sweep_patch, st.sweep_min_texture, st.sweep_min_score)
+    then `depth_from_sweep`."""
+    return depth_from_sweep(st, start_sweep(st, depth_scale, ref, sources, K), K)
+
+
+def start_sweep(st: StartConfig, depth_scale: float, ref: torch.Tensor,
+                sources: list[tuple[torch.Tensor, torch.Tensor]], K: torch.Tensor) -> SweepResult:
+    """`plane_sweep` with `StartConfig`'s settings, depths over st.sweep_near..sweep_far x ``depth_scale``."""
+    return plane_sweep(ref, sources, K, st.sweep_near * depth_scale, st.sweep_far * depth_scale, st.sweep_planes,
+                       st.sweep_patch, st.sweep_min_texture, st.sweep_min_score)
+
+
+def depth_from_sweep(st: StartConfig, res: SweepResult, K: torch.Tensor) -> tuple[torch.Tensor | None, dict]:
+    """The start's depth [H, W] from a sweep: filled, median-filtered, or one plane where
+    st.sweep_plane_inliers says so; None where no pixel was reliable. Also what it found: reliable share,
+    plane inliers, whether the plane."""
     info = {"reliable": float(res.reliable.float().mean())}
     if not bool(res.reliable.any()):
         return None, info
-    depth = median_filtered(filled(res.depth, res.reliable, st.sweep_fill_sigma * ref.shape[1]), st.sweep_median)
+    depth = median_filtered(filled(res.depth, res.reliable, st.sweep_fill_sigma * res.depth.shape[1]),
+                            st.sweep_median)
     plane, inliers = fit_plane(res.depth, res.reliable, K, st.sweep_plane_tolerance)
     flat = st.sweep_plane_inliers > 0 and inliers >= st.sweep_plane_inliers
     return (plane if flat else depth), {**info, "plane_inliers": inliers, "plane": flat}
