@@ -1,5 +1,5 @@
 # MotionGS defaults: the paper's values (Implementation Details) and MonoGS-like SLAM settings.
-# Every key is optional; the dataclasses in motiongs/slam/config.py hold the same defaults.
+# Every key is optional; the dataclasses in motiongs/slam/config/schema.py hold the same defaults.
 method:            # A5, the full system
   blur_model: true
   event_loss: true

@@ -74,13 +74,13 @@ def event_frames(events: dict, times: torch.Tensor, height: int, width: int) -> 
     return sums, counts
 
 
-def luminance(images: torch.Tensor) -> torch.Tensor:
-    """Y of linear RGB [..., 3] (or a single channel [..., 1]) -> [...]."""
+def luminance(images: torch.Tensor, weights: tuple[float, float, float] = LUMA) -> torch.Tensor:
+    """Y of linear RGB [..., 3] (or a single channel [..., 1]) -> [...]; ``weights`` (R, G, B)."""
     if images.shape[-1] == 1:
         return images[..., 0]
     if images.shape[-1] != 3:
         raise ValueError(f"expected RGB [..., 3] or grey [..., 1] images, got {tuple(images.shape)}")
-    return (images * images.new_tensor(LUMA)).sum(-1)
+    return (images * images.new_tensor(weights)).sum(-1)
 
 
 def at_event_pixels(images: torch.Tensor, offset: float) -> torch.Tensor:

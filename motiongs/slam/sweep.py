@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from motiongs.events.loss import luminance
 from motiongs.slam.config import StartConfig
 
 TUKEY_C = 4.685  # the biweight's cutoff in robust sigmas (95 % efficiency under Gaussian noise)
@@ -30,9 +31,16 @@ class SweepResult:
     reliable: torch.Tensor  # [H, W] bool: textured window, seen by a source, score >= min_score
 
 
+# The sweep matches Rec. 601 luma, not the event model's Rec. 709 luminance (events.loss.LUMA): neither is
+# the right grey for matching, every sweep result in docs/ was measured with 601, and 709 was no better
+# across the board (fifty-fifth session: 0.002-0.012 lower error at the true poses on the suite's three
+# harsh sequences, lower frame-0 depth correlation on 5 of 6 tiny 48x36 scenes).
+MATCH_LUMA = (0.299, 0.587, 0.114)
+
+
 def grey(image: torch.Tensor) -> torch.Tensor:
-    """image [H, W, 3] -> [H, W] luma (Rec. 601)."""
-    return image[..., 0] * 0.299 + image[..., 1] * 0.587 + image[..., 2] * 0.114
+    """image [H, W, 3] -> [H, W] the sweep's grey (``MATCH_LUMA``)."""
+    return luminance(image, MATCH_LUMA)
 
 
 def _rays(K: torch.Tensor, H: int, W: int) -> torch.Tensor:
