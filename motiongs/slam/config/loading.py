@@ -10,18 +10,8 @@ from pathlib import Path
 import yaml
 
 from motiongs.errors import ConfigError
-from motiongs.slam.config.schema import (
-    ADD_ENERGIES,
-    BLUR_MOTION_MODELS,
-    BLUR_WEIGHT_RULES,
-    LI_COVERAGES,
-    LI_GAINS,
-    LI_INTERPS,
-    LI_RESOLUTIONS,
-    LI_WINDOWS,
-    PIXEL_ALIGNMENTS,
-    Config,
-)
+from motiongs.slam.config import schema
+from motiongs.slam.config.schema import Config
 
 
 def _coerce(value, tp, where: str):
@@ -138,9 +128,10 @@ def validate(cfg: Config) -> None:
         (1 <= cfg.blur.n_min <= cfg.blur.n0 <= cfg.blur.n_max, "blur: need 1 <= n_min <= n0 <= n_max"),
         (cfg.blur.max_subframe_px >= 0.0, "blur.max_subframe_px must be >= 0 (0 = off)"),
         (0.0 <= cfg.blur.motion_quantile <= 1.0, "blur.motion_quantile must lie in [0, 1]"),
-        (cfg.blur.weights in BLUR_WEIGHT_RULES, f"blur.weights must be one of {', '.join(BLUR_WEIGHT_RULES)}"),
-        (cfg.blur.motion_model in BLUR_MOTION_MODELS,
-         f"blur.motion_model must be one of {', '.join(BLUR_MOTION_MODELS)}"),
+        (cfg.blur.weights in schema.BLUR_WEIGHT_RULES,
+         f"blur.weights must be one of {', '.join(schema.BLUR_WEIGHT_RULES)}"),
+        (cfg.blur.motion_model in schema.BLUR_MOTION_MODELS,
+         f"blur.motion_model must be one of {', '.join(schema.BLUR_MOTION_MODELS)}"),
         (cfg.tracking.converge_on in ("all", "mid"), "tracking.converge_on must be 'all' or 'mid'"),
         (cfg.tracking.exposure_params in ("start_end", "mid_span"),
          "tracking.exposure_params must be 'start_end' or 'mid_span'"),
@@ -186,16 +177,17 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.min_covisible >= 0 and cfg.mapping.unconfirmed_keyframes >= 1,
          "mapping: need min_covisible >= 0 and unconfirmed_keyframes >= 1"),
         (cfg.events.streak_lr >= 0.0, "events.streak_lr must be >= 0"),
-        (cfg.events.li_window in LI_WINDOWS, f"events.li_window must be one of {', '.join(LI_WINDOWS)}"),
-        (cfg.events.pixel_alignment in PIXEL_ALIGNMENTS,
-         f"events.pixel_alignment must be one of {', '.join(PIXEL_ALIGNMENTS)}"),
-        (cfg.events.li_resolution in LI_RESOLUTIONS,
-         f"events.li_resolution must be one of {', '.join(LI_RESOLUTIONS)}"),
-        (cfg.events.li_gain in LI_GAINS, f"events.li_gain must be one of {', '.join(LI_GAINS)}"),
-        (cfg.events.li_interp in LI_INTERPS, f"events.li_interp must be one of {', '.join(LI_INTERPS)}"),
-        (cfg.events.li_coverage in LI_COVERAGES,
-         f"events.li_coverage must be one of {', '.join(LI_COVERAGES)}"),
-        (cfg.events.add_energy in ADD_ENERGIES, f"events.add_energy must be one of {', '.join(ADD_ENERGIES)}"),
+        (cfg.events.li_window in schema.LI_WINDOWS, f"events.li_window must be one of {', '.join(schema.LI_WINDOWS)}"),
+        (cfg.events.pixel_alignment in schema.PIXEL_ALIGNMENTS,
+         f"events.pixel_alignment must be one of {', '.join(schema.PIXEL_ALIGNMENTS)}"),
+        (cfg.events.li_resolution in schema.LI_RESOLUTIONS,
+         f"events.li_resolution must be one of {', '.join(schema.LI_RESOLUTIONS)}"),
+        (cfg.events.li_gain in schema.LI_GAINS, f"events.li_gain must be one of {', '.join(schema.LI_GAINS)}"),
+        (cfg.events.li_interp in schema.LI_INTERPS, f"events.li_interp must be one of {', '.join(schema.LI_INTERPS)}"),
+        (cfg.events.li_coverage in schema.LI_COVERAGES,
+         f"events.li_coverage must be one of {', '.join(schema.LI_COVERAGES)}"),
+        (cfg.events.add_energy in schema.ADD_ENERGIES,
+         f"events.add_energy must be one of {', '.join(schema.ADD_ENERGIES)}"),
         (0.0 < cfg.events.li_gain_bounds[0] <= 1.0 <= cfg.events.li_gain_bounds[1],
          "events.li_gain_bounds must be (low, high) with 0 < low <= 1 <= high"),
         (cfg.system.device == "auto" or cfg.system.device.split(":")[0] in ("cpu", "cuda"),
