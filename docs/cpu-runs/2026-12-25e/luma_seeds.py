@@ -12,17 +12,14 @@ from conftest import load_tool  # noqa: E402
 
 from motiongs.cli import main as motiongs_main  # noqa: E402
 from motiongs.data.sequence import read_sequence  # noqa: E402
-from motiongs.events.loss import luminance  # noqa: E402
+from motiongs.events.loss import LUMA  # noqa: E402
+from motiongs.slam import sweep  # noqa: E402
 from motiongs.slam.config import load_config  # noqa: E402
 
 wp.init()
 tool = load_tool("map_at_truth")
 device = torch.device("cpu")
 SWEEP = ["start.sweep_frame=2", "start.sweep_min_score=0.3", "start.sweep_patch=5", "start.sweep_planes=24"]
-
-
-def rec601(img):
-    return img[..., 0] * 0.299 + img[..., 1] * 0.587 + img[..., 2] * 0.114
 
 
 def first_depth_corr(seq_dir, sets):
@@ -37,7 +34,7 @@ for seed in range(int(sys.argv[1]), int(sys.argv[2])):
     motiongs_main(["simulate", str(seq_dir), "--frames", "5", "--size", sys.argv[3], "--device", "cpu",
                    "--set", "scene.texture_size=16", "--seed", str(seed)])
     row = [seed, first_depth_corr(seq_dir, [])]
-    for name, grey in (("601", rec601), ("709", luminance)):
-        tool.luminance = grey
+    for name, weights in (("601", (0.299, 0.587, 0.114)), ("709", LUMA)):
+        sweep.MATCH_LUMA = weights  # sweep.grey reads it at each call
         row += [name, first_depth_corr(seq_dir, SWEEP)]
     print(*row, flush=True)
