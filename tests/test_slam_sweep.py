@@ -190,9 +190,60 @@ def test_the_system_moves_the_start_at_the_sweep_frame(tmp_path, device, capsys)
     assert "start.sweep_frame 4 is not a frame of this run" in capsys.readouterr().err
 
 
+def test_a_second_round_tracks_the_start_frames_again_and_moves_keyframes_with_them(tmp_path, device):
+    """`StartConfig.sweep_rounds`: frames 1..n tracked again against the map; a keyframe's new poses go to
+    the mapper (its BA poses), the gauge keyframe's start stays; a frame keeps its poses where the new ones
+    fit the map no better."""
+    from conftest import two_keyframe_slam
+
+    from motiongs.slam.system import FrameRecord
+
+    slam = two_keyframe_slam(tmp_path, device)  # keyframes 0 and 2 at the identity; frame 2's true pose is not
+    eye, b = torch.eye(4), torch.zeros(2, device=device)
+    slam.state.records = {0: FrameRecord(eye, eye, b, keyframe=True), 1: FrameRecord(eye, eye, b),
+                          2: FrameRecord(eye, eye, b, keyframe=True)}
+    slam.tracker.cfg.tracking.iters = 5
+    changed = slam._track_start_again(2)
+    assert set(changed) == {1, 2}  # the map was not made at the identity for frames 1 and 2
+    for i in (1, 2):
+        rec = slam.state.records[i]
+        assert rec.keyframe == (i == 2)
+        assert not torch.equal(rec.viewmat_start, eye)
+    kf0, kf2 = slam.mapper.keyframes
+    start, end, _ = kf2.exposure_pose(slam.cfg)
+    assert torch.allclose(start, slam.state.records[2].viewmat_start.to(start))  # the BA's poses are the new ones
+    assert torch.allclose(end, slam.state.records[2].viewmat_end.to(end))
+    before = kf0.base[0].clone()
+    kf0.set_pose(2 * eye, 3 * eye, None)  # the gauge keyframe: its start fixed
+    assert torch.equal(kf0.base[0], before) and torch.equal(kf0.base[1], 3 * eye.to(before))
+
+
+def test_the_system_runs_sweep_rounds_and_records_them(tmp_path, device):
+    from motiongs.cli import main as motiongs_main
+
+    seq_dir = tmp_path / "seq"
+    assert motiongs_main(["simulate", str(seq_dir), "--frames", "4", "--size", "32x24", "--device", str(device)]) == 0
+    sets = ["mapping.init_iters=5", "mapping.iters=2", "tracking.iters=3", "mapping.final_refine_iters=0",
+            "start.sweep_frame=2", "start.sweep_min_score=0.3", "start.sweep_planes=16", "start.sweep_patch=5",
+            "system.progress=false", "system.sequential=true", "keyframes.max_frame_gap=1"]
+    runs = {}
+    for rounds in (1, 2):
+        out = tmp_path / f"r{rounds}"
+        args = ["map", str(seq_dir), "--config", "a0", "--device", str(device), "--out", str(out),
+                "--set", f"start.sweep_rounds={rounds}"]
+        assert motiongs_main([*args, *(x for s in sets for x in ("--set", s))]) == 0
+        runs[rounds] = (json.loads((out / "metrics.json").read_text())["start_sweep"],
+                        (out / "trajectory.txt").read_text())
+    one, two = runs[1][0], runs[2][0]
+    assert "rounds" not in one and len(two["rounds"]) == 2 and len(two["retracked"]) == 1
+    assert two["rounds"][0]["median_depth"] == pytest.approx(one["median_depth"])  # round 1 is the single sweep
+    assert set(two["retracked"][0]) <= {1, 2} and two["retracked"][0]  # the moved map moves their poses
+    assert two["rounds"][1] != two["rounds"][0] and runs[2][1] != runs[1][1]  # so the second sweep differs
+
+
 @pytest.mark.parametrize("bad", ["start.sweep_patch=4", "start.sweep_near=3.0", "start.sweep_frame=-1",
                                  "start.sweep_median=2", "start.sweep_plane_inliers=1.5",
-                                 "start.sweep_plane_tolerance=0"])
+                                 "start.sweep_plane_tolerance=0", "start.sweep_rounds=0"])
 def test_bad_sweep_settings_are_refused(bad):
     with pytest.raises(ConfigError):
         load_config("a0", [bad])

@@ -61,6 +61,17 @@ class Keyframe:
         bend = None if self.base_bend is None else self.base_bend + d[2]
         return start, (T[1] if cfg.method.blur_model else start), bend
 
+    def set_pose(self, start: torch.Tensor, end: torch.Tensor, bend: torch.Tensor | None) -> None:
+        """New exposure poses (world-to-camera [4, 4] each) and bend [6] (None on the geodesic), the deltas
+        zeroed. The gauge keyframe keeps its start."""
+        with torch.no_grad():
+            start = self.base[0] if self.fixed_start else start.detach().to(self.base)
+            self.base = torch.stack([start, end.detach().to(self.base)]).clone()
+            if self.base_bend is not None and bend is not None:
+                self.base_bend = bend.detach().to(self.base).clone()
+            self.rho.zero_()
+            self.omega.zero_()
+
     def viewmats(self, cfg: Config) -> tuple[torch.Tensor, torch.Tensor]:
         """(start, end) of `exposure_pose`."""
         return self.exposure_pose(cfg)[:2]
@@ -73,12 +84,7 @@ class Keyframe:
         """Absorb the deltas into the base poses (keeps deltas small, where the exponential is linear).
         Without the blur model the exposure has one pose: the end follows the start (``viewmats``)."""
         with torch.no_grad():
-            start, end, bend = self.exposure_pose(cfg)
-            if bend is not None:
-                self.base_bend = bend.detach().clone()
-            self.base = torch.stack([start, end]).detach().clone()
-            self.rho.zero_()
-            self.omega.zero_()
+            self.set_pose(*self.exposure_pose(cfg))
 
 
 class Mapper:

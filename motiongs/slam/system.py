@@ -187,7 +187,8 @@ class SLAM:
         self._sync_keyframe_poses()
         res = self._track(i, image, events, self.mapper.snapshot())
         if i == self.cfg.start.sweep_frame:
-            self._sweep_start(i, backend)
+            again = self._sweep_start(i, backend)  # frame i tracked again between two sweep rounds, or None
+            res = res if again is None else again
         last = self.state.keyframes[-1]
         kf_record = self.state.records[last]
         mid, kf_mid = exposure.mid_pose(res.viewmat_start, res.viewmat_end, res.bend), kf_record.mid
@@ -215,26 +216,53 @@ class SLAM:
             else:
                 backend.submit(None, self.cfg.mapping.iters_per_frame)
 
-    def _sweep_start(self, n: int, backend) -> None:
+    def _sweep_start(self, n: int, backend) -> TrackResult | None:
         """`StartConfig`: frame 0's depth by a plane sweep against frames 1..n at their tracked mid poses, and
-        the map's Gaussians moved to it along frame 0's rays."""
+        the map's Gaussians moved to it along frame 0's rays. Returns frame n's result where a later round
+        tracked it again (None: its first tracking stands)."""
         if backend is not None:
             backend.drain()  # the window BA must not move the map under the move
         self._sync_keyframe_poses()
         ref_pose = self.state.records[0].mid.double()
-        sources = [(sweep.grey(self.image(j)), self.state.records[j].mid.double() @ torch.linalg.inv(ref_pose))
-                   for j in range(1, n + 1)]
-        depth, found = sweep.start_depth(self.cfg.start, self.cfg.mapping.init_depth_mean, sweep.grey(self.image(0)),
-                                         sources, self.K)
-        if depth is None:
+        rounds, retracked, last = [], [], None
+        for r in range(self.cfg.start.sweep_rounds):
+            if r > 0:
+                changed = self._track_start_again(n)
+                retracked.append(sorted(changed))
+                last = changed.get(n, last)
+            sources = [(sweep.grey(self.image(j)), self.state.records[j].mid.double() @ torch.linalg.inv(ref_pose))
+                       for j in range(1, n + 1)]
+            depth, found = sweep.start_depth(self.cfg.start, self.cfg.mapping.init_depth_mean,
+                                             sweep.grey(self.image(0)), sources, self.K)
+            if depth is None:
+                if self.progress is not None:
+                    self.progress.message(f"start: no reliable depth from frames 1..{n}; the map stays as it is")
+                break
+            moved = self.mapper.restructure(ref_pose.float(), depth.float(), self.cfg.start.sweep_keep_scale)
+            rounds.append({**found, "moved": moved, "median_depth": float(depth.median())})
             if self.progress is not None:
-                self.progress.message(f"start: no reliable depth from frames 1..{n}; the flat start stays")
-            return
-        moved = self.mapper.restructure(ref_pose.float(), depth.float(), self.cfg.start.sweep_keep_scale)
-        self.state.start_sweep = {"frame": n, **found, "moved": moved, "median_depth": float(depth.median())}
-        if self.progress is not None:
-            self.progress.message(f"start: frame 0's depth from frames 1..{n} ({found['reliable']:.0%} of its "
-                                  f"pixels{', one plane' if found['plane'] else ''}), {moved} Gaussians moved")
+                self.progress.message(f"start: frame 0's depth from frames 1..{n} ({found['reliable']:.0%} of its "
+                                      f"pixels{', one plane' if found['plane'] else ''}), {moved} Gaussians moved")
+        if rounds:
+            self.state.start_sweep = {"frame": n, **rounds[-1]}
+            if self.cfg.start.sweep_rounds > 1:
+                self.state.start_sweep.update(rounds=rounds, retracked=retracked)
+        return last
+
+    def _track_start_again(self, n: int) -> dict[int, TrackResult]:
+        """`StartConfig.sweep_rounds`: frames 1..n tracked again against the map as the sweep left it; a
+        keyframe's new poses replace its BA poses. Returns the new results of the frames whose poses changed."""
+        gmap, changed = self.mapper.snapshot(), {}
+        for i in range(1, n + 1):
+            res = track_again(self, self.tracker, gmap, i)
+            if res is None:
+                continue
+            changed[i] = res
+            if self.state.records[i].keyframe:
+                with self.mapper.lock:
+                    kf = next(k for k in self.mapper.keyframes if k.frame_index == i)
+                    kf.set_pose(res.viewmat_start, res.viewmat_end, res.bend)
+        return changed
 
     def _track(self, i: int, image, events, gmap: GaussianMap) -> TrackResult:
         f = self.seq.frames[i]
@@ -363,19 +391,24 @@ def retrack(slam: SLAM, gmap: GaussianMap) -> list[int]:
     if cfg.tracking.retrack_event_loss and cfg.method.uses_events and not cfg.loss.event_in_tracking:
         tracker = Tracker(replace(cfg, loss=replace(cfg.loss, event_in_tracking=True)), slam.K, slam.width,
                           slam.height, guard=slam.tracker.guard)
-    moved = []
-    for i, rec in sorted(slam.state.records.items()):
-        if rec.keyframe and not cfg.tracking.final_retrack_keyframes:
-            continue
-        f = slam.seq.frames[i]
-        args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
-                rec.brightness)  # a keyframe's: the BA's (a, b), synced before the retrack
-        before = tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
-        after = tracker.track(*args, init_bend=rec.bend)
-        if after.loss < before.loss:
-            slam.state.records[i] = replace(FrameRecord.tracked(after), keyframe=rec.keyframe)
-            moved.append(i)
-    return moved
+    frames = [i for i, rec in sorted(slam.state.records.items())
+              if cfg.tracking.final_retrack_keyframes or not rec.keyframe]
+    return [i for i in frames if track_again(slam, tracker, gmap, i) is not None]
+
+
+def track_again(slam: SLAM, tracker: Tracker, gmap: GaussianMap, i: int) -> TrackResult | None:
+    """Frame i tracked again against ``gmap`` from its recorded poses and bend (a keyframe's: the BA's,
+    synced before); its record takes the new poses only where they lower its tracking loss against that map
+    (a poor start must not make it worse). Returns the new result, or None where the old poses stay."""
+    rec, f = slam.state.records[i], slam.seq.frames[i]
+    args = (gmap, slam.image(i), rec.viewmat_start, rec.viewmat_end, slam.events(i), f.t_start, f.t_end,
+            rec.brightness)  # a keyframe's: the BA's (a, b)
+    before = tracker.track(*args, init_bend=rec.bend, iters=0)  # the kept poses' loss on this map
+    after = tracker.track(*args, init_bend=rec.bend)
+    if not after.loss < before.loss:
+        return None
+    slam.state.records[i] = replace(FrameRecord.tracked(after), keyframe=rec.keyframe)
+    return after
 
 
 class Backend(threading.Thread):

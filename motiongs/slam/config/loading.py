@@ -164,6 +164,7 @@ def validate(cfg: Config) -> None:
         (cfg.mapping.sample_stride >= 1, "mapping.sample_stride must be >= 1"),
         (cfg.start.sweep_frame >= 0, "start.sweep_frame must be >= 0"),
         (cfg.start.sweep_planes >= 3, "start.sweep_planes must be >= 3"),
+        (cfg.start.sweep_rounds >= 1, "start.sweep_rounds must be >= 1"),
         (0.0 < cfg.start.sweep_near < cfg.start.sweep_far, "start: need 0 < sweep_near < sweep_far"),
         (cfg.start.sweep_patch >= 1 and cfg.start.sweep_patch % 2 == 1, "start.sweep_patch must be odd and >= 1"),
         (-1.0 <= cfg.start.sweep_min_score <= 1.0, "start.sweep_min_score must lie in [-1, 1]"),

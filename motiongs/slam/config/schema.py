@@ -399,8 +399,14 @@ class StartConfig:
     sweep_plane_tolerance: float = 0.1
     # true: the moved Gaussians keep their median depth (the sweep gives the structure, not the scale). On
     # office_harsh the sweep at the tracked poses put frame 0's median at 1.61-1.66 against the flat start's
-    # 2.0, and A5's later keyframe steps shortened with it (fifty-fourth session); untested in runs so far
+    # 2.0, and A5's later keyframe steps shortened with it (fifty-fourth session). A0 on the CPU (seed 0):
+    # office_harsh 1.95 cm with and without it, living_shaky 2.90 -> 2.67 (fifty-fifth session)
     sweep_keep_scale: bool = False
+    # how many times the sweep runs at sweep_frame: between two, frames 1..N are tracked again against the
+    # moved map from their poses (a keyframe's new poses replace its BA poses), so the next sweep sees poses
+    # that fit the structure, and structure and motion alternate as in a two-view initialisation. The
+    # first sweep's poses were tracked against the flat start: their steps are 0.75-1.6 times the truth's
+    sweep_rounds: int = 1
 
 
 @dataclass
