@@ -34,7 +34,7 @@ class SweepResult:
 # The sweep matches Rec. 601 luma, not the event model's Rec. 709 luminance (events.loss.LUMA): neither is
 # the right grey for matching, every sweep result in docs/ was measured with 601, and 709 was no better
 # across the board (fifty-fifth session: 0.002-0.012 lower error at the true poses on the suite's three
-# harsh sequences, lower frame-0 depth correlation on 5 of 6 tiny 48x36 scenes).
+# harsh sequences; a lower frame-0 depth correlation after a tiny A2 map on 9 of 12 small scenes).
 MATCH_LUMA = (0.299, 0.587, 0.114)
 
 
