@@ -405,7 +405,10 @@ class StartConfig:
     # how many times the sweep runs at sweep_frame: between two, frames 1..N are tracked again against the
     # moved map from their poses (a keyframe's new poses replace its BA poses), so the next sweep sees poses
     # that fit the structure, and structure and motion alternate as in a two-view initialisation. The
-    # first sweep's poses were tracked against the flat start: their steps are 0.75-1.6 times the truth's
+    # first sweep's poses were tracked against the flat start: their steps are 0.75-1.6 times the truth's.
+    # A0 on the CPU (fifty-fifth session, one seed): living_shaky 2.90 cm with 1, 1.78 with 2, 0.82 with 3
+    # (first keyframe step 1.52 -> 1.04 of the truth's); office_harsh 1.95 -> 1.96 with 2 (seed 1: 1.88 ->
+    # 1.66). Not yet measured for A5 or on a GPU, so 1 (the single sweep) stays the default
     sweep_rounds: int = 1
 
 
