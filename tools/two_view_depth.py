@@ -114,7 +114,7 @@ def sweep_rows(seq, frames: list[int], st: StartConfig, depth_scale: float, shar
     """One row per frame k of ``frames`` (the sweep of frame 0 against k alone) and a last one against all of
     them, at the true mid-exposure poses and 1/downscale of the resolution, with `StartConfig` ``st``'s
     sweep (depths over st.sweep_near..sweep_far x ``depth_scale``): its reliable pixels' agreement with the
-    truth, and the whole image's for the depth a start would take (`sweep.start_depth`: filled,
+    truth, and the whole image's for the depth a start would take (`sweep.depth_from_sweep`: filled,
     median-filtered, or the plane), with the plane's inlier share."""
     import torch
 

@@ -224,16 +224,17 @@ class SLAM:
             backend.drain()  # the window BA must not move the map under the move
         self._sync_keyframe_poses()
         ref_pose = self.state.records[0].mid.double()
+        to_ref = torch.linalg.inv(ref_pose)
+        greys = [sweep.grey(self.image(j)) for j in range(n + 1)]  # read once: only the poses change by round
         rounds, retracked, last = [], [], None
         for r in range(self.cfg.start.sweep_rounds):
             if r > 0:
                 changed = self._track_start_again(n)
                 retracked.append(sorted(changed))
                 last = changed.get(n, last)
-            sources = [(sweep.grey(self.image(j)), self.state.records[j].mid.double() @ torch.linalg.inv(ref_pose))
-                       for j in range(1, n + 1)]
-            depth, found = sweep.start_depth(self.cfg.start, self.cfg.mapping.init_depth_mean,
-                                             sweep.grey(self.image(0)), sources, self.K)
+            sources = [(greys[j], self.state.records[j].mid.double() @ to_ref) for j in range(1, n + 1)]
+            depth, found = sweep.start_depth(self.cfg.start, self.cfg.mapping.init_depth_mean, greys[0], sources,
+                                             self.K)
             if depth is None:
                 if self.progress is not None:
                     self.progress.message(f"start: no reliable depth from frames 1..{n}; the map stays as it is")
